@@ -20,6 +20,7 @@ $(BIN)/monocap: pyproject.toml
 
 lint:
 	$(BIN)/ruff check src tests tools bench
+	$(BIN)/ruff format --check src tests tools bench
 
 test: lint
 	$(BIN)/python -m pytest -q

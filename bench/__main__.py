@@ -21,7 +21,15 @@ import numpy as np
 
 # Registered benchmark modules, in pipeline order.
 MODULES: tuple[str, ...] = (
-    "nets", "detect", "body", "render", "fit", "refine", "export", "evaluate", "pipeline",
+    "nets",
+    "detect",
+    "body",
+    "render",
+    "fit",
+    "refine",
+    "export",
+    "evaluate",
+    "pipeline",
 )
 
 
@@ -51,8 +59,12 @@ _MARK = "\n@@bench-lines@@"  # precedes a child's JSON lines on its stdout
 
 def run_isolated(name: str) -> list[str]:
     """``bench.<name>.run()`` in a child process (``python -m bench --child NAME``)."""
-    out = subprocess.run([sys.executable, "-m", "bench", "--child", name], check=True,
-                         stdout=subprocess.PIPE, text=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "bench", "--child", name],
+        check=True,
+        stdout=subprocess.PIPE,
+        text=True,
+    ).stdout
     return json.loads(out.rsplit(_MARK, 1)[1])
 
 

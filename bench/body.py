@@ -43,22 +43,34 @@ def _times_ms(fn, repeats: int = 200) -> tuple[float, float]:
 def run() -> list[str]:
     model = load_body_model()
     rng = np.random.default_rng(0)
-    params = BodyParams(theta=rng.normal(size=(model.n_joints, 3)) * 0.3,
-                        t=np.array([0.0, 0.0, 3.0]), phi=rng.normal(size=model.n_shape),
-                        sigma=rng.random(model.n_expr) * 0.3)  # fmt: skip
+    params = BodyParams(
+        theta=rng.normal(size=(model.n_joints, 3)) * 0.3,
+        t=np.array([0.0, 0.0, 3.0]),
+        phi=rng.normal(size=model.n_shape),
+        sigma=rng.random(model.n_expr) * 0.3,
+    )
     pts = point_set(model, GROUPS)
     body_pts = point_set(model, ["body"])
     surface = vertex_point_set(model, rng.choice(model.n_vertices, 1500, replace=False))
     cases = [
         ("body 18 kp, body joints + t", body_pts, free_layout(model, ("body",))),
         ("96 kp, body joints + t", pts, free_layout(model, ("body",))),
-        ("96 kp, body + hands + t + phi", pts,
-         free_layout(model, ("body", "L_hand", "R_hand"), shape=True)),
-        ("96 kp, body + hands + t + phi + sigma", pts,
-         free_layout(model, ("body", "L_hand", "R_hand"), shape=True, expression=True)),
-        ("1500 vertices, body + hands + t", surface,
-         free_layout(model, ("body", "L_hand", "R_hand"))),
-    ]  # fmt: skip
+        (
+            "96 kp, body + hands + t + phi",
+            pts,
+            free_layout(model, ("body", "L_hand", "R_hand"), shape=True),
+        ),
+        (
+            "96 kp, body + hands + t + phi + sigma",
+            pts,
+            free_layout(model, ("body", "L_hand", "R_hand"), shape=True, expression=True),
+        ),
+        (
+            "1500 vertices, body + hands + t",
+            surface,
+            free_layout(model, ("body", "L_hand", "R_hand")),
+        ),
+    ]
     lines = [
         "## Body model (default, from Anny)",
         "",
@@ -70,8 +82,10 @@ def run() -> list[str]:
     for label, pset, layout in cases:
         plan = JacobianPlan.build(model, pset, layout)
         med, low = _times_ms(lambda p=plan: points_and_jacobian(model, params, p))
-        lines.append(f"| forward + Jacobian: {label} | {pset.n_points} | {layout.size} | "
-                     f"{med:.3f} | {low:.3f} |")  # fmt: skip
+        lines.append(
+            f"| forward + Jacobian: {label} | {pset.n_points} | {layout.size} | "
+            f"{med:.3f} | {low:.3f} |"
+        )
     med, low = _times_ms(lambda: skin_mesh(model, params), repeats=50)
     lines.append(f"| full mesh skinning (V = {model.n_vertices}) | - | - | {med:.3f} | {low:.3f} |")
     med, low = _times_ms(load_body_model, repeats=5)

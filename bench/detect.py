@@ -85,11 +85,13 @@ def run_once(video: Path, work: Path) -> dict:
     report = run_stage(stage, ctx, ctx.meta.selected(), progress=False)
     wall = time.perf_counter() - t
     return {
-        "frames": report.computed, "failed": len(report.failed), "wall": wall,
+        "frames": report.computed,
+        "failed": len(report.failed),
+        "wall": wall,
         "nets": busy_seconds([span for m in timed.values() for span in m.spans]),
         "per_net": {r: [m.seconds, len(m.spans)] for r, m in timed.items()},
         "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-    }  # fmt: skip
+    }
 
 
 def _child(frames: int) -> dict:

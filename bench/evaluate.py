@@ -63,9 +63,15 @@ def _eval_speed(model) -> float:
         write_gt(root / "clip", gt)
         (root / "work" / "fit").mkdir(parents=True)
         for f in range(n):
-            write_npz(root / "work" / "fit" / f"{f:06d}.npz", {
-                "keypoints": gt["keypoints"][f], "keypoint_groups": gt["keypoint_groups"],
-                "keypoint_starts": gt["keypoint_starts"], "camera": gt["camera"]})
+            write_npz(
+                root / "work" / "fit" / f"{f:06d}.npz",
+                {
+                    "keypoints": gt["keypoints"][f],
+                    "keypoint_groups": gt["keypoint_groups"],
+                    "keypoint_starts": gt["keypoint_starts"],
+                    "camera": gt["camera"],
+                },
+            )
         t0 = time.perf_counter()
         truth = load_ground_truth(root / "clip")
         evaluate(truth, load_predictions(root / "work", "fit", truth.frames))
@@ -76,20 +82,29 @@ def run() -> list[str]:
     from monocap.body import load_body_model
 
     model = load_body_model()
-    lines = ["## Synthetic ground truth and evaluation (`monocap synth`, `monocap eval`)", "",
-             f"A {N_FRAMES}-frame gesture sequence rendered in-process; the baseline is the "
-             "rasteriser alone on the same meshes (the rest is skinning, texture, shading, "
-             "compositing, blur and noise).", "",
-             "| image | scene set-up (texture, background) | ground truth, ms/frame | "
-             "render, frames/s | rasteriser alone, frames/s | render / rasteriser |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "## Synthetic ground truth and evaluation (`monocap synth`, `monocap eval`)",
+        "",
+        f"A {N_FRAMES}-frame gesture sequence rendered in-process; the baseline is the "
+        "rasteriser alone on the same meshes (the rest is skinning, texture, shading, "
+        "compositing, blur and noise).",
+        "",
+        "| image | scene set-up (texture, background) | ground truth, ms/frame | "
+        "render, frames/s | rasteriser alone, frames/s | render / rasteriser |",
+        "|---|---|---|---|---|---|",
+    ]
     for size in ((640, 360), (1280, 720)):
         t = _render_speed(model, size)
-        lines.append(f"| {size[0]}x{size[1]} | {t['prepare'] * 1000:.0f} ms | "
-                     f"{t['gt'] / N_FRAMES * 1000:.1f} | {N_FRAMES / t['render']:.1f} | "
-                     f"{N_FRAMES / t['raster']:.1f} | {t['render'] / t['raster']:.1f} |")
+        lines.append(
+            f"| {size[0]}x{size[1]} | {t['prepare'] * 1000:.0f} ms | "
+            f"{t['gt'] / N_FRAMES * 1000:.1f} | {N_FRAMES / t['render']:.1f} | "
+            f"{N_FRAMES / t['raster']:.1f} | {t['render'] / t['raster']:.1f} |"
+        )
     per_frame = _eval_speed(model)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    lines += ["", f"`monocap eval` (reading 120 fit files and scoring them): "
-              f"{per_frame * 1000:.2f} ms per frame. Peak RSS of this process: {peak:.0f} MB."]
+    lines += [
+        "",
+        f"`monocap eval` (reading 120 fit files and scoring them): "
+        f"{per_frame * 1000:.2f} ms per frame. Peak RSS of this process: {peak:.0f} MB.",
+    ]
     return lines

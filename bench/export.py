@@ -38,14 +38,24 @@ def _work(root: Path, model) -> WorkDir:
     rng = np.random.default_rng(0)
     for i in range(N_FRAMES):
         theta = rng.normal(scale=0.1, size=(model.n_joints, 3))
-        p = BodyParams(theta, np.array([0.0, 0.1, 3.2]), np.zeros(model.n_shape),
-                       rng.uniform(0, 1, model.n_expr))  # fmt: skip
-        work.write_frame("fit", i, {
-            "theta": p.theta.astype(np.float32), "t": p.t.astype(np.float32),
-            "phi": p.phi.astype(np.float32), "sigma": p.sigma.astype(np.float32),
-            "joint_names": np.asarray(model.joint_names),
-            "joints": posed_joints(model, p).astype(np.float32),
-        })  # fmt: skip
+        p = BodyParams(
+            theta,
+            np.array([0.0, 0.1, 3.2]),
+            np.zeros(model.n_shape),
+            rng.uniform(0, 1, model.n_expr),
+        )
+        work.write_frame(
+            "fit",
+            i,
+            {
+                "theta": p.theta.astype(np.float32),
+                "t": p.t.astype(np.float32),
+                "phi": p.phi.astype(np.float32),
+                "sigma": p.sigma.astype(np.float32),
+                "joint_names": np.asarray(model.joint_names),
+                "joints": posed_joints(model, p).astype(np.float32),
+            },
+        )
     return work
 
 
@@ -61,22 +71,32 @@ def _size(paths) -> float:
 
 def run() -> list[str]:
     model = load_body_model()
-    lines = ["## Export and overlays", "",
-             f"{N_FRAMES} frames of the default body model ({model.n_vertices} vertices, "
-             f"{model.n_joints} joints, {model.n_expr} expressions); render at "
-             f"{SIZE[0]} x {SIZE[1]}.", "",
-             "| output | total (s) | per frame (ms) | size (MB) |",
-             "|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "## Export and overlays",
+        "",
+        f"{N_FRAMES} frames of the default body model ({model.n_vertices} vertices, "
+        f"{model.n_joints} joints, {model.n_expr} expressions); render at "
+        f"{SIZE[0]} x {SIZE[1]}.",
+        "",
+        "| output | total (s) | per frame (ms) | size (MB) |",
+        "|---|---|---|---|",
+    ]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         work = _work(root, model)
         for ext in ("glb", "bvh", "csv", "json", "npz", "obj", "ply"):
             secs, res = _timed(lambda e=ext: export_work(work.root, root / f"o.{e}", model))
-            lines.append(f"| export .{ext} | {secs:.2f} | {1000 * secs / N_FRAMES:.1f} | "
-                         f"{_size(res.files):.2f} |")  # fmt: skip
-        for label, kw in (("render .mp4", {}), ("render .mp4 --side-view --keypoints",
-                                                 {"side_view": True, "keypoints": True})):
+            lines.append(
+                f"| export .{ext} | {secs:.2f} | {1000 * secs / N_FRAMES:.1f} | "
+                f"{_size(res.files):.2f} |"
+            )
+        for label, kw in (
+            ("render .mp4", {}),
+            ("render .mp4 --side-view --keypoints", {"side_view": True, "keypoints": True}),
+        ):
             secs, res = _timed(lambda k=kw: render_work(work.root, root / "o.mp4", model, **k))
-            lines.append(f"| {label} | {secs:.2f} | {1000 * secs / N_FRAMES:.1f} | "
-                         f"{_size([res.target]):.2f} |")  # fmt: skip
+            lines.append(
+                f"| {label} | {secs:.2f} | {1000 * secs / N_FRAMES:.1f} | "
+                f"{_size([res.target]):.2f} |"
+            )
     return lines

@@ -39,8 +39,10 @@ def _sequence(model, seed: int = 0) -> list[BodyParams]:
         theta[block.joints] += block.mu.reshape(-1, 3)
     theta[model.joint_groups["root"][0]] = (0.1, 0.3, -0.05)
     sigma = np.clip(rng.normal(size=model.n_expr) * 0.3, 0.0, 1.0)
-    return [base.replace(theta=theta + k * drift, t=np.array([0.1 + 0.01 * k, 0.15, 3.5]),
-                         sigma=sigma) for k in range(N_FRAMES)]  # fmt: skip
+    return [
+        base.replace(theta=theta + k * drift, t=np.array([0.1 + 0.01 * k, 0.15, 3.5]), sigma=sigma)
+        for k in range(N_FRAMES)
+    ]
 
 
 def _run(km, truths, jacobian: str) -> tuple[list[float], list[float], int]:
@@ -51,8 +53,9 @@ def _run(km, truths, jacobian: str) -> tuple[list[float], list[float], int]:
     times, errs, nfev = [], [], 0
     previous = None
     for k, truth in enumerate(truths):
-        meas = synthetic.synthetic_measurements(km, truth, INTR, np.random.default_rng(k),
-                                                noise_px=2.0, noise_deg=5.0)  # fmt: skip
+        meas = synthetic.synthetic_measurements(
+            km, truth, INTR, np.random.default_rng(k), noise_px=2.0, noise_deg=5.0
+        )
         problem = build_problem(meas, INTR, model.prior, (1280, 720))
         t0 = time.process_time()
         init = previous if previous is not None else initial_params(km, meas, INTR)

@@ -37,16 +37,41 @@ def run() -> list[str]:
     seconds: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         clip, work = Path(tmp) / "clip", Path(tmp) / "work"
-        res = runner.invoke(app, ["synth", str(clip), "--frames", str(N_FRAMES), "--size",
-                                  "1280x720", "--format", "mp4", "--seed", "1"])  # fmt: skip
+        res = runner.invoke(
+            app,
+            [
+                "synth",
+                str(clip),
+                "--frames",
+                str(N_FRAMES),
+                "--size",
+                "1280x720",
+                "--format",
+                "mp4",
+                "--seed",
+                "1",
+            ],
+        )
         if res.exit_code != 0:
             raise RuntimeError(f"monocap synth failed: {res.output}")
         video = next(clip.glob("*.mp4"))
         OnnxModel.infer = timed
         try:
-            steps = [("detect", ["detect", str(video), "--out", str(work), "--intrinsics",
-                                 str(clip / "camera.json")]),
-                     ("fit", ["fit", str(work)]), ("refine", ["refine", str(work)])]
+            steps = [
+                (
+                    "detect",
+                    [
+                        "detect",
+                        str(video),
+                        "--out",
+                        str(work),
+                        "--intrinsics",
+                        str(clip / "camera.json"),
+                    ],
+                ),
+                ("fit", ["fit", str(work)]),
+                ("refine", ["refine", str(work)]),
+            ]
             for name, args in steps:
                 t0 = time.perf_counter()
                 res = runner.invoke(app, [*args, "--quiet"])

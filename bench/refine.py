@@ -42,8 +42,12 @@ def _child(root: Path) -> dict:
     stage = RefineStage(km, "default", selected=meta.selected())
     stage.tracker  # noqa: B018 - build the per-model tables outside the timing
     parts: dict[str, list[float]] = {"texture": [], "synthetic": [], "flow": [], "solve": []}
-    timed = {"texture": ("Tracker", "texture"), "synthetic": ("Tracker", "synthetic"),
-             "flow": (None, "flow_targets"), "solve": ("Tracker", "_solve")}  # fmt: skip
+    timed = {
+        "texture": ("Tracker", "texture"),
+        "synthetic": ("Tracker", "synthetic"),
+        "flow": (None, "flow_targets"),
+        "solve": ("Tracker", "_solve"),
+    }
     for key, (cls, name) in timed.items():
         owner = getattr(tracking, cls) if cls else tracking
         original = getattr(owner, name)
@@ -59,8 +63,15 @@ def _child(root: Path) -> dict:
     run_stage(stage, ctx, meta.selected(), force=True, progress=False)
     total = time.perf_counter() - t0
     rows = km.slices["body"]
-    refined = [BodyParams(*(np.asarray(work.read_frame("refine", f)[k], float)
-                            for k in ("theta", "t", "phi", "sigma"))) for f in range(N_FRAMES)]
+    refined = [
+        BodyParams(
+            *(
+                np.asarray(work.read_frame("refine", f)[k], float)
+                for k in ("theta", "t", "phi", "sigma")
+            )
+        )
+        for f in range(N_FRAMES)
+    ]
     pts = [np.stack([km.keypoints(p)[rows] for p in ps]) for ps in (truths, fits, refined)]
     steps = N_FRAMES - 1  # the first frame is its fit result
     return {
@@ -73,11 +84,20 @@ def _child(root: Path) -> dict:
 
 
 def run() -> list[str]:
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-           "MKL_NUM_THREADS": "1"}  # fmt: skip
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+    }
     with tempfile.TemporaryDirectory() as tmp:
-        out = subprocess.run([sys.executable, "-m", "bench.refine", tmp], env=env, check=True,
-                             capture_output=True, text=True).stdout  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-m", "bench.refine", tmp],
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
     r = json.loads(out.strip().splitlines()[-1])
     s = r["ms_per_step"]
     return [

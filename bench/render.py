@@ -35,12 +35,18 @@ _PARTS = (
     ((0.0, -0.25, 0.0), (0.17, 0.28, 0.11), 4),  # torso
     ((0.0, -0.72, 0.0), (0.10, 0.12, 0.11), 4),  # head
     ((0.0, 0.08, 0.0), (0.16, 0.10, 0.10), 3),  # pelvis
-    ((-0.25, -0.35, 0.0), (0.05, 0.16, 0.05), 3), ((0.25, -0.35, 0.0), (0.05, 0.16, 0.05), 3),
-    ((-0.30, -0.05, -0.06), (0.04, 0.15, 0.04), 3), ((0.30, -0.05, -0.06), (0.04, 0.15, 0.04), 3),
-    ((-0.32, 0.16, -0.10), (0.04, 0.08, 0.025), 3), ((0.32, 0.16, -0.10), (0.04, 0.08, 0.025), 3),
-    ((-0.10, 0.40, 0.0), (0.08, 0.24, 0.08), 3), ((0.10, 0.40, 0.0), (0.08, 0.24, 0.08), 3),
-    ((-0.10, 0.82, 0.0), (0.06, 0.22, 0.06), 3), ((0.10, 0.82, 0.0), (0.06, 0.22, 0.06), 3),
-    ((-0.10, 1.05, -0.06), (0.05, 0.03, 0.11), 3), ((0.10, 1.05, -0.06), (0.05, 0.03, 0.11), 3),
+    ((-0.25, -0.35, 0.0), (0.05, 0.16, 0.05), 3),
+    ((0.25, -0.35, 0.0), (0.05, 0.16, 0.05), 3),
+    ((-0.30, -0.05, -0.06), (0.04, 0.15, 0.04), 3),
+    ((0.30, -0.05, -0.06), (0.04, 0.15, 0.04), 3),
+    ((-0.32, 0.16, -0.10), (0.04, 0.08, 0.025), 3),
+    ((0.32, 0.16, -0.10), (0.04, 0.08, 0.025), 3),
+    ((-0.10, 0.40, 0.0), (0.08, 0.24, 0.08), 3),
+    ((0.10, 0.40, 0.0), (0.08, 0.24, 0.08), 3),
+    ((-0.10, 0.82, 0.0), (0.06, 0.22, 0.06), 3),
+    ((0.10, 0.82, 0.0), (0.06, 0.22, 0.06), 3),
+    ((-0.10, 1.05, -0.06), (0.05, 0.03, 0.11), 3),
+    ((0.10, 1.05, -0.06), (0.05, 0.03, 0.11), 3),
 )
 
 
@@ -88,20 +94,34 @@ def run() -> list[str]:
     rows = [
         ("rasterize, naive per-triangle loop (baseline)", t_naive),
         ("rasterize, vectorised", t_fast),
-        ("rasterize, vectorised, back faces culled",
-         _ms(lambda: rasterize(v, f, CAMERA, win, cull_backfaces=True), repeat=15)),
-        ("vertex_visibility (given fragments)",
-         _ms(lambda: vertex_visibility(v, CAMERA, fr), repeat=15)),
-        ("render_textured (incl. rasterize)",
-         _ms(lambda: render_textured(v, f, uv, f, texture, CAMERA, win), repeat=10)),
-        ("rasterize_uv 512x512 (once per model)",
-         _ms(lambda: rasterize_uv(uv, f, texture.shape[:2]), repeat=5)),
-        ("extract_texture 512x512 (given fragments, uv raster)",
-         _ms(lambda: extract_texture(frame, v, f, CAMERA, uvf, fragments=fr), repeat=10)),
-        ("shade_lambert + composite onto the 720p frame",
-         _ms(lambda: composite(frame, shade_lambert(fr, f, normals), opacity=0.6, scale=255),
-             repeat=10)),
-    ]  # fmt: skip
+        (
+            "rasterize, vectorised, back faces culled",
+            _ms(lambda: rasterize(v, f, CAMERA, win, cull_backfaces=True), repeat=15),
+        ),
+        (
+            "vertex_visibility (given fragments)",
+            _ms(lambda: vertex_visibility(v, CAMERA, fr), repeat=15),
+        ),
+        (
+            "render_textured (incl. rasterize)",
+            _ms(lambda: render_textured(v, f, uv, f, texture, CAMERA, win), repeat=10),
+        ),
+        (
+            "rasterize_uv 512x512 (once per model)",
+            _ms(lambda: rasterize_uv(uv, f, texture.shape[:2]), repeat=5),
+        ),
+        (
+            "extract_texture 512x512 (given fragments, uv raster)",
+            _ms(lambda: extract_texture(frame, v, f, CAMERA, uvf, fragments=fr), repeat=10),
+        ),
+        (
+            "shade_lambert + composite onto the 720p frame",
+            _ms(
+                lambda: composite(frame, shade_lambert(fr, f, normals), opacity=0.6, scale=255),
+                repeat=10,
+            ),
+        ),
+    ]
     lines = [
         "## render: software rasteriser (person crop of a 720p frame)",
         "",

@@ -42,8 +42,11 @@ class ToyStage:
         if self.fail_dark and mean.sum() < 1:
             raise FrameError("frame is black")
         running = mean + (previous["running"] if previous is not None else 0.0)
-        return {"mean": mean.astype(np.float64), "running": running,
-                "warm": np.array(previous is not None)}
+        return {
+            "mean": mean.astype(np.float64),
+            "running": running,
+            "warm": np.array(previous is not None),
+        }
 
 
 def make_app() -> typer.Typer:
@@ -66,8 +69,9 @@ def make_app() -> typer.Typer:
         sleep: Annotated[float, typer.Option()] = 0.0,
     ) -> None:
         """Toy stage."""
-        ctx = common.context_for_source(source, out, start, end, step, focal, intrinsics,
-                                        force=force)
+        ctx = common.context_for_source(
+            source, out, start, end, step, focal, intrinsics, force=force
+        )
         common.run_and_summarise(ToyStage(gain, sleep, fail_dark=True), ctx, shard, force, quiet)
 
     @app.command()

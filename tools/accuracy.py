@@ -65,12 +65,35 @@ def run_sequence(seq: Sequence, root: Path, frames: int, refine: bool, oracle: b
     clip, work = root / seq.name / "clip", root / seq.name / "work"
     times = {}
     t0 = time.perf_counter()
-    monocap("synth", str(clip), "--frames", str(frames), "--seed", str(seq.seed), "--motion",
-            seq.motion, "--view", seq.view, "--framing", seq.framing, "--force")
+    monocap(
+        "synth",
+        str(clip),
+        "--frames",
+        str(frames),
+        "--seed",
+        str(seq.seed),
+        "--motion",
+        seq.motion,
+        "--view",
+        seq.view,
+        "--framing",
+        seq.framing,
+        "--force",
+    )
     times["synth"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    monocap("detect", str(clip / "frames"), "--out", str(work), "--intrinsics",
-            str(clip / "camera.json"), "--fps", "30", "--force", "-q")
+    monocap(
+        "detect",
+        str(clip / "frames"),
+        "--out",
+        str(work),
+        "--intrinsics",
+        str(clip / "camera.json"),
+        "--fps",
+        "30",
+        "--force",
+        "-q",
+    )
     times["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     monocap("fit", str(work), "--force", "-q")
@@ -81,8 +104,7 @@ def run_sequence(seq: Sequence, root: Path, frames: int, refine: bool, oracle: b
         t0 = time.perf_counter()
         monocap("refine", str(work), "--force", "-q")
         times["refine"] = time.perf_counter() - t0
-        monocap("eval", str(work), "--gt", str(clip), "--stage", "refine", "--in-image-only",
-                "-q")
+        monocap("eval", str(work), "--gt", str(clip), "--stage", "refine", "--in-image-only", "-q")
         out["refine"] = json.loads((work / "eval-refine.json").read_text())
     out["seconds"] = times
     out["height_m"] = heights(clip / "gt.npz", work / "fit" / "shape.npz")
@@ -110,12 +132,13 @@ def contact_sheet(root: Path, names: list[str], path: Path) -> None:
         frames = sorted((root / name / "clip" / "frames").glob("*.png"))
         img = cv2.imread(str(frames[len(frames) // 2]))
         img = cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
-        cv2.putText(img, name, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            img, name, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA
+        )
         tiles.append(img)
     while len(tiles) % 3:
         tiles.append(np.zeros_like(tiles[0]))
-    rows = [np.hstack(tiles[i:i + 3]) for i in range(0, len(tiles), 3)]
+    rows = [np.hstack(tiles[i : i + 3]) for i in range(0, len(tiles), 3)]
     cv2.imwrite(str(path), np.vstack(rows), [cv2.IMWRITE_JPEG_QUALITY, 85])
 
 
@@ -167,35 +190,46 @@ def summary(results: dict[str, dict]) -> list[str]:
     if ref:
         acc_f = _mean([g["accel_error_mm"] for g in fit])
         acc_r = _mean([g["accel_error_mm"] for g in ref])
-        lines.append(f"- Refine changes body MPJPE to {_f(_mean([g['mpjpe_mm'] for g in ref]))}"
-                     f" mm and the acceleration error from {_f(acc_f, 2)} to {_f(acc_r, 2)} "
-                     "mm/frame² (temporal smoothness is what it is for).")
-    dh = [r["height_m"]["fitted"] - r["height_m"]["true"] for r in results.values()
-          if {"fitted", "true"} <= set(r.get("height_m", {}))]  # fmt: skip
+        lines.append(
+            f"- Refine changes body MPJPE to {_f(_mean([g['mpjpe_mm'] for g in ref]))}"
+            f" mm and the acceleration error from {_f(acc_f, 2)} to {_f(acc_r, 2)} "
+            "mm/frame² (temporal smoothness is what it is for)."
+        )
+    dh = [
+        r["height_m"]["fitted"] - r["height_m"]["true"]
+        for r in results.values()
+        if {"fitted", "true"} <= set(r.get("height_m", {}))
+    ]
     if dh:
         taller = sum(d > 0.05 for d in dh)
         root = _mean([g["root_error_mm"] for g in fit])
-        lines.append(f"- Scale: fit's sequence shape is more than 5 cm taller than the true one "
-                     f"in {taller} of {len(dh)} sequences (mean {_f(_mean(dh), 2)} m), and the "
-                     f"person is placed {_f(root, 0)} mm from the true position on average; "
-                     "a monocular fit cannot tell a big far person from a small near one, "
-                     f"only its shape prior (mean shape: {_f(mean_height(), 2)} m tall) can, so "
-                     "fitted heights beyond that point at fit's shape estimation. Root-aligned "
-                     "MPJPE carries the scale error; PA-MPJPE removes it.")
-    known = [r["fit-true-shape"]["groups"]["body"] for r in results.values()
-             if "fit-true-shape" in r]  # fmt: skip
+        lines.append(
+            f"- Scale: fit's sequence shape is more than 5 cm taller than the true one "
+            f"in {taller} of {len(dh)} sequences (mean {_f(_mean(dh), 2)} m), and the "
+            f"person is placed {_f(root, 0)} mm from the true position on average; "
+            "a monocular fit cannot tell a big far person from a small near one, "
+            f"only its shape prior (mean shape: {_f(mean_height(), 2)} m tall) can, so "
+            "fitted heights beyond that point at fit's shape estimation. Root-aligned "
+            "MPJPE carries the scale error; PA-MPJPE removes it."
+        )
+    known = [
+        r["fit-true-shape"]["groups"]["body"] for r in results.values() if "fit-true-shape" in r
+    ]
     if known:
-        lines.append(f"- Given the true shape, fit reaches body MPJPE "
-                     f"{_f(_mean([g['mpjpe_mm'] for g in known]))} mm, PA-MPJPE "
-                     f"{_f(_mean([g['pa_mpjpe_mm'] for g in known]))} mm, root "
-                     f"{_f(_mean([g['root_error_mm'] for g in known]), 0)} mm.")
+        lines.append(
+            f"- Given the true shape, fit reaches body MPJPE "
+            f"{_f(_mean([g['mpjpe_mm'] for g in known]))} mm, PA-MPJPE "
+            f"{_f(_mean([g['pa_mpjpe_mm'] for g in known]))} mm, root "
+            f"{_f(_mean([g['root_error_mm'] for g in known]), 0)} mm."
+        )
     return lines
 
 
 def document(results: dict[str, dict], frames: int, seconds: float) -> list[str]:
     """docs/accuracy.md as lines."""
-    stages = [s for s in ("fit", "refine", "fit-true-shape")
-              if any(s in r for r in results.values())]
+    stages = [
+        s for s in ("fit", "refine", "fit-true-shape") if any(s in r for r in results.values())
+    ]
     lines = [
         "# Accuracy on synthetic sequences",
         "",
@@ -219,71 +253,106 @@ def document(results: dict[str, dict], frames: int, seconds: float) -> list[str]
     ]
     for seq in SEQUENCES:
         if seq.name in results:
-            lines.append(f"| {seq.name} | {seq.seed} | {seq.motion} | {seq.view} | "
-                         f"{seq.framing} |")
+            lines.append(f"| {seq.name} | {seq.seed} | {seq.motion} | {seq.view} | {seq.framing} |")
     lines += summary(results)
     for stage in stages:
-        title = {"fit": "before refine (fit)", "refine": "after refine",
-                 "fit-true-shape": "fit given the true shape (diagnostic)"}[stage]
+        title = {
+            "fit": "before refine (fit)",
+            "refine": "after refine",
+            "fit-true-shape": "fit given the true shape (diagnostic)",
+        }[stage]
         lines += ["", f"## 3D error, {title}", ""]
         if stage == "fit-true-shape":
-            lines += ["`monocap fit WORK --shape clip/gt.npz`: the same detections fitted with "
-                      "the true shape held fixed, i.e. what fit would reach with a perfect "
-                      "sequence-shape estimate.", ""]
+            lines += [
+                "`monocap fit WORK --shape clip/gt.npz`: the same detections fitted with "
+                "the true shape held fixed, i.e. what fit would reach with a perfect "
+                "sequence-shape estimate.",
+                "",
+            ]
         lines += [
-                  "MPJPE / PA-MPJPE in mm; accel: acceleration error, mm/frame²; root: distance "
-                  "of the fitted mid-hip from the true one (no alignment), mm; height: true / "
-                  "fitted rest height of the shape, m.", "",
-                  "| sequence | frames fitted | body | hands | feet | face | body accel | root | "
-                  "height |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+            "MPJPE / PA-MPJPE in mm; accel: acceleration error, mm/frame²; root: distance "
+            "of the fitted mid-hip from the true one (no alignment), mm; height: true / "
+            "fitted rest height of the shape, m.",
+            "",
+            "| sequence | frames fitted | body | hands | feet | face | body accel | root | "
+            "height |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for name, r in results.items():
             if stage not in r:
                 continue
             e = r[stage]
-            cells = [f"{_f(e['groups'][g]['mpjpe_mm'])} / {_f(e['groups'][g]['pa_mpjpe_mm'])}"
-                     for g in GROUPS]  # fmt: skip
+            cells = [
+                f"{_f(e['groups'][g]['mpjpe_mm'])} / {_f(e['groups'][g]['pa_mpjpe_mm'])}"
+                for g in GROUPS
+            ]
             hm = r.get("height_m", {})
-            lines.append(f"| {name} | {e['stage_frames']}/{e['frames']} | " + " | ".join(cells)
-                         + f" | {_f(e['groups']['body']['accel_error_mm'], 2)} | "
-                         f"{_f(e['groups']['body']['root_error_mm'], 0)} | "
-                         f"{_f(hm.get('true'), 2)} / "
-                         f"{_f(hm.get('true' if stage == 'fit-true-shape' else 'fitted'), 2)} |")
+            lines.append(
+                f"| {name} | {e['stage_frames']}/{e['frames']} | "
+                + " | ".join(cells)
+                + f" | {_f(e['groups']['body']['accel_error_mm'], 2)} | "
+                f"{_f(e['groups']['body']['root_error_mm'], 0)} | "
+                f"{_f(hm.get('true'), 2)} / "
+                f"{_f(hm.get('true' if stage == 'fit-true-shape' else 'fitted'), 2)} |"
+            )
         mean = []
         for g in GROUPS:
             mp = _mean([r[stage]["groups"][g]["mpjpe_mm"] for r in results.values() if stage in r])
-            pa = _mean([r[stage]["groups"][g]["pa_mpjpe_mm"] for r in results.values()
-                        if stage in r])  # fmt: skip
+            pa = _mean(
+                [r[stage]["groups"][g]["pa_mpjpe_mm"] for r in results.values() if stage in r]
+            )
             mean.append(f"{_f(mp)} / {_f(pa)}")
-        acc = _mean([r[stage]["groups"]["body"]["accel_error_mm"] for r in results.values()
-                     if stage in r])  # fmt: skip
-        root = _mean([r[stage]["groups"]["body"]["root_error_mm"] for r in results.values()
-                      if stage in r])  # fmt: skip
+        acc = _mean(
+            [r[stage]["groups"]["body"]["accel_error_mm"] for r in results.values() if stage in r]
+        )
+        root = _mean(
+            [r[stage]["groups"]["body"]["root_error_mm"] for r in results.values() if stage in r]
+        )
         lines.append("| **mean** | | " + " | ".join(mean) + f" | {_f(acc, 2)} | {_f(root, 0)} | |")
-    lines += ["", "## 2D and detection (fit)", "",
-              "2D px: the fitted model's projection against the true keypoints (detect's own "
-              "2D error in brackets); PCK of detect's keypoints; detected: in-image keypoints "
-              "found with confidence >= 0.2 (in brackets: of those not hidden by the body).",
-              "",
-              "| sequence | person found | body 2D px | hands 2D px | face 2D px | body PCK | "
-              "hands detected | face detected | feet detected |",
-              "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "## 2D and detection (fit)",
+        "",
+        "2D px: the fitted model's projection against the true keypoints (detect's own "
+        "2D error in brackets); PCK of detect's keypoints; detected: in-image keypoints "
+        "found with confidence >= 0.2 (in brackets: of those not hidden by the body).",
+        "",
+        "| sequence | person found | body 2D px | hands 2D px | face 2D px | body PCK | "
+        "hands detected | face detected | feet detected |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
         g = r["fit"]["groups"]
-        px = [f"{_f(g[k]['error_2d_px'])} ({_f(g[k]['detect_error_px'])})"
-              for k in ("body", "hands", "face")]  # fmt: skip
-        lines.append(f"| {name} | {_f(r['fit']['person_detected'], percent=True)} | "
-                     + " | ".join(px) + f" | {_f(g['body']['detect_pck'], percent=True)} | "
-                     + " | ".join(f"{_f(g[k]['detected'], percent=True)} "
-                                  f"({_f(g[k].get('detected_visible'), percent=True)})"
-                                  for k in ("hands", "face", "feet")) + " |")
-    lines += ["", "## Time per frame (seconds, this machine)", "",
-              "| sequence | detect | fit | refine |", "|---|---|---|---|"]
+        px = [
+            f"{_f(g[k]['error_2d_px'])} ({_f(g[k]['detect_error_px'])})"
+            for k in ("body", "hands", "face")
+        ]
+        lines.append(
+            f"| {name} | {_f(r['fit']['person_detected'], percent=True)} | "
+            + " | ".join(px)
+            + f" | {_f(g['body']['detect_pck'], percent=True)} | "
+            + " | ".join(
+                f"{_f(g[k]['detected'], percent=True)} "
+                f"({_f(g[k].get('detected_visible'), percent=True)})"
+                for k in ("hands", "face", "feet")
+            )
+            + " |"
+        )
+    lines += [
+        "",
+        "## Time per frame (seconds, this machine)",
+        "",
+        "| sequence | detect | fit | refine |",
+        "|---|---|---|---|",
+    ]
     for name, r in results.items():
         s = r["seconds"]
-        lines.append(f"| {name} | {s['detect'] / frames:.2f} | {s['fit'] / frames:.2f} | "
-                     f"{s['refine'] / frames:.2f} |" if "refine" in s else
-                     f"| {name} | {s['detect'] / frames:.2f} | {s['fit'] / frames:.2f} | - |")
+        lines.append(
+            f"| {name} | {s['detect'] / frames:.2f} | {s['fit'] / frames:.2f} | "
+            f"{s['refine'] / frames:.2f} |"
+            if "refine" in s
+            else f"| {name} | {s['detect'] / frames:.2f} | {s['fit'] / frames:.2f} | - |"
+        )
     lines += [
         "",
         "## Reading these numbers",
@@ -306,16 +375,24 @@ def document(results: dict[str, dict], frames: int, seconds: float) -> list[str]
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--work", type=Path, default=Path("/tmp/monocap-accuracy"),
-                    help="where to keep the clips and work directories")
+    ap.add_argument(
+        "--work",
+        type=Path,
+        default=Path("/tmp/monocap-accuracy"),
+        help="where to keep the clips and work directories",
+    )
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--only", nargs="*", help="names of sequences to run (default all)")
     ap.add_argument("--no-refine", action="store_true", help="skip refine")
-    ap.add_argument("--no-true-shape", action="store_true",
-                    help="skip the diagnostic fit with the true shape")
+    ap.add_argument(
+        "--no-true-shape", action="store_true", help="skip the diagnostic fit with the true shape"
+    )
     ap.add_argument("--doc", type=Path, default=REPO / "docs" / "accuracy.md")
-    ap.add_argument("--from-results", type=Path, help="only rewrite the doc from a "
-                    "results.json of an earlier run")
+    ap.add_argument(
+        "--from-results",
+        type=Path,
+        help="only rewrite the doc from a results.json of an earlier run",
+    )
     args = ap.parse_args(argv)
     if args.from_results:
         saved = json.loads(args.from_results.read_text())
@@ -328,8 +405,9 @@ def main(argv: list[str] | None = None) -> None:
         if args.only and seq.name not in args.only:
             continue
         print(f"{seq.name} ...", file=sys.stderr, flush=True)
-        results[seq.name] = run_sequence(seq, args.work, args.frames, not args.no_refine,
-                                         not args.no_true_shape)
+        results[seq.name] = run_sequence(
+            seq, args.work, args.frames, not args.no_refine, not args.no_true_shape
+        )
     seconds = time.perf_counter() - t0
     saved = {"results": results, "frames": args.frames, "seconds": seconds}
     (args.work / "results.json").write_text(json.dumps(saved, indent=2))

@@ -40,11 +40,13 @@ def _group(names, vertex_terms, joint_terms) -> KeypointGroup:
 
     return KeypointGroup(
         names=tuple(names),
-        vertex_kp=arr(vertex_terms, 0, np.int64), vertex_index=arr(vertex_terms, 1, np.int64),
+        vertex_kp=arr(vertex_terms, 0, np.int64),
+        vertex_index=arr(vertex_terms, 1, np.int64),
         vertex_weight=arr(vertex_terms, 2, np.float64),
-        joint_kp=arr(joint_terms, 0, np.int64), joint_index=arr(joint_terms, 1, np.int64),
+        joint_kp=arr(joint_terms, 0, np.int64),
+        joint_index=arr(joint_terms, 1, np.int64),
         joint_weight=arr(joint_terms, 2, np.float64),
-    )  # fmt: skip
+    )
 
 
 class _Picker:
@@ -93,8 +95,14 @@ def pick_keypoints(verts, heads, names, skin_i, skin_w, expr, labels):
     ear_band = head[(v[head, 2] > eye_z - 0.04) & (v[head, 2] < eye_z)]
     for s, sign in (("L", 1.0), ("R", -1.0)):
         ears[s] = ear_band[np.argsort(-sign * v[ear_band, 0])[:5]]
-    joint_of = {"shoulder": "upperarm01", "elbow": "lowerarm01", "wrist": "wrist",
-                "hip": "upperleg01", "knee": "lowerleg01", "ankle": "foot"}  # fmt: skip
+    joint_of = {
+        "shoulder": "upperarm01",
+        "elbow": "lowerarm01",
+        "wrist": "wrist",
+        "hip": "upperleg01",
+        "knee": "lowerleg01",
+        "ankle": "foot",
+    }
     vt, jt = [], []
     for k, name in enumerate(skeleton.BODY_KEYPOINTS):
         side, _, part = name.partition("_")
@@ -131,8 +139,11 @@ def pick_keypoints(verts, heads, names, skin_i, skin_w, expr, labels):
         thumb_tip = tips[p.j(f"finger1-3.{s}")]
         n *= np.sign(n @ (thumb_tip - h[p.j(f"finger2-1.{s}")]))
         for k, name in enumerate(names):
-            if name.endswith(f".{s}") and (name.startswith("finger") or name.startswith(
-                    "metacarpal") or name.startswith("wrist")):  # fmt: skip
+            if name.endswith(f".{s}") and (
+                name.startswith("finger")
+                or name.startswith("metacarpal")
+                or name.startswith("wrist")
+            ):
                 palmar[k] = n
     # --- feet
     for s in "LR":
@@ -144,8 +155,13 @@ def pick_keypoints(verts, heads, names, skin_i, skin_w, expr, labels):
         heel = sole[np.argsort(-v[sole, 1])[:2]]
         # "big toe" is matched to BlazePose's foot index (docs/detect.md): the tip of the
         # foot between the big and second toe, so the mean of their tips.
-        vt = [(0, big_tip, 0.5), (0, second_tip, 0.5), (1, small_tip, 1.0),
-              (2, int(heel[0]), 0.5), (2, int(heel[1]), 0.5)]  # fmt: skip
+        vt = [
+            (0, big_tip, 0.5),
+            (0, second_tip, 0.5),
+            (1, small_tip, 1.0),
+            (2, int(heel[0]), 0.5),
+            (2, int(heel[1]), 0.5),
+        ]
         for toe in range(1, 6):
             last = f"toe{toe}-{2 if toe == 1 else 3}.{s}"
             ids = p.on(last)
@@ -163,8 +179,10 @@ def _face(p: _Picker, head: np.ndarray, nose: int, eye_z: float) -> KeypointGrou
         side = front[sign * v[front, 0] > 0.004]
         inner = _most(v, side, p.expr["browInnerUp"])
         outer = _most(v, side, p.moved("browOuterUp", s))
-        brow = side[(p.moved("browDown", s)[side] + p.expr["browInnerUp"][side]) > 0.2 * max(
-            p.moved("browDown", s).max(), 1e-9)]  # fmt: skip
+        brow = side[
+            (p.moved("browDown", s)[side] + p.expr["browInnerUp"][side])
+            > 0.2 * max(p.moved("browDown", s).max(), 1e-9)
+        ]
         picks[f"{s}_brow_inner"], picks[f"{s}_brow_outer"] = inner, outer
         for frac, tag in ((0.25, "mid_inner"), (0.5, "mid"), (0.75, "mid_outer")):
             target = (1 - frac) * v[inner] + frac * v[outer]

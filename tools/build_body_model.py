@@ -45,8 +45,14 @@ log = logging.getLogger("build_body_model")
 AXES = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 PHENOTYPES = ("gender", "age", "muscle", "weight", "height", "proportions")
 # The template: Anny's "young" adult anchor (age 2/3), every other phenotype at its middle.
-TEMPLATE = {"gender": 0.5, "age": 2.0 / 3.0, "muscle": 0.5, "weight": 0.5, "height": 0.5,
-            "proportions": 0.5}  # fmt: skip
+TEMPLATE = {
+    "gender": 0.5,
+    "age": 2.0 / 3.0,
+    "muscle": 0.5,
+    "weight": 0.5,
+    "height": 0.5,
+    "proportions": 0.5,
+}
 # Random phenotypes for the shape space: uniform, ages from teenager (0.5) to old (1.0).
 SAMPLE_LOW = {"age": 0.5}
 N_SHAPE = 30
@@ -96,8 +102,13 @@ def template_orientations(m, phen: np.ndarray | None = None) -> np.ndarray:
 
     if phen is None:
         phen = np.array([TEMPLATE[k] for k in PHENOTYPES])
-    _, out = anny_forward(m, np.eye(3)[None, None].repeat(m.bone_count, 1), np.zeros((1, 3)),
-                          phen[None], np.zeros((1, 52)))  # fmt: skip
+    _, out = anny_forward(
+        m,
+        np.eye(3)[None, None].repeat(m.bone_count, 1),
+        np.zeros((1, 3)),
+        phen[None],
+        np.zeros((1, 52)),
+    )
     R = out["rest_bone_poses"][0, :, :3, :3].numpy()
     U = m.reference_bone_orientations.to(torch.float64).numpy()
     return U @ np.swapaxes(R, 1, 2)
@@ -164,27 +175,36 @@ def groups_and_coupling(names: list[str], heads: np.ndarray):
     """Free joint groups, and the coupling (dst, src, 3x3) of twist bones and toes."""
     j = names.index
     sides = ("L", "R")
-    hand = {s: [j(n) for n in names if n.endswith("." + s) and
-                (n.startswith("finger") or n.startswith("metacarpal"))] for s in sides}  # fmt: skip
+    hand = {
+        s: [
+            j(n)
+            for n in names
+            if n.endswith("." + s) and (n.startswith("finger") or n.startswith("metacarpal"))
+        ]
+        for s in sides
+    }
     groups = {
         "root": (j("root"),),
         "torso": tuple(j(n) for n in ("spine04", "spine03", "spine02", "spine01")),
         "head": (j("neck01"), j("head")),
         "legs": tuple(j(f"{b}.{s}") for b in ("upperleg01", "lowerleg01") for s in sides),
         "feet": tuple(j(f"{b}.{s}") for b in ("foot", "toe3-1") for s in sides),
-        "arms": tuple(j(f"{b}.{s}") for b in ("clavicle", "upperarm01", "lowerarm01", "wrist")
-                      for s in sides),
-        "L_hand": tuple(hand["L"]), "R_hand": tuple(hand["R"]),
+        "arms": tuple(
+            j(f"{b}.{s}") for b in ("clavicle", "upperarm01", "lowerarm01", "wrist") for s in sides
+        ),
+        "L_hand": tuple(hand["L"]),
+        "R_hand": tuple(hand["R"]),
         "eyes": (j("eye.L"), j("eye.R")),
-    }  # fmt: skip
-    groups["body"] = sum((groups[g] for g in ("root", "torso", "head", "legs", "feet", "arms")),
-                         ())  # fmt: skip
+    }
+    groups["body"] = sum((groups[g] for g in ("root", "torso", "head", "legs", "feet", "arms")), ())
     dst, src, mats = [], [], []
     for s in sides:
-        for limb, twist, end in (("upperarm01", "upperarm02", "lowerarm01"),
-                                 ("lowerarm01", "lowerarm02", "wrist"),
-                                 ("upperleg01", "upperleg02", "lowerleg01"),
-                                 ("lowerleg01", "lowerleg02", "foot")):  # fmt: skip
+        for limb, twist, end in (
+            ("upperarm01", "upperarm02", "lowerarm01"),
+            ("lowerarm01", "lowerarm02", "wrist"),
+            ("upperleg01", "upperleg02", "lowerleg01"),
+            ("lowerleg01", "lowerleg02", "foot"),
+        ):
             a, b = j(f"{limb}.{s}"), j(f"{twist}.{s}")
             axis = heads[j(f"{end}.{s}")] - heads[a]
             axis /= np.linalg.norm(axis)
@@ -217,28 +237,42 @@ def build(m, rng) -> tuple[BodyModel, dict]:
     expr_vertices = np.flatnonzero(np.abs(expr).sum(axis=(0, 2)) > 0)
     labels = list(m.facial_action_labels)
     kps, tips, palmar = pick_keypoints(verts, heads, names, skin_i, skin_w, expr, labels)
-    frames = prior.segment_frames(to_model(heads), to_model(segment_tips(heads, parents, tips)),
-                                  to_model(palmar))  # fmt: skip
+    frames = prior.segment_frames(
+        to_model(heads), to_model(segment_tips(heads, parents, tips)), to_model(palmar)
+    )
     limits = prior.anatomical_limits(tuple(names), frames)
     groups, c_dst, c_src, c_mat = groups_and_coupling(names, to_model(heads))
-    blocks = {g: prior.gaussian_block(limits, np.array(groups[g])) for g in
-              ("body", "L_hand", "R_hand")}  # fmt: skip
+    blocks = {
+        g: prior.gaussian_block(limits, np.array(groups[g])) for g in ("body", "L_hand", "R_hand")
+    }
     model = BodyModel(
         name="default",
         source=f"generated from Anny {__import__('anny').__version__} (NAVER, Apache-2.0; "
         "MakeHuman assets CC0) by tools/build_body_model.py",
-        joint_names=tuple(names), parents=parents, template=to_model(verts),
+        joint_names=tuple(names),
+        parents=parents,
+        template=to_model(verts),
         faces=m.faces.numpy().astype(np.int64),
         uv=m.texture_coordinates.numpy().astype(np.float64),
         uv_faces=m.face_texture_coordinate_indices.numpy().astype(np.int64),
-        shape_basis=np.einsum("ab,vbs->vas", AXES, vb), joints_template=to_model(heads),
-        joints_shape_basis=np.einsum("ab,jbs->jas", AXES, hb), expr_names=tuple(labels),
+        shape_basis=np.einsum("ab,vbs->vas", AXES, vb),
+        joints_template=to_model(heads),
+        joints_shape_basis=np.einsum("ab,jbs->jas", AXES, hb),
+        expr_names=tuple(labels),
         expr_vertices=expr_vertices,
         expr_basis=np.einsum("ab,evb->vae", AXES, expr[:, expr_vertices]),
-        skin_index=skin_i, skin_weight=skin_w, keypoints=kps, joint_groups=groups,
-        coupling_dst=c_dst, coupling_src=c_src, coupling_matrix=c_mat, prior=blocks,
-        limit_frames=frames, limit_lower=limits.lower, limit_upper=limits.upper,
-    )  # fmt: skip
+        skin_index=skin_i,
+        skin_weight=skin_w,
+        keypoints=kps,
+        joint_groups=groups,
+        coupling_dst=c_dst,
+        coupling_src=c_src,
+        coupling_matrix=c_mat,
+        prior=blocks,
+        limit_frames=frames,
+        limit_lower=limits.lower,
+        limit_upper=limits.upper,
+    )
     return model, {"shape_data": shape_data, "vb": vb, "hb": hb, "pca_ratio": ratio}
 
 
@@ -249,8 +283,11 @@ def fidelity(m, model: BodyModel, extra: dict, rng, n_cases: int) -> tuple[dict,
     t_phen = np.array([TEMPLATE[k] for k in PHENOTYPES])
     report: dict = {"pca_explained_variance": extra["pca_ratio"]}
     cases: dict[str, list] = {"theta": [], "t": [], "phi": [], "sigma": [], "vertices": []}
-    sub = np.unique(np.concatenate([rng.choice(model.n_vertices, 1500, replace=False),
-                                    model.expr_vertices[::10]]))  # fmt: skip
+    sub = np.unique(
+        np.concatenate(
+            [rng.choice(model.n_vertices, 1500, replace=False), model.expr_vertices[::10]]
+        )
+    )
 
     def run(kind, phen, facial, free_only: bool, store: int, own_c: bool = False):
         n_b = len(phen)
@@ -259,8 +296,13 @@ def fidelity(m, model: BodyModel, extra: dict, rng, n_cases: int) -> tuple[dict,
         theta_eff = axis * rng.random((n_b, n_j, 1)) * 0.6
         if free_only:
             mask = np.zeros(n_j, bool)
-            mask[list(model.joint_groups["body"] + model.joint_groups["L_hand"]
-                      + model.joint_groups["R_hand"])] = True  # fmt: skip
+            mask[
+                list(
+                    model.joint_groups["body"]
+                    + model.joint_groups["L_hand"]
+                    + model.joint_groups["R_hand"]
+                )
+            ] = True
             theta_eff[:, ~mask] = 0.0
         t = rng.normal(size=(n_b, 3)) * 0.2
         phi = project_shape(m, phen, extra["shape_data"], extra["vb"], extra["hb"])
@@ -268,11 +310,19 @@ def fidelity(m, model: BodyModel, extra: dict, rng, n_cases: int) -> tuple[dict,
         roots = [rest_joints(model, phi[b])[0] @ AXES for b in range(n_b)]
         # own_c: express the pose with this phenotype's rest orientations (what a fitter
         # would find), instead of the template's (the same parameters' meaning in Anny).
-        poses = [theta_to_anny_pose(theta_eff[b], t[b],
-                                    template_orientations(m, phen[b]) if own_c else C,
-                                    model.parents, roots[b]) for b in range(n_b)]  # fmt: skip
-        ref, _ = anny_forward(m, np.stack([p[0] for p in poses]),
-                              np.stack([p[1] for p in poses]), phen, facial)  # fmt: skip
+        poses = [
+            theta_to_anny_pose(
+                theta_eff[b],
+                t[b],
+                template_orientations(m, phen[b]) if own_c else C,
+                model.parents,
+                roots[b],
+            )
+            for b in range(n_b)
+        ]
+        ref, _ = anny_forward(
+            m, np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses]), phen, facial
+        )
         errs = []
         for b in range(n_b):
             # Coupled cases pose only the free joints in Anny, while our model spreads
@@ -289,10 +339,19 @@ def fidelity(m, model: BodyModel, extra: dict, rng, n_cases: int) -> tuple[dict,
                 cases["sigma"].append(facial[b])
                 cases["vertices"].append(to_model(ref[b])[sub])
         errs = np.concatenate(errs) * 1000.0
-        report[kind] = {"max_mm": float(errs.max()), "mean_mm": float(errs.mean()),
-                        "p99_mm": float(np.percentile(errs, 99)), "cases": n_b}  # fmt: skip
-        log.info("%-28s max %.4f mm, mean %.4f mm, p99 %.4f mm", kind, errs.max(), errs.mean(),
-                 np.percentile(errs, 99))  # fmt: skip
+        report[kind] = {
+            "max_mm": float(errs.max()),
+            "mean_mm": float(errs.mean()),
+            "p99_mm": float(np.percentile(errs, 99)),
+            "cases": n_b,
+        }
+        log.info(
+            "%-28s max %.4f mm, mean %.4f mm, p99 %.4f mm",
+            kind,
+            errs.max(),
+            errs.mean(),
+            np.percentile(errs, 99),
+        )
 
     tmpl = np.tile(t_phen, (n_cases, 1))
     zero_face = np.zeros((n_cases, 52))
@@ -306,15 +365,23 @@ def fidelity(m, model: BodyModel, extra: dict, rng, n_cases: int) -> tuple[dict,
     run("template_free_joints_coupled", tmpl, zero_face, True, 0)
     # The shape space alone: rest vertices of random phenotypes vs their PCA fit.
     phi = project_shape(m, phen, extra["shape_data"], extra["vb"], extra["hb"])
-    _, out = anny_forward(m, np.tile(np.eye(3), (n_cases, n_j, 1, 1)), np.zeros((n_cases, 3)),
-                          phen, zero_face)  # fmt: skip
+    _, out = anny_forward(
+        m, np.tile(np.eye(3), (n_cases, n_j, 1, 1)), np.zeros((n_cases, 3)), phen, zero_face
+    )
     rest_ref = out["rest_vertices"].numpy()
-    err = np.concatenate([
-        np.linalg.norm(rest_vertices(model, phi[b]) - to_model(rest_ref[b]), axis=1)
-        for b in range(n_cases)
-    ]) * 1000.0  # fmt: skip
-    report["random_phenotype_rest_shape_pca"] = {"max_mm": float(err.max()),
-                                                 "mean_mm": float(err.mean())}  # fmt: skip
+    err = (
+        np.concatenate(
+            [
+                np.linalg.norm(rest_vertices(model, phi[b]) - to_model(rest_ref[b]), axis=1)
+                for b in range(n_cases)
+            ]
+        )
+        * 1000.0
+    )
+    report["random_phenotype_rest_shape_pca"] = {
+        "max_mm": float(err.max()),
+        "mean_mm": float(err.mean()),
+    }
     log.info("%-28s max %.4f mm, mean %.4f mm", "rest shape (PCA only)", err.max(), err.mean())
     stored = {k: np.asarray(v) for k, v in cases.items()}
     stored["vertex_index"] = sub
@@ -326,8 +393,7 @@ def fidelity(m, model: BodyModel, extra: dict, rng, n_cases: int) -> tuple[dict,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "src/monocap/data/body_default.npz")
-    ap.add_argument("--reference", type=Path,
-                    default=ROOT / "tests/body/data/anny_reference.npz")  # fmt: skip
+    ap.add_argument("--reference", type=Path, default=ROOT / "tests/body/data/anny_reference.npz")
     ap.add_argument("--report", type=Path, default=ROOT / "docs/body_model_fidelity.json")
     ap.add_argument("--cases", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
@@ -338,8 +404,9 @@ def main(argv: list[str] | None = None) -> int:
     m = load_anny()
     model, extra = build(m, rng)
     save_body_model(model, args.out)
-    log.info("wrote %s (%.1f MB) in %.0f s", args.out, args.out.stat().st_size / 1e6,
-             time.time() - t0)  # fmt: skip
+    log.info(
+        "wrote %s (%.1f MB) in %.0f s", args.out, args.out.stat().st_size / 1e6, time.time() - t0
+    )
     report, stored = fidelity(m, model, extra, rng, args.cases)
     args.reference.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(args.reference, **stored)

@@ -39,16 +39,18 @@ class Intrinsics:
     @staticmethod
     def from_dict(d: dict) -> Intrinsics:
         return Intrinsics(
-            float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]),
+            float(d["fx"]),
+            float(d["fy"]),
+            float(d["cx"]),
+            float(d["cy"]),
             str(d.get("origin", "file")),
-        )  # fmt: skip
+        )
 
 
 def default_intrinsics(width: int, height: int) -> Intrinsics:
     """The documented default for a ``width`` x ``height`` image (see module docstring)."""
     f = math.hypot(width, height)
-    return Intrinsics(f, f, (width - 1) / 2.0, (height - 1) / 2.0,
-                      "default: fx=fy=image diagonal")
+    return Intrinsics(f, f, (width - 1) / 2.0, (height - 1) / 2.0, "default: fx=fy=image diagonal")
 
 
 def focal_intrinsics(focal: float, width: int, height: int) -> Intrinsics:
@@ -67,8 +69,9 @@ def load_intrinsics(path: Path) -> Intrinsics:
             d = {"fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2]}
         intr = Intrinsics.from_dict({**d, "origin": f"--intrinsics {Path(path).name}"})
     except (OSError, ValueError, KeyError, TypeError) as err:
-        raise UsageError(f"cannot read intrinsics from {path}: expected JSON with "
-                         f"fx, fy, cx, cy ({err})") from err
+        raise UsageError(
+            f"cannot read intrinsics from {path}: expected JSON with fx, fy, cx, cy ({err})"
+        ) from err
     if not (intr.fx > 0 and intr.fy > 0):
         raise UsageError(f"intrinsics in {path} must have positive fx and fy")
     return intr

@@ -14,24 +14,46 @@ from __future__ import annotations
 import numpy as np
 
 BODY_KEYPOINTS: tuple[str, ...] = (
-    "nose", "neck",
-    "R_shoulder", "R_elbow", "R_wrist",
-    "L_shoulder", "L_elbow", "L_wrist",
-    "R_hip", "R_knee", "R_ankle",
-    "L_hip", "L_knee", "L_ankle",
-    "R_eye", "L_eye", "R_ear", "L_ear",
-)  # fmt: skip
+    "nose",
+    "neck",
+    "R_shoulder",
+    "R_elbow",
+    "R_wrist",
+    "L_shoulder",
+    "L_elbow",
+    "L_wrist",
+    "R_hip",
+    "R_knee",
+    "R_ankle",
+    "L_hip",
+    "L_knee",
+    "L_ankle",
+    "R_eye",
+    "L_eye",
+    "R_ear",
+    "L_ear",
+)
 
 # (parent, child) indices into BODY_KEYPOINTS; the POF of a part points parent -> child.
 BODY_PARTS: tuple[tuple[int, int], ...] = (
-    (1, 2), (2, 3), (3, 4),        # right arm
-    (1, 5), (5, 6), (6, 7),        # left arm
-    (1, 8), (8, 9), (9, 10),       # right leg (neck -> hip is the torso side)
-    (1, 11), (11, 12), (12, 13),   # left leg
-    (1, 0),                        # neck -> nose
-    (0, 14), (14, 16),             # right eye, ear
-    (0, 15), (15, 17),             # left eye, ear
-)  # fmt: skip
+    (1, 2),
+    (2, 3),
+    (3, 4),  # right arm
+    (1, 5),
+    (5, 6),
+    (6, 7),  # left arm
+    (1, 8),
+    (8, 9),
+    (9, 10),  # right leg (neck -> hip is the torso side)
+    (1, 11),
+    (11, 12),
+    (12, 13),  # left leg
+    (1, 0),  # neck -> nose
+    (0, 14),
+    (14, 16),  # right eye, ear
+    (0, 15),
+    (15, 17),  # left eye, ear
+)
 
 _FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 HAND_KEYPOINTS: tuple[str, ...] = ("wrist",) + tuple(
@@ -45,34 +67,73 @@ FOOT_KEYPOINTS: tuple[str, ...] = ("big_toe", "small_toe", "heel")
 
 # Face keypoints: (name, index in MediaPipe's 468-point face mesh). "R" is the subject's right.
 _FACE: tuple[tuple[str, int], ...] = (
-    ("R_brow_outer", 70), ("R_brow_mid_outer", 63), ("R_brow_mid", 105),
-    ("R_brow_mid_inner", 66), ("R_brow_inner", 107),
-    ("L_brow_inner", 336), ("L_brow_mid_inner", 296), ("L_brow_mid", 334),
-    ("L_brow_mid_outer", 293), ("L_brow_outer", 300),
-    ("R_eye_outer", 33), ("R_eye_upper", 159), ("R_eye_inner", 133), ("R_eye_lower", 145),
-    ("L_eye_inner", 362), ("L_eye_upper", 386), ("L_eye_outer", 263), ("L_eye_lower", 374),
-    ("nose_bridge", 168), ("nose_tip", 1), ("nose_base", 2),
-    ("R_nostril", 64), ("L_nostril", 294),
-    ("mouth_R", 61), ("lip_upper_outer", 0), ("mouth_L", 291), ("lip_lower_outer", 17),
-    ("lip_upper_inner", 13), ("lip_lower_inner", 14),
+    ("R_brow_outer", 70),
+    ("R_brow_mid_outer", 63),
+    ("R_brow_mid", 105),
+    ("R_brow_mid_inner", 66),
+    ("R_brow_inner", 107),
+    ("L_brow_inner", 336),
+    ("L_brow_mid_inner", 296),
+    ("L_brow_mid", 334),
+    ("L_brow_mid_outer", 293),
+    ("L_brow_outer", 300),
+    ("R_eye_outer", 33),
+    ("R_eye_upper", 159),
+    ("R_eye_inner", 133),
+    ("R_eye_lower", 145),
+    ("L_eye_inner", 362),
+    ("L_eye_upper", 386),
+    ("L_eye_outer", 263),
+    ("L_eye_lower", 374),
+    ("nose_bridge", 168),
+    ("nose_tip", 1),
+    ("nose_base", 2),
+    ("R_nostril", 64),
+    ("L_nostril", 294),
+    ("mouth_R", 61),
+    ("lip_upper_outer", 0),
+    ("mouth_L", 291),
+    ("lip_lower_outer", 17),
+    ("lip_upper_inner", 13),
+    ("lip_lower_inner", 14),
     ("chin", 152),
-)  # fmt: skip
+)
 FACE_KEYPOINTS: tuple[str, ...] = tuple(name for name, _ in _FACE)
 FACE_MESH_INDEX: np.ndarray = np.array([i for _, i in _FACE], dtype=np.int64)  # (K,)
 # Each face keypoint in the 68-point iBUG 300-W face (OpenPose's face-70 and COCO-WholeBody
 # share its first 68): the point(s) to average.
 FACE_FROM_IBUG68: dict[str, tuple[int, ...]] = {
-    "R_brow_outer": (17,), "R_brow_mid_outer": (18,), "R_brow_mid": (19,),
-    "R_brow_mid_inner": (20,), "R_brow_inner": (21,), "L_brow_inner": (22,),
-    "L_brow_mid_inner": (23,), "L_brow_mid": (24,), "L_brow_mid_outer": (25,),
-    "L_brow_outer": (26,), "R_eye_outer": (36,), "R_eye_upper": (37, 38),
-    "R_eye_inner": (39,), "R_eye_lower": (40, 41), "L_eye_inner": (42,),
-    "L_eye_upper": (43, 44), "L_eye_outer": (45,), "L_eye_lower": (46, 47),
-    "nose_bridge": (27,), "nose_tip": (30,), "nose_base": (33,), "R_nostril": (31,),
-    "L_nostril": (35,), "mouth_R": (48,), "lip_upper_outer": (51,), "mouth_L": (54,),
-    "lip_lower_outer": (57,), "lip_upper_inner": (62,), "lip_lower_inner": (66,),
+    "R_brow_outer": (17,),
+    "R_brow_mid_outer": (18,),
+    "R_brow_mid": (19,),
+    "R_brow_mid_inner": (20,),
+    "R_brow_inner": (21,),
+    "L_brow_inner": (22,),
+    "L_brow_mid_inner": (23,),
+    "L_brow_mid": (24,),
+    "L_brow_mid_outer": (25,),
+    "L_brow_outer": (26,),
+    "R_eye_outer": (36,),
+    "R_eye_upper": (37, 38),
+    "R_eye_inner": (39,),
+    "R_eye_lower": (40, 41),
+    "L_eye_inner": (42,),
+    "L_eye_upper": (43, 44),
+    "L_eye_outer": (45,),
+    "L_eye_lower": (46, 47),
+    "nose_bridge": (27,),
+    "nose_tip": (30,),
+    "nose_base": (33,),
+    "R_nostril": (31,),
+    "L_nostril": (35,),
+    "mouth_R": (48,),
+    "lip_upper_outer": (51,),
+    "mouth_L": (54,),
+    "lip_lower_outer": (57,),
+    "lip_upper_inner": (62,),
+    "lip_lower_inner": (66,),
     "chin": (8,),
-}  # fmt: skip
+}
 
 
 def parts_array(parts: tuple[tuple[int, int], ...]) -> np.ndarray:

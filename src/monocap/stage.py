@@ -43,8 +43,9 @@ class StageContext:
     meta: Meta
     source: FrameSource | None = None
 
-    def load(self, stage: str, index: int, fields: tuple[str, ...] | None = None
-             ) -> dict[str, np.ndarray] | None:
+    def load(
+        self, stage: str, index: int, fields: tuple[str, ...] | None = None
+    ) -> dict[str, np.ndarray] | None:
         """Another stage's result for frame ``index`` (None when absent or unreadable)."""
         return self.work.read_frame(stage, index, fields)
 
@@ -114,10 +115,16 @@ def frame_fingerprint(stage: Stage, ctx: StageContext, index: int) -> str:
     if stage.needs_frames and ctx.source is not None:
         extra = f"{ctx.source.frame_fingerprint(index)}|{extra}"
     blob = json.dumps(
-        {"stage": stage.name, "version": stage.version, "schema": SCHEMA_VERSION,
-         "settings": stage.settings(), "input": extra},
-        sort_keys=True, default=str,
-    )  # fmt: skip
+        {
+            "stage": stage.name,
+            "version": stage.version,
+            "schema": SCHEMA_VERSION,
+            "settings": stage.settings(),
+            "input": extra,
+        },
+        sort_keys=True,
+        default=str,
+    )
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
@@ -156,8 +163,15 @@ def run_stage(
     report = StageReport(stage=stage.name, selected=len(indices), skipped=len(done))
     position = {i: p for p, i in enumerate(indices)}
     computed: dict[int, dict[str, np.ndarray]] = {}  # only the latest is kept
-    bar = tqdm(total=len(indices), initial=len(done), desc=stage.name, unit="frame",
-               disable=not progress, dynamic_ncols=True, leave=True)  # fmt: skip
+    bar = tqdm(
+        total=len(indices),
+        initial=len(done),
+        desc=stage.name,
+        unit="frame",
+        disable=not progress,
+        dynamic_ncols=True,
+        leave=True,
+    )
     try:
         for index, item in zip(todo, _frames(ctx, stage, todo), strict=True):
             bar.update(1)

@@ -47,7 +47,8 @@ def write_adam(d: Path, seed: int = 0) -> dict:
     face70 = [17, 19, 21, 22, 27, 30, 33, 36, 37, 38, 39, 48, 54, 62, 66]  # no chin (8)
     face_verts = rng.choice(N_V, len(face70), replace=False)
     data = {
-        "adam_J_regressor_big": triplets(jreg), "small_coco_reg": triplets(coco),
+        "adam_J_regressor_big": triplets(jreg),
+        "small_coco_reg": triplets(coco),
         "kintree_table": kintree,
         "correspond_adam2lHand_adamIdx": list(range(22, 42)),
         "correspond_adam2lHand_lHandIdx": hand_idx,
@@ -55,10 +56,11 @@ def write_adam(d: Path, seed: int = 0) -> dict:
         "correspond_adam2rHand_rHandIdx": hand_idx,
         "correspond_adam2face70_face70Idx": face70,
         "correspond_adam2face70_adamIdx": [int(v) for v in face_verts],
-        "correspond_adam2cocoear_cocobodyIdx": [16, 17], "correspond_adam2cocoear_adamIdx": [1, 2],
+        "correspond_adam2cocoear_cocobodyIdx": [16, 17],
+        "correspond_adam2cocoear_adamIdx": [1, 2],
         "pose_prior_mu": list(rng.normal(size=72)),
         "pose_prior_A": rng.normal(size=(72, 72)).tolist(),
-    }  # fmt: skip
+    }
     (d / "adam_v1_plus2.json").write_text(json.dumps(data))
     (d / "adam_blendshapes_348_delta_norm.json").write_text(
         json.dumps({"mu": mu.tolist(), "Ds": [1.0] * N_S, "Uw1": U.tolist()})
@@ -69,9 +71,12 @@ def write_adam(d: Path, seed: int = 0) -> dict:
     u_exp = rng.normal(size=(3 * N_FACE, N_E)) * 0.01
     fmt = ", ".join
     (d / "InitializeAdamData.h").write_text(
-        "#pragma once\nconst double blendW_data[] = {\n" + fmt(f"{x:.17g}" for x in blend.ravel())
-        + "};\nconst double U_exp_data[] = {" + fmt(f"{x:.17g}" for x in u_exp.ravel()) + "};\n"
-    )  # fmt: skip
+        "#pragma once\nconst double blendW_data[] = {\n"
+        + fmt(f"{x:.17g}" for x in blend.ravel())
+        + "};\nconst double U_exp_data[] = {"
+        + fmt(f"{x:.17g}" for x in u_exp.ravel())
+        + "};\n"
+    )
     verts = mu.reshape(N_V, 3)
     faces = rng.integers(0, N_V, size=(40, 3))
     uv = rng.random((70, 2))
@@ -94,9 +99,21 @@ def write_adam(d: Path, seed: int = 0) -> dict:
         else:
             corr.append(f"{v} 0 0 1 2 1 0 0")
     (d / "correspondences_nofeet.txt").write_text("\n".join(corr) + "\n")
-    return {"mu": mu, "U": U, "jreg": jreg, "coco": coco, "blend": blend, "u_exp": u_exp,
-            "faces": faces, "uv": uv, "uv_faces": uv_faces, "face_rows": face_rows,
-            "parents": parents, "face_verts": face_verts, "face70": face70}  # fmt: skip
+    return {
+        "mu": mu,
+        "U": U,
+        "jreg": jreg,
+        "coco": coco,
+        "blend": blend,
+        "u_exp": u_exp,
+        "faces": faces,
+        "uv": uv,
+        "uv_faces": uv_faces,
+        "face_rows": face_rows,
+        "parents": parents,
+        "face_verts": face_verts,
+        "face70": face70,
+    }
 
 
 @pytest.fixture(scope="module")

@@ -65,8 +65,9 @@ def test_reproduces_stored_anny_cases(model):
     with np.load(REFERENCE, allow_pickle=False) as ref:
         idx, n_tmpl = ref["vertex_index"], int(ref["n_template_cases"])
         for b in range(len(ref["theta"])):
-            params = BodyParams(theta=ref["theta"][b], t=ref["t"][b], phi=ref["phi"][b],
-                                sigma=ref["sigma"][b])  # fmt: skip
+            params = BodyParams(
+                theta=ref["theta"][b], t=ref["t"][b], phi=ref["phi"][b], sigma=ref["sigma"][b]
+            )
             err = np.linalg.norm(skin_mesh(model, params)[idx] - ref["vertices"][b], axis=1)
             # Template cases within 1 mm (float32 storage); random phenotypes within the
             # shape space's truncation error, 2 mm as measured by the build.
@@ -75,8 +76,12 @@ def test_reproduces_stored_anny_cases(model):
 
 def test_jacobian_of_default_model(model):
     rng = np.random.default_rng(4)
-    params = BodyParams(theta=rng.normal(size=(104, 3)) * 0.3, t=np.array([0.1, 0.0, 3.0]),
-                        phi=rng.normal(size=30), sigma=rng.random(52) * 0.5)  # fmt: skip
+    params = BodyParams(
+        theta=rng.normal(size=(104, 3)) * 0.3,
+        t=np.array([0.1, 0.0, 3.0]),
+        phi=rng.normal(size=30),
+        sigma=rng.random(52) * 0.5,
+    )
     pset = point_set(model, GROUPS)
     layout = free_layout(model, ("body", "L_hand"), shape=5, expression=8)
     _, jac = points_and_jacobian(model, params, JacobianPlan.build(model, pset, layout))
@@ -86,8 +91,10 @@ def test_jacobian_of_default_model(model):
     for i in cols:
         d = np.zeros_like(x0)
         d[i] = h
-        num = (points_forward(model, layout.unpack(x0 + d, params), pset)
-               - points_forward(model, layout.unpack(x0 - d, params), pset)) / (2 * h)  # fmt: skip
+        num = (
+            points_forward(model, layout.unpack(x0 + d, params), pset)
+            - points_forward(model, layout.unpack(x0 - d, params), pset)
+        ) / (2 * h)
         assert np.allclose(jac[:, :, i], num, atol=1e-6), i
 
 
@@ -99,8 +106,10 @@ def _bend(model, joint: str, axis: int, angle: float, point: str) -> np.ndarray:
     pset = point_set(model, ["body", "L_hand", "R_hand"])
     k = pset.names.index(point)
     zero = BodyParams.zeros(model)
-    return points_forward(model, zero.replace(theta=theta), pset)[k] - points_forward(
-        model, zero, pset)[k]  # fmt: skip
+    return (
+        points_forward(model, zero.replace(theta=theta), pset)[k]
+        - points_forward(model, zero, pset)[k]
+    )
 
 
 def test_prior_signs_match_anatomy(model):
@@ -151,10 +160,12 @@ def test_prior_and_limits(model):
 
 def test_posed_keypoints_follow_joints(model):
     rng = np.random.default_rng(0)
-    params = BodyParams.zeros(model).replace(theta=rng.normal(size=(104, 3)) * 0.2,
-                                             t=np.array([0.0, 0.0, 2.5]))  # fmt: skip
+    params = BodyParams.zeros(model).replace(
+        theta=rng.normal(size=(104, 3)) * 0.2, t=np.array([0.0, 0.0, 2.5])
+    )
     pts = points_forward(model, params, point_set(model, ["body"]))
     joints = posed_joints(model, params)
     assert np.allclose(pts[4], joints[model.joint("wrist.R")])
-    assert np.allclose(pts[1], 0.5 * (joints[model.joint("upperarm01.L")]
-                                      + joints[model.joint("upperarm01.R")]))  # fmt: skip
+    assert np.allclose(
+        pts[1], 0.5 * (joints[model.joint("upperarm01.L")] + joints[model.joint("upperarm01.R")])
+    )

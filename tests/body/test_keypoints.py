@@ -22,9 +22,11 @@ from monocap.body.model import (
 def random_params(model, seed=3, scale=0.6):
     rng = np.random.default_rng(seed)
     return BodyParams(
-        theta=rng.normal(size=(model.n_joints, 3)) * scale, t=rng.normal(size=3),
-        phi=rng.normal(size=model.n_shape), sigma=rng.normal(size=model.n_expr),
-    )  # fmt: skip
+        theta=rng.normal(size=(model.n_joints, 3)) * scale,
+        t=rng.normal(size=3),
+        phi=rng.normal(size=model.n_shape),
+        sigma=rng.normal(size=model.n_expr),
+    )
 
 
 def test_zero_pose_is_template(model):
@@ -84,8 +86,9 @@ def test_global_rigid_invariance(model):
 def test_coupling_is_linear_in_theta(model):
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(2, model.n_joints, 3))
-    assert np.allclose(effective_pose(model, a + 2 * b),
-                       effective_pose(model, a) + 2 * effective_pose(model, b))  # fmt: skip
+    assert np.allclose(
+        effective_pose(model, a + 2 * b), effective_pose(model, a) + 2 * effective_pose(model, b)
+    )
     # A pure twist of joint 2 about its bone axis is shared half and half with joint 3.
     axis = model.joints_template[3] - model.joints_template[2]
     axis /= np.linalg.norm(axis)

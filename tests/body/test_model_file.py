@@ -15,12 +15,17 @@ def test_save_and_read_round_trip(model, tmp_path):
     assert back.joint_groups == model.joint_groups
     assert set(back.keypoints) == set(model.keypoints) and set(back.prior) == set(model.prior)
     rng = np.random.default_rng(0)
-    params = BodyParams(rng.normal(size=(model.n_joints, 3)), rng.normal(size=3),
-                        rng.normal(size=model.n_shape), rng.normal(size=model.n_expr))  # fmt: skip
+    params = BodyParams(
+        rng.normal(size=(model.n_joints, 3)),
+        rng.normal(size=3),
+        rng.normal(size=model.n_shape),
+        rng.normal(size=model.n_expr),
+    )
     assert np.allclose(skin_mesh(back, params), skin_mesh(model, params), atol=1e-5)
     pset, pset2 = point_set(model, ["body", "face"]), point_set(back, ["body", "face"])
-    assert np.allclose(points_forward(back, params, pset2), points_forward(model, params, pset),
-                       atol=1e-5)  # fmt: skip
+    assert np.allclose(
+        points_forward(back, params, pset2), points_forward(model, params, pset), atol=1e-5
+    )
 
 
 def test_bad_files(model, tmp_path):

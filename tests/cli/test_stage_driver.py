@@ -79,8 +79,7 @@ def test_resume_skips_done_and_redoes_stale(image_dir: Path, tmp_path: Path):
     assert files(work / "toy") == before
     res = runner.invoke(app, ["toy", str(image_dir), "--out", str(work), "--gain", "2"])
     assert "12 computed" in res.output
-    res = runner.invoke(app, ["toy", str(image_dir), "--out", str(work), "--gain", "2",
-                              "--force"])
+    res = runner.invoke(app, ["toy", str(image_dir), "--out", str(work), "--gain", "2", "--force"])
     assert "12 computed, 0 already done" in res.output
 
 
@@ -142,8 +141,11 @@ def test_bad_frame_is_recorded_and_others_kept(image_dir: Path, tmp_path: Path):
 
 
 def _spawn(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, str(TOY), "toy", *map(str, args), "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return subprocess.Popen(
+        [sys.executable, str(TOY), "toy", *map(str, args), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
 
 
 def test_killed_run_resumes_to_identical_files(video: Path, tmp_path: Path, kill_when_written):

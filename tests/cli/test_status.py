@@ -15,14 +15,22 @@ def test_status_counts_and_exit_code(image_dir: Path, tmp_path: Path):
     work = tmp_path / "work"
     toy = toy_stage.make_app()
     (image_dir / "f2.png").write_bytes(b"bad")
-    assert runner.invoke(toy, ["toy", str(image_dir), "--out", str(work), "--quiet",
-                               "--end", "6"]).exit_code == 0
+    assert (
+        runner.invoke(
+            toy, ["toy", str(image_dir), "--out", str(work), "--quiet", "--end", "6"]
+        ).exit_code
+        == 0
+    )
     res = runner.invoke(app, ["status", str(work)])
     assert res.exit_code == 0, res.output
     assert "toy" in res.output and "5" in res.output
     # Widen the selection: frames 6..11 are now missing, and status says so with exit 12.
-    assert runner.invoke(toy, ["toy", str(image_dir), "--out", str(work), "--quiet",
-                               "--shard", "1/2"]).exit_code == 0
+    assert (
+        runner.invoke(
+            toy, ["toy", str(image_dir), "--out", str(work), "--quiet", "--shard", "1/2"]
+        ).exit_code
+        == 0
+    )
     res = runner.invoke(app, ["status", str(work)])
     assert res.exit_code == 12
     line = next(ln for ln in res.output.splitlines() if ln.startswith("toy"))

@@ -41,10 +41,14 @@ POSE[34] = (0, -SCALE_POINTS)  # body scale point
 WORLD = np.concatenate([POSE[:33] * 0.08, 0.05 * np.cos(np.arange(33))[:, None]], axis=1)
 
 # Canonical hand in a 224 crop, a left hand seen palm-on: thumb towards crop x+.
-HAND = np.array([[112, 170]] + [
-    [112 + 40 * np.cos(a) * (k + 1) / 4 * 1.0, 170 - 100 * (k + 1) / 4 * np.sin(a) - 20]
-    for a in np.radians([20, 60, 90, 120, 150]) for k in range(4)
-])  # fmt: skip
+HAND = np.array(
+    [[112, 170]]
+    + [
+        [112 + 40 * np.cos(a) * (k + 1) / 4 * 1.0, 170 - 100 * (k + 1) / 4 * np.sin(a) - 20]
+        for a in np.radians([20, 60, 90, 120, 150])
+        for k in range(4)
+    ]
+)
 HAND_WORLD = np.concatenate([(HAND - HAND[0]) / 224 * 0.15, np.zeros((21, 1))], axis=1)
 
 
@@ -117,9 +121,13 @@ class FakePose:
                 hm[:, :, j] = np.maximum(8.0 - 2.0 * d2, -10.0)
         world = np.zeros((39, 3), np.float32)
         world[:33] = WORLD
-        return {"Identity": lm.reshape(1, -1), "Identity_1": np.array([[flag]], np.float32),
-                "Identity_2": np.zeros((1, 256, 256, 1), np.float32),
-                "Identity_3": hm[None], "Identity_4": world.reshape(1, -1)}  # fmt: skip
+        return {
+            "Identity": lm.reshape(1, -1),
+            "Identity_1": np.array([[flag]], np.float32),
+            "Identity_2": np.zeros((1, 256, 256, 1), np.float32),
+            "Identity_3": hm[None],
+            "Identity_4": world.reshape(1, -1),
+        }
 
 
 class FakeRecrop:
@@ -136,9 +144,12 @@ class FakeHand:
     def infer(self, inputs: dict) -> dict:
         self.seen.append(inputs["input_1"])
         lm = np.concatenate([HAND + 0.5, np.zeros((21, 1))], axis=1).astype(np.float32)
-        return {"Identity": lm.reshape(1, -1), "Identity_1": np.array([[self.score]], np.float32),
-                "Identity_2": np.array([[0.2]], np.float32),
-                "Identity_3": HAND_WORLD.astype(np.float32).reshape(1, -1)}  # fmt: skip
+        return {
+            "Identity": lm.reshape(1, -1),
+            "Identity_1": np.array([[self.score]], np.float32),
+            "Identity_2": np.array([[0.2]], np.float32),
+            "Identity_3": HAND_WORLD.astype(np.float32).reshape(1, -1),
+        }
 
 
 class FakeFace:
@@ -146,13 +157,16 @@ class FakeFace:
         g = np.linspace(40, 152, 26)
         xs, ys = np.meshgrid(g, g[:18])
         mesh = np.stack([xs.ravel(), ys.ravel(), np.zeros(468)], axis=1)
-        return {"conv2d_21": mesh.astype(np.float32).reshape(1, 1, 1, -1),
-                "conv2d_31": np.array([[[[5.0]]]], np.float32)}  # fmt: skip
+        return {
+            "conv2d_21": mesh.astype(np.float32).reshape(1, 1, 1, -1),
+            "conv2d_31": np.array([[[[5.0]]]], np.float32),
+        }
 
 
 def fake_networks(hidden: tuple[int, ...] = (), hand_score: float = 0.95) -> DefaultNetworks:
-    return DefaultNetworks(FakeDetector(), FakePose(hidden), FakeRecrop(), FakeHand(hand_score),
-                           FakeFace())  # fmt: skip
+    return DefaultNetworks(
+        FakeDetector(), FakePose(hidden), FakeRecrop(), FakeHand(hand_score), FakeFace()
+    )
 
 
 def true_pose(centre: tuple[float, float]) -> np.ndarray:

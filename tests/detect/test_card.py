@@ -29,23 +29,30 @@ def _known_pose(seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
 def _card_dict() -> dict:
     # The graph's S output has a background channel first; L is stored z, y, x per part.
     return {
-        "input": "image", "input_size": 368, "layout": "NCHW", "color": "RGB",
-        "mean": [128, 128, 128], "std": [256, 256, 256],
+        "input": "image",
+        "input_size": 368,
+        "layout": "NCHW",
+        "color": "RGB",
+        "mean": [128, 128, 128],
+        "std": [256, 256, 256],
         "S": {"output": "heatmaps", "channels": list(range(1, K + 1))},
         "L": {"output": "pofs", "channels": [3 * p + c for p in range(P) for c in (2, 1, 0)]},
         "output_layout": "NCHW",
-    }  # fmt: skip
+    }
 
 
 def _tiny_network(path, s: np.ndarray, l_maps: np.ndarray) -> None:
     """ONNX graph: image (1,3,368,368) -> known S and L (plus 0 x the image mean, so the
     input is really read), written to ``path``."""
     s_out = np.concatenate([np.zeros((1, MAP_SIZE, MAP_SIZE), np.float32), s])[None]
-    l_swapped = l_maps.reshape(P, 3, MAP_SIZE, MAP_SIZE)[:, ::-1].reshape(1, 3 * P, MAP_SIZE,
-                                                                          MAP_SIZE)  # fmt: skip
-    inits = [numpy_helper.from_array(s_out.astype(np.float32), "S_const"),
-             numpy_helper.from_array(np.ascontiguousarray(l_swapped, np.float32), "L_const"),
-             numpy_helper.from_array(np.zeros((1,), np.float32), "zero")]  # fmt: skip
+    l_swapped = l_maps.reshape(P, 3, MAP_SIZE, MAP_SIZE)[:, ::-1].reshape(
+        1, 3 * P, MAP_SIZE, MAP_SIZE
+    )
+    inits = [
+        numpy_helper.from_array(s_out.astype(np.float32), "S_const"),
+        numpy_helper.from_array(np.ascontiguousarray(l_swapped, np.float32), "L_const"),
+        numpy_helper.from_array(np.zeros((1,), np.float32), "zero"),
+    ]
     nodes = [
         helper.make_node("ReduceMean", ["image"], ["m"], keepdims=0),
         helper.make_node("Mul", ["m", "zero"], ["z"]),
@@ -53,12 +60,17 @@ def _tiny_network(path, s: np.ndarray, l_maps: np.ndarray) -> None:
         helper.make_node("Add", ["L_const", "z"], ["pofs"]),
     ]
     graph = helper.make_graph(
-        nodes, "tiny_pof_net",
+        nodes,
+        "tiny_pof_net",
         [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, 368, 368])],
-        [helper.make_tensor_value_info("heatmaps", TensorProto.FLOAT, list(s_out.shape)),
-         helper.make_tensor_value_info("pofs", TensorProto.FLOAT, [1, 3 * P, MAP_SIZE, MAP_SIZE])],
+        [
+            helper.make_tensor_value_info("heatmaps", TensorProto.FLOAT, list(s_out.shape)),
+            helper.make_tensor_value_info(
+                "pofs", TensorProto.FLOAT, [1, 3 * P, MAP_SIZE, MAP_SIZE]
+            ),
+        ],
         initializer=inits,
-    )  # fmt: skip
+    )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
     onnx.checker.check_model(model)
@@ -117,10 +129,13 @@ def test_card_input_layout_and_normalisation() -> None:
 
 @pytest.mark.parametrize(
     ("change", "message"),
-    [({"layout": "CHW"}, "layout"), ({"color": "YUV"}, "color"),
-     ({"S": {"output": "s", "channels": [0, 1]}}, "S needs 18"),
-     ({"std": [1, 0, 1]}, "std")],
-)  # fmt: skip
+    [
+        ({"layout": "CHW"}, "layout"),
+        ({"color": "YUV"}, "color"),
+        ({"S": {"output": "s", "channels": [0, 1]}}, "S needs 18"),
+        ({"std": [1, 0, 1]}, "std"),
+    ],
+)
 def test_bad_cards_are_user_errors(tmp_path, change, message) -> None:
     path = tmp_path / "card.json"
     path.write_text(json.dumps({**_card_dict(), **change}))

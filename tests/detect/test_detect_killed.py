@@ -11,8 +11,19 @@ CLIP = Path(__file__).resolve().parents[2] / "examples" / "synthetic"
 
 def test_killed_detect_resumes_to_identical_files(tmp_path, default_models, kill_when_written):
     clean, killed = tmp_path / "clean", tmp_path / "killed"
-    base = [sys.executable, "-m", "monocap.cli.app", "detect", str(CLIP / "frames"),
-            "--intrinsics", str(CLIP / "camera.json"), "--fps", "25", "--quiet", "--out"]
+    base = [
+        sys.executable,
+        "-m",
+        "monocap.cli.app",
+        "detect",
+        str(CLIP / "frames"),
+        "--intrinsics",
+        str(CLIP / "camera.json"),
+        "--fps",
+        "25",
+        "--quiet",
+        "--out",
+    ]
     assert subprocess.run([*base, str(clean)], timeout=300).returncode == 0
     proc = subprocess.Popen([*base, str(killed)])
     assert kill_when_written(proc, killed / "detect", "*.npz", 5) < 24

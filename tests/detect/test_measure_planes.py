@@ -24,8 +24,9 @@ def test_exact_directions_stay_and_in_image_errors_shrink():
     parts = np.column_stack([np.arange(20), np.arange(20, 40)])
     truth = (end - start) / np.linalg.norm(end - start, axis=1, keepdims=True)
     xy, conf = _project(pts), np.ones(40)
-    np.testing.assert_allclose(onto_interpretation_planes(truth, xy, conf, parts, K), truth,
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        onto_interpretation_planes(truth, xy, conf, parts, K), truth, atol=1e-5
+    )
     # 12 degrees about the optical axis: the in-image error the plane removes.
     c, s = np.cos(np.radians(12)), np.sin(np.radians(12))
     noisy = truth @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T

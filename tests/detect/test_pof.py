@@ -24,9 +24,11 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize(
     ("parts", "k"),
-    [(skeleton.BODY_PARTS, len(skeleton.BODY_KEYPOINTS)),
-     (skeleton.HAND_PARTS, len(skeleton.HAND_KEYPOINTS))],
-)  # fmt: skip
+    [
+        (skeleton.BODY_PARTS, len(skeleton.BODY_KEYPOINTS)),
+        (skeleton.HAND_PARTS, len(skeleton.HAND_KEYPOINTS)),
+    ],
+)
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 def test_round_trip_recovers_joints_and_orientations(parts, k, dtype) -> None:
     parts = skeleton.parts_array(parts)

@@ -64,8 +64,9 @@ def test_astronaut_body_face_and_orientations(nets, astronaut) -> None:
 
 def test_empty_frame_has_presence_zero(nets) -> None:
     k = default_intrinsics(320, 240).matrix()
-    rec = detect_frame(nets, np.full((240, 320, 3), 127, np.uint8), k, TrackState(),
-                       DetectSettings()).to_record()  # fmt: skip
+    rec = detect_frame(
+        nets, np.full((240, 320, 3), 127, np.uint8), k, TrackState(), DetectSettings()
+    ).to_record()
     assert rec["presence"] == 0 and int(rec["people"]) == 0
     assert np.isnan(rec["body_xy"]).all() and not rec["body_S"].any()
 
@@ -73,8 +74,9 @@ def test_empty_frame_has_presence_zero(nets) -> None:
 def test_cameraman_is_found_though_the_detector_is_unsure(nets) -> None:
     skdata = pytest.importorskip("skimage.data")
     img = cv2.cvtColor(skdata.camera(), cv2.COLOR_GRAY2BGR)
-    rec = detect_frame(nets, img, default_intrinsics(512, 512).matrix(), TrackState(),
-                       DetectSettings()).to_record()  # fmt: skip
+    rec = detect_frame(
+        nets, img, default_intrinsics(512, 512).matrix(), TrackState(), DetectSettings()
+    ).to_record()
     assert rec["presence"] > 0.9 and int(rec["body_source"]) == 1
     head = rec["body_xy"][0]
     assert 170 < head[0] < 260 and 100 < head[1] < 190  # his face, by eye about (215, 150)

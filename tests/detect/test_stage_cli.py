@@ -37,8 +37,9 @@ def _detect(*args: str):
     return CliRunner().invoke(app, ["detect", *args, "--quiet"])
 
 
-def test_detect_writes_one_record_per_frame_and_resumes_identically(frames, tmp_path,
-                                                                     fake_open) -> None:
+def test_detect_writes_one_record_per_frame_and_resumes_identically(
+    frames, tmp_path, fake_open
+) -> None:
     work = tmp_path / "work"
     res = _detect(str(frames), "--out", str(work))
     assert res.exit_code == 0, res.output
@@ -81,8 +82,9 @@ def test_bad_plugin_file_is_a_user_error(frames, tmp_path, fake_open) -> None:
     net, card = tmp_path / "net.onnx", tmp_path / "card.json"
     net.write_bytes(b"not a network")
     card.write_text(__import__("json").dumps(_card_dict()))
-    res = _detect(str(frames), "--out", str(tmp_path / "w"), "--body-net", str(net),
-                  "--body-card", str(card))  # fmt: skip
+    res = _detect(
+        str(frames), "--out", str(tmp_path / "w"), "--body-net", str(net), "--body-card", str(card)
+    )
     assert res.exit_code == 10
 
 

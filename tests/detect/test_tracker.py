@@ -32,8 +32,12 @@ def _run(nets, centres, settings=None):
 def test_detects_then_tracks_then_loses_and_redetects() -> None:
     nets = fake_nets = fakes.fake_networks()
     recs = _run(nets, [(320, 300), (326, 302), None, (300, 290)])
-    assert [int(r["body_source"]) for r in recs] == [SOURCE_DETECTOR, SOURCE_TRACKED,
-                                                     SOURCE_NONE, SOURCE_DETECTOR]  # fmt: skip
+    assert [int(r["body_source"]) for r in recs] == [
+        SOURCE_DETECTOR,
+        SOURCE_TRACKED,
+        SOURCE_NONE,
+        SOURCE_DETECTOR,
+    ]
     assert [int(r["people"]) for r in recs] == [1, -1, 0, 1]
     assert recs[2]["presence"] == 0 and np.isnan(recs[2]["body_xy"]).all()
     assert not recs[2]["body_S"].any() and np.isnan(recs[2]["track_body_roi"]).all()
@@ -120,8 +124,11 @@ def test_hand_lost_in_its_tracked_region_is_looked_for_again() -> None:
     nets = fakes.fake_networks()
     first = _run(nets, [(320, 300)])[0]
     # Track from the region the hand was found in (it holds the pose's wrist).
-    state = replace(TrackState.from_record(first), left_hand=roi_or_none(first["left_hand_roi"]),
-                    right_hand=roi_or_none(first["right_hand_roi"]))  # fmt: skip
+    state = replace(
+        TrackState.from_record(first),
+        left_hand=roi_or_none(first["left_hand_roi"]),
+        right_hand=roi_or_none(first["right_hand_roi"]),
+    )
     assert state.left_hand is not None
 
     class Scripted(fakes.FakeHand):
@@ -133,8 +140,9 @@ def test_hand_lost_in_its_tracked_region_is_looked_for_again() -> None:
             return out
 
     nets2 = replace(nets, hand_landmarks=Scripted())
-    rec = detect_frame(nets2, fakes.scene(W, H, (320, 300)), K, state,
-                       DetectSettings(recheck_every=0)).to_record()  # fmt: skip
+    rec = detect_frame(
+        nets2, fakes.scene(W, H, (320, 300)), K, state, DetectSettings(recheck_every=0)
+    ).to_record()
     assert rec["left_hand_presence"] > 0.9
     assert len(nets2.hand_landmarks.seen) == 3  # left tracked, left re-found, right tracked
 
@@ -147,8 +155,14 @@ def test_parallel_parts_give_the_same_records() -> None:
     state, threaded = TrackState(), []
     with ThreadPoolExecutor(3) as pool:
         for c in centres:
-            rec = detect_frame(fakes.fake_networks(), fakes.scene(W, H, c), K, state,
-                               DetectSettings(recheck_every=0), pool).to_record()  # fmt: skip
+            rec = detect_frame(
+                fakes.fake_networks(),
+                fakes.scene(W, H, c),
+                K,
+                state,
+                DetectSettings(recheck_every=0),
+                pool,
+            ).to_record()
             state = TrackState.from_record(rec)
             threaded.append(rec)
     for a, b in zip(plain, threaded, strict=True):

@@ -34,9 +34,14 @@ def gt_dir(tmp_path: Path, sequence) -> Path:
     return out
 
 
-def make_work(root: Path, gt: dict, keypoints: np.ndarray | None = None,
-              detect_xy: np.ndarray | None = None, detect_conf: np.ndarray | None = None,
-              stage: str = "fit") -> Path:  # fmt: skip
+def make_work(
+    root: Path,
+    gt: dict,
+    keypoints: np.ndarray | None = None,
+    detect_xy: np.ndarray | None = None,
+    detect_conf: np.ndarray | None = None,
+    stage: str = "fit",
+) -> Path:
     """A work directory whose ``stage`` predicts ``keypoints`` (F, K, 3) (default: the
     ground truth itself) and whose detect found ``detect_xy`` (F, K, 2) (default: the
     ground truth's 2D points) with ``detect_conf`` (F, K) (default 1)."""
@@ -49,22 +54,37 @@ def make_work(root: Path, gt: dict, keypoints: np.ndarray | None = None,
     root.mkdir(parents=True, exist_ok=True)
     meta = {
         "schema_version": 1,
-        "source": {"kind": "images", "path": "frames", "fingerprint": "0" * 16,
-                   "frame_count": n_f, "fps": 30.0, "image_size": [w, h]},
+        "source": {
+            "kind": "images",
+            "path": "frames",
+            "fingerprint": "0" * 16,
+            "frame_count": n_f,
+            "fps": 30.0,
+            "image_size": [w, h],
+        },
         "camera": {"fx": fx, "fy": fy, "cx": cx, "cy": cy, "origin": "test"},
         "frames": {"start": 0, "end": None, "step": 1},
-    }  # fmt: skip
+    }
     (root / "meta.json").write_text(json.dumps(meta))
     (root / stage).mkdir(exist_ok=True)
     (root / "detect").mkdir(exist_ok=True)
     for f in range(n_f):
-        write_npz(root / stage / f"{f:06d}.npz", {
-            "keypoints": kp[f].astype(np.float32), "keypoint_groups": gt["keypoint_groups"],
-            "keypoint_starts": gt["keypoint_starts"], "camera": gt["camera"],
-        })  # fmt: skip
+        write_npz(
+            root / stage / f"{f:06d}.npz",
+            {
+                "keypoints": kp[f].astype(np.float32),
+                "keypoint_groups": gt["keypoint_groups"],
+                "keypoint_starts": gt["keypoint_starts"],
+                "camera": gt["camera"],
+            },
+        )
         det = {"presence": np.float32(1.0)}
-        for prefix, g in (("body", "body"), ("left_hand", "L_hand"),
-                          ("right_hand", "R_hand"), ("face", "face")):  # fmt: skip
+        for prefix, g in (
+            ("body", "body"),
+            ("left_hand", "L_hand"),
+            ("right_hand", "R_hand"),
+            ("face", "face"),
+        ):
             det[f"{prefix}_xy"] = xy[f, SLICES[g]].astype(np.float32)
             det[f"{prefix}_conf"] = conf[f, SLICES[g]].astype(np.float32)
         det["feet_xy"] = np.stack([xy[f, SLICES["L_foot"]], xy[f, SLICES["R_foot"]]])

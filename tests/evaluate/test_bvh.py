@@ -10,8 +10,12 @@ from monocap.body import rest_joints
 from monocap.errors import BadGroundTruth
 from monocap.evaluate.bvh import BVH_TO_MODEL, parse_bvh, retarget
 
-CHAIN = [("Hips", "root"), ("LeftUpLeg", "upperleg01.L"), ("LeftLeg", "lowerleg01.L"),
-         ("LeftFoot", "foot.L")]  # fmt: skip
+CHAIN = [
+    ("Hips", "root"),
+    ("LeftUpLeg", "upperleg01.L"),
+    ("LeftLeg", "lowerleg01.L"),
+    ("LeftFoot", "foot.L"),
+]
 
 
 def bvh_text(model, frames: list[list[float]]) -> str:
@@ -25,8 +29,11 @@ def bvh_text(model, frames: list[list[float]]) -> str:
         lines.append(f"{pad}{'ROOT' if depth == 0 else 'JOINT'} {name}")
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
-        chans = "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if depth == 0 \
-            else "3 Zrotation Xrotation Yrotation"  # fmt: skip
+        chans = (
+            "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+            if depth == 0
+            else "3 Zrotation Xrotation Yrotation"
+        )
         lines.append(f"{pad}  CHANNELS {chans}")
     lines.append("  " * len(CHAIN) + "End Site { OFFSET 0 -5 10 }")
     lines += ["  " * d + "}" for d in reversed(range(len(CHAIN)))]

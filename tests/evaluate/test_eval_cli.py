@@ -17,8 +17,7 @@ runner = CliRunner()
 
 def test_synth_writes_frames_gt_and_camera(tmp_path):
     out = tmp_path / "clip"
-    args = ["synth", str(out), "--frames", "2", "--size", "96x80", "--seed", "1",
-            "--view", "back"]  # fmt: skip
+    args = ["synth", str(out), "--frames", "2", "--size", "96x80", "--seed", "1", "--view", "back"]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in (out / "frames").iterdir()) == ["000000.png", "000001.png"]
@@ -34,8 +33,21 @@ def test_synth_writes_frames_gt_and_camera(tmp_path):
 
 @pytest.mark.parametrize("fmt, name", [("mp4", "video.mp4"), ("jpg", "frames/000002.jpg")])
 def test_synth_mp4_and_jpg(tmp_path, fmt, name):
-    res = runner.invoke(app, ["synth", str(tmp_path / "v"), "--frames", "3", "--size", "96x64",
-                              "--format", fmt, "--noise", "0"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "synth",
+            str(tmp_path / "v"),
+            "--frames",
+            "3",
+            "--size",
+            "96x64",
+            "--format",
+            fmt,
+            "--noise",
+            "0",
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert (tmp_path / "v" / name).stat().st_size > 0
 
@@ -62,8 +74,9 @@ def test_eval_prints_a_table_and_writes_json(tmp_path, gt_dir, sequence):
 def test_eval_refine_stage(tmp_path, gt_dir, sequence):
     kp = sequence.gt["keypoints"] + np.array([0.0, 0.0, 0.01])
     work = make_work(tmp_path / "work", sequence.gt, keypoints=kp, stage="refine")
-    res = runner.invoke(app, ["eval", str(work), "--gt", str(gt_dir / "gt.npz"), "--stage",
-                              "refine", "-q"])  # fmt: skip
+    res = runner.invoke(
+        app, ["eval", str(work), "--gt", str(gt_dir / "gt.npz"), "--stage", "refine", "-q"]
+    )
     assert res.exit_code == 0, res.output
     assert json.loads((work / "eval-refine.json").read_text())["stage_frames"] == 4
 
@@ -85,13 +98,30 @@ def test_synth_from_bvh_with_a_joint_map(tmp_path, model):
     rows = [[0.0] * 15, [0.0] * 6 + [0.0, -20.0, 0.0] + [0.0, 40.0, 0.0] + [0.0] * 3]
     bvh = tmp_path / "leg.bvh"
     bvh.write_text(bvh_text(model, rows))
-    names = {"Hips": "root", "LeftUpLeg": "upperleg01.L", "LeftLeg": "lowerleg01.L",
-             "LeftFoot": "foot.L"}  # fmt: skip
+    names = {
+        "Hips": "root",
+        "LeftUpLeg": "upperleg01.L",
+        "LeftLeg": "lowerleg01.L",
+        "LeftFoot": "foot.L",
+    }
     mapping = tmp_path / "map.json"
     mapping.write_text(json.dumps(names))
     out = tmp_path / "bvhclip"
-    res = runner.invoke(app, ["synth", str(out), "--frames", "2", "--size", "96x80",
-                              "--motion", str(bvh), "--joint-map", str(mapping)])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "synth",
+            str(out),
+            "--frames",
+            "2",
+            "--size",
+            "96x80",
+            "--motion",
+            str(bvh),
+            "--joint-map",
+            str(mapping),
+        ],
+    )
     assert res.exit_code == 0, res.output
     with np.load(out / "gt.npz", allow_pickle=False) as gt:
         assert str(gt["motion"]) == "bvh"
@@ -100,8 +130,19 @@ def test_synth_from_bvh_with_a_joint_map(tmp_path, model):
         assert np.degrees(np.linalg.norm(gt["theta"][1, knee])) == pytest.approx(40.0, abs=0.1)
     bad_map = tmp_path / "bad.json"
     bad_map.write_text(json.dumps({"Hips": "no_such_joint"}))
-    res = runner.invoke(app, ["synth", str(tmp_path / "b"), "--frames", "2", "--motion",
-                              str(bvh), "--joint-map", str(bad_map)])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "synth",
+            str(tmp_path / "b"),
+            "--frames",
+            "2",
+            "--motion",
+            str(bvh),
+            "--joint-map",
+            str(bad_map),
+        ],
+    )
     assert res.exit_code == 2
 
 
@@ -112,8 +153,21 @@ def test_synth_backgrounds_from_a_folder(tmp_path):
     bgs.mkdir()
     cv2.imwrite(str(bgs / "a.png"), np.full((50, 70, 3), (0, 0, 255), np.uint8))  # red
     out = tmp_path / "clip"
-    res = runner.invoke(app, ["synth", str(out), "--frames", "1", "--size", "96x80",
-                              "--backgrounds", str(bgs), "--noise", "0"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "synth",
+            str(out),
+            "--frames",
+            "1",
+            "--size",
+            "96x80",
+            "--backgrounds",
+            str(bgs),
+            "--noise",
+            "0",
+        ],
+    )
     assert res.exit_code == 0, res.output
     img = cv2.imread(str(out / "frames" / "000000.png"))
     assert tuple(int(v) for v in img[2, 2]) == (0, 0, 255)  # a corner shows the picture

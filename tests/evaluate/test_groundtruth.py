@@ -36,8 +36,16 @@ def test_joints_npz_with_bare_names_in_millimetres(tmp_path, sequence, caplog):
     valid = np.ones((4, 4), bool)
     valid[1, 0] = False
     path = tmp_path / "h36m.npz"
-    write_npz(path, {"joints": kp[:, cols] * 1000.0, "names": np.asarray(names),
-                     "unit": np.asarray("mm"), "frames": np.arange(10, 14), "valid": valid})
+    write_npz(
+        path,
+        {
+            "joints": kp[:, cols] * 1000.0,
+            "names": np.asarray(names),
+            "unit": np.asarray("mm"),
+            "frames": np.arange(10, 14),
+            "valid": valid,
+        },
+    )
     gt = load_ground_truth(path)
     assert gt.source == "joints-npz" and gt.frames.tolist() == [10, 11, 12, 13]
     np.testing.assert_allclose(gt.points_3d[:, INDEX["body/L_knee"]], kp[:, cols[1]], atol=1e-6)
@@ -46,12 +54,15 @@ def test_joints_npz_with_bare_names_in_millimetres(tmp_path, sequence, caplog):
     assert "pelvis_h36m" in caplog.text
 
 
-@pytest.mark.parametrize("arrays", [
-    {"joints": np.zeros((2, 1, 3)), "names": np.asarray(["hip_center"])},  # no known name
-    {"joints": np.zeros((2, 3)), "names": np.asarray(["nose"])},  # wrong shape
-    {"names": np.asarray(["nose"])},  # no joints
-    {"joints": np.zeros((2, 1, 3)), "names": np.asarray(["nose"]), "unit": np.asarray("in")},
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "arrays",
+    [
+        {"joints": np.zeros((2, 1, 3)), "names": np.asarray(["hip_center"])},  # no known name
+        {"joints": np.zeros((2, 3)), "names": np.asarray(["nose"])},  # wrong shape
+        {"names": np.asarray(["nose"])},  # no joints
+        {"joints": np.zeros((2, 1, 3)), "names": np.asarray(["nose"]), "unit": np.asarray("in")},
+    ],
+)
 def test_bad_joints_npz(tmp_path, arrays):
     path = tmp_path / "bad.npz"
     write_npz(path, arrays)
@@ -72,6 +83,7 @@ def test_missing_and_corrupt_files(tmp_path):
 
 def _coco_annotation(xy: np.ndarray, image_id: int) -> dict:
     """A COCO-WholeBody person from standard-layout points (all labelled)."""
+
     def triplets(points):
         return np.concatenate([points, np.full((len(points), 1), 2.0)], axis=1).ravel().tolist()
 
@@ -80,9 +92,14 @@ def _coco_annotation(xy: np.ndarray, image_id: int) -> dict:
     face = np.zeros((68, 2))
     for name, ids in skeleton.FACE_FROM_IBUG68.items():
         face[list(ids)] = xy[INDEX[f"face/{name}"]]
-    return {"image_id": image_id, "keypoints": triplets(body), "foot_kpts": triplets(foot),
-            "face_kpts": triplets(face), "lefthand_kpts": triplets(xy[SLICES["L_hand"]]),
-            "righthand_kpts": triplets(xy[SLICES["R_hand"]])}  # fmt: skip
+    return {
+        "image_id": image_id,
+        "keypoints": triplets(body),
+        "foot_kpts": triplets(foot),
+        "face_kpts": triplets(face),
+        "lefthand_kpts": triplets(xy[SLICES["L_hand"]]),
+        "righthand_kpts": triplets(xy[SLICES["R_hand"]]),
+    }
 
 
 def test_coco_wholebody_in_natural_image_order(tmp_path, sequence):
@@ -115,8 +132,7 @@ def test_coco_flag_one_is_labelled_but_hidden(tmp_path, sequence):
     ann = _coco_annotation(xy, 1)
     ann["keypoints"][3 * 0 + 2] = 1.0  # the nose: labelled, not visible
     path = tmp_path / "wb.json"
-    path.write_text(json.dumps({"images": [{"id": 1, "file_name": "a.png"}],
-                                "annotations": [ann]}))
+    path.write_text(json.dumps({"images": [{"id": 1, "file_name": "a.png"}], "annotations": [ann]}))
     gt = load_ground_truth(path)
     nose = INDEX["body/nose"]
     assert gt.valid_2d[0, nose] and not gt.visible[0, nose]

@@ -57,10 +57,15 @@ def test_parameters_reproduce_joints_and_keypoints(model, sequence):
     groups, _, _ = keypoint_layout(model)
     pts = point_set(model, groups)
     for f in range(SMALL.frames):
-        params = BodyParams(gt["theta"][f].astype(float), gt["t"][f].astype(float),
-                            gt["phi"].astype(float), gt["sigma"][f].astype(float))
-        np.testing.assert_allclose(points_forward(model, params, pts), gt["keypoints"][f],
-                                   atol=1e-4)  # float32 storage
+        params = BodyParams(
+            gt["theta"][f].astype(float),
+            gt["t"][f].astype(float),
+            gt["phi"].astype(float),
+            gt["sigma"][f].astype(float),
+        )
+        np.testing.assert_allclose(
+            points_forward(model, params, pts), gt["keypoints"][f], atol=1e-4
+        )  # float32 storage
         np.testing.assert_allclose(posed_joints(model, params), gt["joints"][f], atol=1e-4)
 
 
@@ -100,15 +105,16 @@ def test_back_view_turns_the_person_around(model):
 
 
 def test_upper_body_framing_leaves_the_legs_out(model):
-    gt = ground_truth(model, prepare(model, dataclasses.replace(SMALL, frames=1,
-                                                                framing="upper")))
+    gt = ground_truth(model, prepare(model, dataclasses.replace(SMALL, frames=1, framing="upper")))
     ankles = [10, 13]
     assert not gt["in_image"][0, ankles].any()
     assert gt["in_image"][0, :8].all()  # head, shoulders, arms
 
 
-@pytest.mark.parametrize("change", [{"frames": 0}, {"framing": "feet"}, {"view": "above"},
-                                    {"motion": "dance"}, {"width": 10}])
+@pytest.mark.parametrize(
+    "change",
+    [{"frames": 0}, {"framing": "feet"}, {"view": "above"}, {"motion": "dance"}, {"width": 10}],
+)
 def test_bad_settings_are_user_errors(model, change):
     with pytest.raises(UsageError):
         prepare(model, dataclasses.replace(SMALL, **change))

@@ -44,34 +44,48 @@ def fit_record(model: BodyModel, params: BodyParams, index: int) -> dict[str, np
     kp = points_forward(model, params, point_set(model, groups))
     starts = np.cumsum([0] + [len(model.keypoints[g].names) for g in groups])
     return {
-        "schema_version": np.int64(1), "stage": np.asarray("fit"),
-        "frame_index": np.int64(index), "fingerprint": np.asarray("0" * 32),
-        "theta": params.theta.astype(np.float32), "t": params.t.astype(np.float32),
-        "phi": params.phi.astype(np.float32), "sigma": params.sigma.astype(np.float32),
+        "schema_version": np.int64(1),
+        "stage": np.asarray("fit"),
+        "frame_index": np.int64(index),
+        "fingerprint": np.asarray("0" * 32),
+        "theta": params.theta.astype(np.float32),
+        "t": params.t.astype(np.float32),
+        "phi": params.phi.astype(np.float32),
+        "sigma": params.sigma.astype(np.float32),
         "joint_names": np.asarray(model.joint_names),
         "expr_names": np.asarray(model.expr_names),
         "joints": posed_joints(model, params).astype(np.float32),
-        "keypoints": kp.astype(np.float32), "keypoint_groups": np.asarray(groups),
+        "keypoints": kp.astype(np.float32),
+        "keypoint_groups": np.asarray(groups),
         "keypoint_starts": starts.astype(np.int64),
         "reproj_groups": np.asarray(groups),
         "reproj_px": np.full(len(groups), 1.5, np.float32),
-        "converged": np.asarray(True), "projection": np.asarray("perspective"),
+        "converged": np.asarray(True),
+        "projection": np.asarray("perspective"),
         "camera": np.asarray([CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy]),
         "model": np.asarray(model.name),
-    }  # fmt: skip
+    }
 
 
-def make_work(root: Path, n_frames: int = 6, present: list[int] | None = None,
-              failed: dict[int, str] | None = None, fps: float = 25.0,
-              stage: str = "fit", video: bool = False) -> WorkDir:  # fmt: skip
+def make_work(
+    root: Path,
+    n_frames: int = 6,
+    present: list[int] | None = None,
+    failed: dict[int, str] | None = None,
+    fps: float = 25.0,
+    stage: str = "fit",
+    video: bool = False,
+) -> WorkDir:
     """A work directory over ``n_frames`` frames with ``stage`` results.
 
     The source is a folder of PNGs, or with ``video`` a Motion-JPEG AVI at ``fps``.
     ``present`` (default all) are the frames with a result; ``failed`` get a failure record.
     """
     model = default_model()
-    frames = [np.full((SIZE[1], SIZE[0], 3), (40 + 20 * i % 200, 90, 140), np.uint8)
-              for i in range(n_frames)]  # fmt: skip
+    frames = [
+        np.full((SIZE[1], SIZE[0], 3), (40 + 20 * i % 200, 90, 140), np.uint8)
+        for i in range(n_frames)
+    ]
     if video:
         root.mkdir(parents=True, exist_ok=True)
         path = root / "clip.avi"

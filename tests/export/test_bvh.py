@@ -69,8 +69,7 @@ def test_bvh_offsets_come_from_the_fitted_shape(work, model, tmp_path: Path) -> 
     assert np.allclose(mocap.joint_offset("lowerleg01.L"), heads[j] - heads[p], atol=2e-6)
     # A rest-shape offset differs from the template's: the shape really is in the file.
     template = to_y_up(model.joints_template)
-    assert not np.allclose(mocap.joint_offset("lowerleg01.L"), template[j] - template[p],
-                           atol=1e-4)  # fmt: skip
+    assert not np.allclose(mocap.joint_offset("lowerleg01.L"), template[j] - template[p], atol=1e-4)
 
 
 def test_bvh_fills_gaps_at_the_real_rate(gappy_work, model, tmp_path: Path) -> None:

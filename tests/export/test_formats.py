@@ -43,8 +43,7 @@ def test_timecode_format() -> None:
     assert timecode(1.0 / 59.94 * 61, 59.94) == "00:00:01:01.060"
 
 
-def test_json_and_npz_hold_joints_keypoints_and_params(gappy_work, model, tmp_path: Path
-                                                       ) -> None:  # fmt: skip
+def test_json_and_npz_hold_joints_keypoints_and_params(gappy_work, model, tmp_path: Path) -> None:
     export_work(gappy_work.root, tmp_path / "cap.json", model)
     export_work(gappy_work.root, tmp_path / "cap.npz", model)
     doc = json.loads((tmp_path / "cap.json").read_text())
@@ -62,8 +61,13 @@ def test_json_and_npz_hold_joints_keypoints_and_params(gappy_work, model, tmp_pa
         assert np.allclose(arrays["joints3d"][i], joints, atol=1e-5)
         assert np.allclose(doc["per_frame"][i]["joints3d"], joints, atol=2e-6)
         kp = points_forward(model, p, pts)
-        uv = np.stack([CAMERA.fx * kp[:, 0] / kp[:, 2] + CAMERA.cx,
-                       CAMERA.fy * kp[:, 1] / kp[:, 2] + CAMERA.cy], 1)  # fmt: skip
+        uv = np.stack(
+            [
+                CAMERA.fx * kp[:, 0] / kp[:, 2] + CAMERA.cx,
+                CAMERA.fy * kp[:, 1] / kp[:, 2] + CAMERA.cy,
+            ],
+            1,
+        )
         assert np.allclose(arrays["keypoints2d"][i], uv, atol=1e-3)
         assert np.allclose(doc["per_frame"][i]["keypoints2d"], uv, atol=1e-3)
         assert np.allclose(arrays["theta"][i], p.theta, atol=1e-6)

@@ -23,8 +23,9 @@ from monocap.export.target import export_work
 
 REPO = Path(__file__).resolve().parents[2]
 # `make install` puts the validator here when node exists; override for another location.
-NODE_MODULES = Path(os.environ.get("MONOCAP_NODE_MODULES",
-                                   REPO / ".venv" / "node" / "node_modules"))  # fmt: skip
+NODE_MODULES = Path(
+    os.environ.get("MONOCAP_NODE_MODULES", REPO / ".venv" / "node" / "node_modules")
+)
 _DTYPES = {5126: np.float32, 5121: np.uint8, 5123: np.uint16, 5125: np.uint32}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
@@ -42,11 +43,13 @@ def accessor(doc: dict, blob: bytes, i: int) -> np.ndarray:
     if "sparse" in acc:
         sp = acc["sparse"]
         iv = doc["bufferViews"][sp["indices"]["bufferView"]]
-        idx = np.frombuffer(blob, _DTYPES[sp["indices"]["componentType"]], sp["count"],
-                            iv.get("byteOffset", 0))  # fmt: skip
+        idx = np.frombuffer(
+            blob, _DTYPES[sp["indices"]["componentType"]], sp["count"], iv.get("byteOffset", 0)
+        )
         vv = doc["bufferViews"][sp["values"]["bufferView"]]
-        out[idx] = np.frombuffer(blob, dtype, sp["count"] * width,
-                                 vv.get("byteOffset", 0)).reshape(-1, width)  # fmt: skip
+        out[idx] = np.frombuffer(blob, dtype, sp["count"] * width, vv.get("byteOffset", 0)).reshape(
+            -1, width
+        )
     return out
 
 
@@ -54,8 +57,13 @@ def skinned_vertices(doc: dict, blob: bytes, key: int) -> np.ndarray:
     """What a glTF player shows at keyframe ``key``: morphs, then skinning by the nodes."""
     anim = doc["animations"][0]
     nodes = doc["nodes"]
-    trs = {i: (np.asarray(n.get("translation", [0, 0, 0]), float),
-               np.asarray(n.get("rotation", [0, 0, 0, 1]), float)) for i, n in enumerate(nodes)}
+    trs = {
+        i: (
+            np.asarray(n.get("translation", [0, 0, 0]), float),
+            np.asarray(n.get("rotation", [0, 0, 0, 1]), float),
+        )
+        for i, n in enumerate(nodes)
+    }
     weights = None
     for ch in anim["channels"]:
         out = accessor(doc, blob, anim["samplers"][ch["sampler"]]["output"])
@@ -162,12 +170,19 @@ def test_glb_loads_in_trimesh(glb_file, model) -> None:
 def validate(path: Path) -> dict:
     """The Khronos validator's report of ``path`` (needs node and the npm package)."""
     if not (NODE_MODULES / "gltf-validator").is_dir():
-        pytest.fail(f"gltf-validator is not installed in {NODE_MODULES}; run `make install` "
-                    "(it installs it when node is present)")  # fmt: skip
+        pytest.fail(
+            f"gltf-validator is not installed in {NODE_MODULES}; run `make install` "
+            "(it installs it when node is present)"
+        )
     script = Path(__file__).with_name("gltf_validate.js")
-    proc = subprocess.run(["node", str(script), str(path)], capture_output=True, text=True,
-                          env={**os.environ, "NODE_PATH": str(NODE_MODULES)}, timeout=120,
-                          check=False)  # fmt: skip
+    proc = subprocess.run(
+        ["node", str(script), str(path)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "NODE_PATH": str(NODE_MODULES)},
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -188,8 +203,9 @@ def test_glb_with_four_influences(work, model, tmp_path: Path) -> None:
     from monocap.cli.app import app
 
     out = tmp_path / "four.glb"
-    res = CliRunner().invoke(app, ["export", str(work.root), "--to", str(out),
-                                   "--max-influences", "4", "-q"])  # fmt: skip
+    res = CliRunner().invoke(
+        app, ["export", str(work.root), "--to", str(out), "--max-influences", "4", "-q"]
+    )
     assert res.exit_code == 0, res.output
     doc, blob = read_glb(out.read_bytes())
     attrs = doc["meshes"][0]["primitives"][0]["attributes"]

@@ -50,10 +50,16 @@ def test_sequence_range_and_unreadable_file(gappy_work) -> None:
         load_sequence(gappy_work, "fit", FrameRange(2, 4))
 
 
-@pytest.mark.parametrize(("text", "expected"), [
-    (None, FrameRange()), ("3:9", FrameRange(3, 9)), ("3:", FrameRange(3, None)),
-    (":9", FrameRange(None, 9)), ("4", FrameRange(4, 5)),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (None, FrameRange()),
+        ("3:9", FrameRange(3, 9)),
+        ("3:", FrameRange(3, None)),
+        (":9", FrameRange(None, 9)),
+        ("4", FrameRange(4, 5)),
+    ],
+)
 def test_parse_frame_range(text, expected) -> None:
     assert parse_frame_range(text) == expected
 
@@ -97,8 +103,9 @@ def test_target_under_a_file_is_unwritable(work, model, tmp_path: Path) -> None:
     (tmp_path / "plain.txt").write_text("x")
     with pytest.raises(PermissionDenied, match="cannot write .*not a writable folder"):
         export_work(work.root, tmp_path / "plain.txt" / "x.bvh", model)
-    res = runner.invoke(app, ["export", str(work.root), "--to",
-                              str(tmp_path / "plain.txt" / "x.glb")])  # fmt: skip
+    res = runner.invoke(
+        app, ["export", str(work.root), "--to", str(tmp_path / "plain.txt" / "x.glb")]
+    )
     assert res.exit_code == PermissionDenied.exit_code and "cannot write" in res.stderr
 
 
@@ -136,20 +143,35 @@ def test_cli_export_summary_lists_gaps(gappy_work, tmp_path: Path) -> None:
 
 def test_cli_export_frames_and_stage(gappy_work, tmp_path: Path) -> None:
     out = tmp_path / "c.json"
-    res = runner.invoke(app, ["export", str(gappy_work.root), "--to", str(out),
-                              "--frames", "4:8", "--stage", "fit", "-q"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "export",
+            str(gappy_work.root),
+            "--to",
+            str(out),
+            "--frames",
+            "4:8",
+            "--stage",
+            "fit",
+            "-q",
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert res.stderr == ""
     assert '"frame":4' in out.read_text() and '"frame":1,' not in out.read_text()
 
 
-@pytest.mark.parametrize(("args", "code", "message"), [
-    (["--to", "x.fbx"], UsageError.exit_code, "unknown format"),
-    (["--to", "x.bvh", "--stage", "refine"], StageInputMissing.exit_code, "no refine results"),
-    (["--to", "x.bvh", "--frames", "9:3"], UsageError.exit_code, "range is empty"),
-    (["--to", "x.bvh", "--frames", "100:200"], NoFrames.exit_code, "no readable results"),
-    (["--to", "x.bvh", "--fps", "-2"], UsageError.exit_code, "--fps"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("args", "code", "message"),
+    [
+        (["--to", "x.fbx"], UsageError.exit_code, "unknown format"),
+        (["--to", "x.bvh", "--stage", "refine"], StageInputMissing.exit_code, "no refine results"),
+        (["--to", "x.bvh", "--frames", "9:3"], UsageError.exit_code, "range is empty"),
+        (["--to", "x.bvh", "--frames", "100:200"], NoFrames.exit_code, "no readable results"),
+        (["--to", "x.bvh", "--fps", "-2"], UsageError.exit_code, "--fps"),
+    ],
+)
 def test_cli_export_errors(work: WorkDir, tmp_path: Path, args, code, message) -> None:
     args = [a if not a.startswith("x.") else str(tmp_path / a) for a in args]
     res = runner.invoke(app, ["export", str(work.root), *args])

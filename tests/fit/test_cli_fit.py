@@ -50,15 +50,23 @@ def setup(tmp_path_factory):
     records = []
     for i, truth in enumerate(truths):
         intr = (CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy)
-        meas = synthetic.synthetic_measurements(km, truth, intr, np.random.default_rng(i),
-                                                noise_px=0.5, noise_deg=2.0)  # fmt: skip
+        meas = synthetic.synthetic_measurements(
+            km, truth, intr, np.random.default_rng(i), noise_px=0.5, noise_deg=2.0
+        )
         records.append(detect_record(meas))
-    return {"root": root, "model": model_path, "frames": frames, "truths": truths,
-            "records": records, "km": km}  # fmt: skip
+    return {
+        "root": root,
+        "model": model_path,
+        "frames": frames,
+        "truths": truths,
+        "records": records,
+        "km": km,
+    }
 
 
-def _work(setup, tmp_path: Path, drop: tuple[int, ...] = (), no_person: tuple[int, ...] = ()
-          ) -> Path:  # fmt: skip
+def _work(
+    setup, tmp_path: Path, drop: tuple[int, ...] = (), no_person: tuple[int, ...] = ()
+) -> Path:
     work = WorkDir(tmp_path / "work")
     src = open_source(str(setup["frames"]))
     work.init(src.info, CAMERA, {"start": 0, "end": None, "step": 1})
@@ -69,8 +77,17 @@ def _work(setup, tmp_path: Path, drop: tuple[int, ...] = (), no_person: tuple[in
         rec = dict(rec)
         if i in no_person:
             rec = {k: (np.zeros_like(v) if k.endswith("conf") else v) for k, v in rec.items()}
-        work.write_frame("detect", i, {**rec, "fingerprint": f"det{i}", "schema_version": 1,
-                                       "frame_index": i, "stage": "detect"})  # fmt: skip
+        work.write_frame(
+            "detect",
+            i,
+            {
+                **rec,
+                "fingerprint": f"det{i}",
+                "schema_version": 1,
+                "frame_index": i,
+                "stage": "detect",
+            },
+        )
     return work.root
 
 
@@ -113,8 +130,9 @@ def test_given_shape_is_used_and_changes_fingerprints(setup, tmp_path):
     assert str(shape["origin"]).startswith("--shape")
     np.testing.assert_allclose(read_npz(work / "fit" / "000003.npz")["phi"], [0.5, 0, 0, 0])
     write_npz(other, {"phi": np.array([0.2, 0.0, 0.0, 0.0], np.float32)})
-    res = runner.invoke(app, ["fit", str(work), "--model", str(setup["model"]), "--shape",
-                              str(other)])  # fmt: skip
+    res = runner.invoke(
+        app, ["fit", str(work), "--model", str(setup["model"]), "--shape", str(other)]
+    )
     assert "6 computed, 0 already done" in res.output
 
 

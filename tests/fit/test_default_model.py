@@ -50,8 +50,10 @@ def _fit(km, truth, settings=None, **noise):
 def test_exact_data_within_10mm(default):
     # The pose prior (w_p = 200) biases the optimum a little: we see 7-9 mm here.
     model, km = default
-    errs = [_errors(model, km, t, _fit(km, t).params).mean() for t in
-            (prior_pose(model, s) for s in SEEDS)]  # fmt: skip
+    errs = [
+        _errors(model, km, t, _fit(km, t).params).mean()
+        for t in (prior_pose(model, s) for s in SEEDS)
+    ]
     assert np.mean(errs) < 0.010 and max(errs) < 0.012, errs
 
 

@@ -14,8 +14,9 @@ SEEDS = (1, 3, 4)
 
 
 def _fit(km, meas, phi, settings=None, previous=None, previous_cost=None):
-    return fit_measurements(km, meas, INTR, SIZE, phi, settings or FitSettings(), previous,
-                            previous_cost=previous_cost)  # fmt: skip
+    return fit_measurements(
+        km, meas, INTR, SIZE, phi, settings or FitSettings(), previous, previous_cost=previous_cost
+    )
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -28,10 +29,18 @@ def test_exact_data_recovers_joints_within_10mm(human, km, seed):
     assert err.mean() < 0.010, f"MPJPE {err.mean() * 1000:.1f} mm"
     assert fit.reprojection_px["body"] < 1.0
     names = [s.name for s in fit.stages]
-    assert names == ["torso", "limbs", "feet_init", "body", "feet", "face", "L_hand",
-                     "R_hand"]
-    assert set(fit.terms) >= {"body_2d", "body_pof", "L_hand_2d", "R_hand_pof", "face_2d",
-                              "L_foot_2d", "body_prior", "shape", "expression"}  # fmt: skip
+    assert names == ["torso", "limbs", "feet_init", "body", "feet", "face", "L_hand", "R_hand"]
+    assert set(fit.terms) >= {
+        "body_2d",
+        "body_pof",
+        "L_hand_2d",
+        "R_hand_pof",
+        "face_2d",
+        "L_foot_2d",
+        "body_prior",
+        "shape",
+        "expression",
+    }
 
 
 def test_noise_keeps_error_bounded(human, km):
@@ -39,8 +48,9 @@ def test_noise_keeps_error_bounded(human, km):
     errs = []
     for seed in SEEDS:
         truth = random_pose(human, seed)
-        meas = synthetic.synthetic_measurements(km, truth, INTR, np.random.default_rng(seed),
-                                                noise_px=2.0, noise_deg=5.0)  # fmt: skip
+        meas = synthetic.synthetic_measurements(
+            km, truth, INTR, np.random.default_rng(seed), noise_px=2.0, noise_deg=5.0
+        )
         fit, _, _ = _fit(km, meas, truth.phi)
         errs.append(root_relative_errors(human, km, truth, fit.params).mean())
         assert fit.reprojection_px["body"] < 6.0
@@ -59,8 +69,7 @@ def test_thirty_percent_missing_still_converges(human, km):
 
 def test_body_only(human, km):
     truth = random_pose(human, 3)
-    meas = synthetic.synthetic_measurements(km, truth, INTR, groups=("body",),
-                                            pof_groups=("body",))  # fmt: skip
+    meas = synthetic.synthetic_measurements(km, truth, INTR, groups=("body",), pof_groups=("body",))
     fit, _, _ = _fit(km, meas, truth.phi)
     assert set(fit.terms) & {"L_hand_2d", "face_2d"} == set()
     body = [j for j in body_joints(human) if "ankle" not in human.joint_names[j]]
@@ -70,8 +79,7 @@ def test_body_only(human, km):
 
 def test_with_hands_recovers_fingers(human, km):
     truth = random_pose(human, 4)
-    meas = synthetic.synthetic_measurements(km, truth, INTR,
-                                            groups=("body", "L_hand", "R_hand"))  # fmt: skip
+    meas = synthetic.synthetic_measurements(km, truth, INTR, groups=("body", "L_hand", "R_hand"))
     fit, _, _ = _fit(km, meas, truth.phi)
     err = root_relative_errors(human, km, truth, fit.params)
     hands = list(human.joint_groups["L_hand"]) + list(human.joint_groups["R_hand"])
@@ -114,10 +122,12 @@ def test_warm_start_skips_cold_stages_and_tracks(human, km):
     truth = random_pose(human, 3)
     first, _, _ = _fit(km, synthetic.synthetic_measurements(km, truth, INTR), truth.phi)
     rng = np.random.default_rng(5)
-    nxt = truth.replace(theta=truth.theta + rng.normal(size=truth.theta.shape) * 0.03,
-                        t=truth.t + 0.02)  # fmt: skip
-    fit, _, warm = _fit(km, synthetic.synthetic_measurements(km, nxt, INTR), truth.phi,
-                        previous=first.params)  # fmt: skip
+    nxt = truth.replace(
+        theta=truth.theta + rng.normal(size=truth.theta.shape) * 0.03, t=truth.t + 0.02
+    )
+    fit, _, warm = _fit(
+        km, synthetic.synthetic_measurements(km, nxt, INTR), truth.phi, previous=first.params
+    )
     assert warm and [s.name for s in fit.stages] == ["body", "feet", "face", "L_hand", "R_hand"]
     assert root_relative_errors(human, km, nxt, fit.params).mean() < 0.010
 
@@ -142,8 +152,9 @@ def test_weak_perspective_fits_a_distant_person(human, km):
     truth = random_pose(human, 3, depth=12.0)
     intr = (3000.0, 3000.0, 640.0, 360.0)
     meas = synthetic.synthetic_measurements(km, truth, intr)
-    fit, problem, _ = fit_measurements(km, meas, intr, SIZE, truth.phi,
-                                       FitSettings(projection="weak"))  # fmt: skip
+    fit, problem, _ = fit_measurements(
+        km, meas, intr, SIZE, truth.phi, FitSettings(projection="weak")
+    )
     assert problem.projection == "weak" and fit.converged
     assert fit.reprojection_px["body"] < 3.0
     assert root_relative_errors(human, km, truth, fit.params).mean() < 0.03
@@ -158,11 +169,15 @@ def test_upper_body_only_legs_hang_down(human, km):
     conf[[8, 9, 10, 11, 12, 13]] = 0.0  # hips, knees, ankles out of the picture
     pof_conf = meas.pofs["body"].conf.copy()
     pof_conf[6:12] = 0.0
-    meas = type(meas)({**meas.keypoints, "body": type(body)(body.uv, conf),
-                       "L_foot": type(body)(meas.keypoints["L_foot"].uv, np.zeros(3)),
-                       "R_foot": type(body)(meas.keypoints["R_foot"].uv, np.zeros(3))},
-                      {**meas.pofs, "body": type(meas.pofs["body"])(meas.pofs["body"].dirs,
-                                                                     pof_conf)})  # fmt: skip
+    meas = type(meas)(
+        {
+            **meas.keypoints,
+            "body": type(body)(body.uv, conf),
+            "L_foot": type(body)(meas.keypoints["L_foot"].uv, np.zeros(3)),
+            "R_foot": type(body)(meas.keypoints["R_foot"].uv, np.zeros(3)),
+        },
+        {**meas.pofs, "body": type(meas.pofs["body"])(meas.pofs["body"].dirs, pof_conf)},
+    )
     fit, problem, _ = _fit(km, meas, truth.phi)
     assert problem.upper_body
     kp = fit.keypoints[km.slices["body"]]
@@ -171,8 +186,11 @@ def test_upper_body_only_legs_hang_down(human, km):
             d = (kp[b] - kp[a]) / np.linalg.norm(kp[b] - kp[a])
             assert d[1] > np.cos(np.deg2rad(15)), d  # within 15 degrees of straight down
     # The arms and head, relative to the neck (the pelvis itself is not seen).
-    upper = [j for j in body_joints(human) if any(s in human.joint_names[j]
-             for s in ("shoulder", "elbow", "wrist", "neck", "head"))]  # fmt: skip
+    upper = [
+        j
+        for j in body_joints(human)
+        if any(s in human.joint_names[j] for s in ("shoulder", "elbow", "wrist", "neck", "head"))
+    ]
     neck = human.joint_names.index("neck")
     a, b = km.joints(truth), km.joints(fit.params)
     err = np.linalg.norm((a[upper] - a[neck]) - (b[upper] - b[neck]), axis=1)

@@ -35,9 +35,9 @@ def test_estimate_shape_recovers_proportions(human, km):
     frames = {}
     for i in range(4):
         truth = random_pose(human, 10 + i, scale=0.2, phi=phi)
-        frames[3 * i] = synthetic.synthetic_measurements(km, truth, INTR,
-                                                         np.random.default_rng(i),
-                                                         noise_px=1.0, noise_deg=2.0)  # fmt: skip
+        frames[3 * i] = synthetic.synthetic_measurements(
+            km, truth, INTR, np.random.default_rng(i), noise_px=1.0, noise_deg=2.0
+        )
     # Measurements this accurate (a network of the paper's kind) deserve the weak shape
     # prior; the default's strong one is for the default detector (monocap fit --shape-weight).
     settings = FitSettings(weights=Weights(shape=1.0))
@@ -56,8 +56,9 @@ def test_default_shape_prior_holds_noisy_shapes_near_the_mean(human, km):
     frames = {}
     for i in range(4):
         truth = random_pose(human, 20 + i, scale=0.2)
-        frames[i] = synthetic.synthetic_measurements(km, truth, INTR, np.random.default_rng(i),
-                                                     noise_px=3.0, noise_deg=12.0)  # fmt: skip
+        frames[i] = synthetic.synthetic_measurements(
+            km, truth, INTR, np.random.default_rng(i), noise_px=3.0, noise_deg=12.0
+        )
     strong = estimate_shape(km, frames, INTR, SIZE, FitSettings())
     weak = estimate_shape(km, frames, INTR, SIZE, FitSettings(weights=Weights(shape=1.0)))
     assert np.abs(strong.phi).max() < 0.5

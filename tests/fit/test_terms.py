@@ -131,9 +131,10 @@ def test_upper_body_assumption_replaces_unseen_legs():
     uv[11] = [110.0, 600.0]  # the left hip below the image too
     conf = np.full(18, 0.9)
     dirs = np.tile([[1.0, 0.0, 0.0]], (17, 1))
-    meas = Measurements({"body": Keypoints2D(uv, conf),
-                         "L_foot": Keypoints2D(np.zeros((3, 2)), np.ones(3))},
-                        {"body": Orientations(dirs, np.ones(17))})  # fmt: skip
+    meas = Measurements(
+        {"body": Keypoints2D(uv, conf), "L_foot": Keypoints2D(np.zeros((3, 2)), np.ones(3))},
+        {"body": Orientations(dirs, np.ones(17))},
+    )
     # Confident knees and ankles, but outside a 640 x 480 image: not seen.
     assert not is_upper_body_only(meas)
     assert is_upper_body_only(meas, (640, 480))

@@ -28,7 +28,11 @@ def test_image_dir_in_natural_order_and_streamed(image_dir: Path):
 def test_glob_source(image_dir: Path):
     src = open_source(str(image_dir / "f1*.png"))
     assert [src.frame_name(i) for i in range(src.info.frame_count)] == [
-        "f1.png", "f10.png", "f11.png", "f12.png"]
+        "f1.png",
+        "f10.png",
+        "f11.png",
+        "f12.png",
+    ]
 
 
 def test_video_source_streams_selected_frames(video: Path):

@@ -95,8 +95,13 @@ def test_open_model_interface():
     assert model.input_name == "input_1"
     assert model.input_shape == (1, 256, 256, 3)
     assert model.input_layout == "NHWC"
-    assert model.output_names == ("Identity", "Identity_1", "Identity_2", "Identity_3",
-                                  "Identity_4")
+    assert model.output_names == (
+        "Identity",
+        "Identity_1",
+        "Identity_2",
+        "Identity_3",
+        "Identity_4",
+    )
     x = np.zeros((256, 256, 3), np.float32)  # a single image without its batch axis
     out = model.infer(x)
     assert out["Identity"].shape == (1, 195)

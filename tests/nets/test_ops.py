@@ -72,19 +72,39 @@ def weights(*shape: int) -> np.ndarray:
 def test_conv_2d(h, w, k, s, d, padding, act):
     cin, cout = 3, 4
     oh, ow = out_size(h, k, s, d, padding), out_size(w, k, s, d, padding)
-    tensors = [T("x", (1, h, w, cin)), T("w", (cout, k, k, cin), data=weights(cout, k, k, cin)),
-               T("b", (cout,), data=weights(cout)), T("y", (1, oh, ow, cout))]
-    opts = {"Padding": PADDING[padding], "StrideW": s, "StrideH": s,
-            "DilationWFactor": d, "DilationHFactor": d, "FusedActivationFunction": ACT[act]}
+    tensors = [
+        T("x", (1, h, w, cin)),
+        T("w", (cout, k, k, cin), data=weights(cout, k, k, cin)),
+        T("b", (cout,), data=weights(cout)),
+        T("y", (1, oh, ow, cout)),
+    ]
+    opts = {
+        "Padding": PADDING[padding],
+        "StrideW": s,
+        "StrideH": s,
+        "DilationWFactor": d,
+        "DilationHFactor": d,
+        "FusedActivationFunction": ACT[act],
+    }
     check(tensors, [Op("CONV_2D", [0, 1, 2], [3], "Conv2DOptions", opts)], [0], [3])
 
 
 @pytest.mark.parametrize("act,s", [("NONE", 1), ("RELU6", 2)])
 def test_conv_with_one_output_channel(act, s):
-    tensors = [T("x", (1, 9, 8, 6)), T("w", (1, 3, 3, 6), data=weights(1, 3, 3, 6)),
-               T("b", (1,), data=weights(1)), T("y", (1, math.ceil(9 / s), 4 if s == 2 else 8, 1))]
-    opts = {"Padding": 0, "StrideW": s, "StrideH": s, "DilationWFactor": 1, "DilationHFactor": 1,
-            "FusedActivationFunction": ACT[act]}
+    tensors = [
+        T("x", (1, 9, 8, 6)),
+        T("w", (1, 3, 3, 6), data=weights(1, 3, 3, 6)),
+        T("b", (1,), data=weights(1)),
+        T("y", (1, math.ceil(9 / s), 4 if s == 2 else 8, 1)),
+    ]
+    opts = {
+        "Padding": 0,
+        "StrideW": s,
+        "StrideH": s,
+        "DilationWFactor": 1,
+        "DilationHFactor": 1,
+        "FusedActivationFunction": ACT[act],
+    }
     data = check(tensors, [Op("CONV_2D", [0, 1, 2], [3], "Conv2DOptions", opts)], [0], [3])
     assert "ReduceSum" in [n.op_type for n in convert_tflite(data, "tiny").graph.node]
 
@@ -103,23 +123,45 @@ def test_fused_tanh_is_refused_naming_op_and_model():
 def test_depthwise_conv_2d(mult, s, padding):
     h, w, c, k = 9, 8, 3, 3
     oh, ow = out_size(h, k, s, 1, padding), out_size(w, k, s, 1, padding)
-    tensors = [T("x", (1, h, w, c)), T("w", (1, k, k, c * mult), data=weights(1, k, k, c * mult)),
-               T("b", (c * mult,), data=weights(c * mult)), T("y", (1, oh, ow, c * mult))]
-    opts = {"Padding": PADDING[padding], "StrideW": s, "StrideH": s, "DepthMultiplier": mult,
-            "DilationWFactor": 1, "DilationHFactor": 1}
-    check(tensors, [Op("DEPTHWISE_CONV_2D", [0, 1, 2], [3], "DepthwiseConv2DOptions", opts)],
-          [0], [3])
+    tensors = [
+        T("x", (1, h, w, c)),
+        T("w", (1, k, k, c * mult), data=weights(1, k, k, c * mult)),
+        T("b", (c * mult,), data=weights(c * mult)),
+        T("y", (1, oh, ow, c * mult)),
+    ]
+    opts = {
+        "Padding": PADDING[padding],
+        "StrideW": s,
+        "StrideH": s,
+        "DepthMultiplier": mult,
+        "DilationWFactor": 1,
+        "DilationHFactor": 1,
+    }
+    check(
+        tensors, [Op("DEPTHWISE_CONV_2D", [0, 1, 2], [3], "DepthwiseConv2DOptions", opts)], [0], [3]
+    )
 
 
 def test_float16_weights_through_dequantize_are_exact():
     # DEQUANTIZE of a float16 constant must fold to exactly the widened float32 values.
     w16 = weights(4, 3, 3, 2).astype(np.float16)
-    tensors = [T("x", (1, 5, 5, 2)), T("w16", w16.shape, np.float16, data=w16),
-               T("w", w16.shape), T("y", (1, 5, 5, 4)), T("b", (4,), data=weights(4))]
-    ops = [Op("DEQUANTIZE", [1], [2]),
-           Op("CONV_2D", [0, 2, 4], [3], "Conv2DOptions",
-              {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1,
-               "DilationHFactor": 1})]
+    tensors = [
+        T("x", (1, 5, 5, 2)),
+        T("w16", w16.shape, np.float16, data=w16),
+        T("w", w16.shape),
+        T("y", (1, 5, 5, 4)),
+        T("b", (4,), data=weights(4)),
+    ]
+    ops = [
+        Op("DEQUANTIZE", [1], [2]),
+        Op(
+            "CONV_2D",
+            [0, 2, 4],
+            [3],
+            "Conv2DOptions",
+            {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1, "DilationHFactor": 1},
+        ),
+    ]
     data = check(tensors, ops, [0], [3])
     from monocap.nets.builder import Builder
     from monocap.nets.ops import OPS
@@ -134,13 +176,23 @@ def test_float16_weights_through_dequantize_are_exact():
 
 def test_int8_per_channel_dequantize():
     q = W_RNG.integers(-127, 128, size=(3, 1, 1, 2)).astype(np.int8)
-    tensors = [T("x", (1, 4, 4, 2)), T("q", q.shape, np.int8, data=q, scale=[0.1, 0.02, 0.5],
-                                       zero_point=[0, 3, -2], axis=0),
-               T("w", q.shape), T("y", (1, 4, 4, 3)), T("b", (3,), data=weights(3))]
-    ops = [Op("DEQUANTIZE", [1], [2]),
-           Op("CONV_2D", [0, 2, 4], [3], "Conv2DOptions",
-              {"Padding": 1, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1,
-               "DilationHFactor": 1})]
+    tensors = [
+        T("x", (1, 4, 4, 2)),
+        T("q", q.shape, np.int8, data=q, scale=[0.1, 0.02, 0.5], zero_point=[0, 3, -2], axis=0),
+        T("w", q.shape),
+        T("y", (1, 4, 4, 3)),
+        T("b", (3,), data=weights(3)),
+    ]
+    ops = [
+        Op("DEQUANTIZE", [1], [2]),
+        Op(
+            "CONV_2D",
+            [0, 2, 4],
+            [3],
+            "Conv2DOptions",
+            {"Padding": 1, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1, "DilationHFactor": 1},
+        ),
+    ]
     check(tensors, ops, [0], [3])
 
 
@@ -155,14 +207,25 @@ def test_densify_csr_fp16_weights():
         vals += dense[o, 0, 0, nz].tolist()
         seg.append(len(idx))
     sp = Sparse([0, 1, 2, 3], [("dense", 4), ("dense", 1), ("dense", 1), ("csr", seg, idx)])
-    tensors = [T("x", (1, 3, 3, 6)), T("ws", dense.shape, np.float16,
-                                       data=np.array(vals, np.float16), sparsity=sp),
-               T("w16", dense.shape, np.float16), T("w", dense.shape), T("y", (1, 3, 3, 4)),
-               T("b", (4,), data=weights(4))]
-    ops = [Op("DENSIFY", [1], [2]), Op("DEQUANTIZE", [2], [3]),
-           Op("CONV_2D", [0, 3, 5], [4], "Conv2DOptions",
-              {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1,
-               "DilationHFactor": 1})]
+    tensors = [
+        T("x", (1, 3, 3, 6)),
+        T("ws", dense.shape, np.float16, data=np.array(vals, np.float16), sparsity=sp),
+        T("w16", dense.shape, np.float16),
+        T("w", dense.shape),
+        T("y", (1, 3, 3, 4)),
+        T("b", (4,), data=weights(4)),
+    ]
+    ops = [
+        Op("DENSIFY", [1], [2]),
+        Op("DEQUANTIZE", [2], [3]),
+        Op(
+            "CONV_2D",
+            [0, 3, 5],
+            [4],
+            "Conv2DOptions",
+            {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1, "DilationHFactor": 1},
+        ),
+    ]
     check(tensors, ops, [0], [4])
 
 
@@ -172,11 +235,18 @@ def test_densify_block_sparse_against_litert():
     dense[0:2, 2:4] = [[1, 2], [3, 4]]
     dense[2:4, 0:2] = [[5, 6], [7, 8]]
     dense[2:4, 2:4] = [[9, 10], [11, 12]]
-    sp = Sparse([0, 1, 2, 3], [("dense", 2), ("csr", [0, 1, 3], [1, 0, 1]), ("dense", 2),
-                               ("dense", 2)], block_map=[0, 1])
+    sp = Sparse(
+        [0, 1, 2, 3],
+        [("dense", 2), ("csr", [0, 1, 3], [1, 0, 1]), ("dense", 2), ("dense", 2)],
+        block_map=[0, 1],
+    )
     vals = np.array([1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12], np.float32)
-    tensors = [T("x", (4, 4)), T("ws", (4, 4), data=vals, sparsity=sp), T("w", (4, 4)),
-               T("y", (4, 4))]
+    tensors = [
+        T("x", (4, 4)),
+        T("ws", (4, 4), data=vals, sparsity=sp),
+        T("w", (4, 4)),
+        T("y", (4, 4)),
+    ]
     ops = [Op("DENSIFY", [1], [2]), Op("ADD", [0, 2], [3], "AddOptions", {})]
     data = check(tensors, ops, [0], [3])
     from monocap.nets.constants import densify
@@ -191,11 +261,20 @@ def test_densify_block_sparse_against_litert():
 )
 def test_binary_ops(kind, table):
     c = 5
-    tensors = [T("a", (1, 4, 3, c)), T("b", (1, 4, 3, c)), T("k", (c,), data=weights(c)),
-               T("ab", (1, 4, 3, c)), T("y", (1, 4, 3, c)), T("s", (1, 1, 1, 1), data=[[[[1.5]]]]),
-               T("z", (1, 4, 3, c))]
-    ops = [Op(kind, [0, 1], [3], table, {"FusedActivationFunction": ACT["RELU6"]}),
-           Op(kind, [3, 2], [4], table, {}), Op(kind, [4, 5], [6], table, {})]
+    tensors = [
+        T("a", (1, 4, 3, c)),
+        T("b", (1, 4, 3, c)),
+        T("k", (c,), data=weights(c)),
+        T("ab", (1, 4, 3, c)),
+        T("y", (1, 4, 3, c)),
+        T("s", (1, 1, 1, 1), data=[[[[1.5]]]]),
+        T("z", (1, 4, 3, c)),
+    ]
+    ops = [
+        Op(kind, [0, 1], [3], table, {"FusedActivationFunction": ACT["RELU6"]}),
+        Op(kind, [3, 2], [4], table, {}),
+        Op(kind, [4, 5], [6], table, {}),
+    ]
     check(tensors, ops, [0, 1], [6])
 
 
@@ -211,17 +290,34 @@ def test_channel_only_pad_feeding_a_residual_add(before, after):
     c = 3
     pads = np.array([[0, 0], [0, 0], [0, 0], [before, after]], np.int32)
     wide = c + before + after
-    tensors = [T("x", (1, 6, 6, c)), T("p", (4, 2), np.int32, data=pads), T("mp", (1, 3, 3, c)),
-               T("padded", (1, 3, 3, wide)), T("w", (wide, 2, 2, c), data=weights(wide, 2, 2, c)),
-               T("b", (wide,), data=weights(wide)), T("conv", (1, 3, 3, wide)),
-               T("y", (1, 3, 3, wide))]
-    ops = [Op("MAX_POOL_2D", [0], [2], "Pool2DOptions",
-              {"Padding": 1, "StrideW": 2, "StrideH": 2, "FilterWidth": 2, "FilterHeight": 2}),
-           Op("PAD", [2, 1], [3], "PadOptions", {}),
-           Op("CONV_2D", [0, 4, 5], [6], "Conv2DOptions",
-              {"Padding": 1, "StrideW": 2, "StrideH": 2, "DilationWFactor": 1,
-               "DilationHFactor": 1}),
-           Op("ADD", [6, 3], [7], "AddOptions", {})]
+    tensors = [
+        T("x", (1, 6, 6, c)),
+        T("p", (4, 2), np.int32, data=pads),
+        T("mp", (1, 3, 3, c)),
+        T("padded", (1, 3, 3, wide)),
+        T("w", (wide, 2, 2, c), data=weights(wide, 2, 2, c)),
+        T("b", (wide,), data=weights(wide)),
+        T("conv", (1, 3, 3, wide)),
+        T("y", (1, 3, 3, wide)),
+    ]
+    ops = [
+        Op(
+            "MAX_POOL_2D",
+            [0],
+            [2],
+            "Pool2DOptions",
+            {"Padding": 1, "StrideW": 2, "StrideH": 2, "FilterWidth": 2, "FilterHeight": 2},
+        ),
+        Op("PAD", [2, 1], [3], "PadOptions", {}),
+        Op(
+            "CONV_2D",
+            [0, 4, 5],
+            [6],
+            "Conv2DOptions",
+            {"Padding": 1, "StrideW": 2, "StrideH": 2, "DilationWFactor": 1, "DilationHFactor": 1},
+        ),
+        Op("ADD", [6, 3], [7], "AddOptions", {}),
+    ]
     data = check(tensors, ops, [0], [7])
     assert "Pad" not in [n.op_type for n in convert_tflite(data, "tiny").graph.node]
 
@@ -231,55 +327,96 @@ def test_channel_only_pad_feeding_a_residual_add(before, after):
 def test_pools(kind, padding):
     h, w, k, s = 7, 6, 3, 2
     oh, ow = out_size(h, k, s, 1, padding), out_size(w, k, s, 1, padding)
-    opts = {"Padding": PADDING[padding], "StrideW": s, "StrideH": s, "FilterWidth": k,
-            "FilterHeight": k}
+    opts = {
+        "Padding": PADDING[padding],
+        "StrideW": s,
+        "StrideH": s,
+        "FilterWidth": k,
+        "FilterHeight": k,
+    }
     tensors = [T("x", (1, h, w, 3)), T("y", (1, oh, ow, 3))]
     check(tensors, [Op(kind, [0], [1], "Pool2DOptions", opts)], [0], [1])
 
 
 def test_reshape_of_a_spatial_map_keeps_nhwc_order():
-    tensors = [T("x", (1, 3, 4, 5)), T("w", (5, 1, 1, 5), data=weights(5, 1, 1, 5)),
-               T("c", (1, 3, 4, 5)), T("shape", (3,), np.int32, data=[1, 12, 5]),
-               T("y", (1, 12, 5)), T("b", (5,), data=weights(5))]
-    ops = [Op("CONV_2D", [0, 1, 5], [2], "Conv2DOptions",
-              {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1,
-               "DilationHFactor": 1}),
-           Op("RESHAPE", [2, 3], [4], "ReshapeOptions", {})]
+    tensors = [
+        T("x", (1, 3, 4, 5)),
+        T("w", (5, 1, 1, 5), data=weights(5, 1, 1, 5)),
+        T("c", (1, 3, 4, 5)),
+        T("shape", (3,), np.int32, data=[1, 12, 5]),
+        T("y", (1, 12, 5)),
+        T("b", (5,), data=weights(5)),
+    ]
+    ops = [
+        Op(
+            "CONV_2D",
+            [0, 1, 5],
+            [2],
+            "Conv2DOptions",
+            {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1, "DilationHFactor": 1},
+        ),
+        Op("RESHAPE", [2, 3], [4], "ReshapeOptions", {}),
+    ]
     check(tensors, ops, [0], [4])
 
 
 def test_concatenation_4d_and_3d():
-    tensors = [T("a", (1, 2, 3, 2)), T("b", (1, 2, 3, 3)), T("ab", (1, 2, 3, 5)),
-               T("s", (3,), np.int32, data=[1, 6, 5]), T("r", (1, 6, 5)), T("q", (1, 4, 5)),
-               T("y", (1, 10, 5))]
-    ops = [Op("CONCATENATION", [0, 1], [2], "ConcatenationOptions", {"Axis": -1}),
-           Op("RESHAPE", [2, 3], [4], "ReshapeOptions", {}),
-           Op("CONCATENATION", [4, 5], [6], "ConcatenationOptions", {"Axis": 1})]
+    tensors = [
+        T("a", (1, 2, 3, 2)),
+        T("b", (1, 2, 3, 3)),
+        T("ab", (1, 2, 3, 5)),
+        T("s", (3,), np.int32, data=[1, 6, 5]),
+        T("r", (1, 6, 5)),
+        T("q", (1, 4, 5)),
+        T("y", (1, 10, 5)),
+    ]
+    ops = [
+        Op("CONCATENATION", [0, 1], [2], "ConcatenationOptions", {"Axis": -1}),
+        Op("RESHAPE", [2, 3], [4], "ReshapeOptions", {}),
+        Op("CONCATENATION", [4, 5], [6], "ConcatenationOptions", {"Axis": 1}),
+    ]
     check(tensors, ops, [0, 1, 5], [6])
 
 
 @pytest.mark.parametrize("align,half", [(False, False), (True, False), (False, True)])
 @pytest.mark.parametrize("size", [(10, 8), (7, 11), (3, 2)])
 def test_resize_bilinear(align, half, size):
-    tensors = [T("x", (1, 5, 4, 3)), T("size", (2,), np.int32, data=list(size)),
-               T("y", (1, *size, 3))]
+    tensors = [
+        T("x", (1, 5, 4, 3)),
+        T("size", (2,), np.int32, data=list(size)),
+        T("y", (1, *size, 3)),
+    ]
     opts = {"AlignCorners": align, "HalfPixelCenters": half}
     check(tensors, [Op("RESIZE_BILINEAR", [0, 1], [2], "ResizeBilinearOptions", opts)], [0], [2])
 
 
 def test_depth_to_space():
     tensors = [T("x", (1, 3, 2, 12)), T("y", (1, 6, 4, 3))]
-    check(tensors, [Op("DEPTH_TO_SPACE", [0], [1], "DepthToSpaceOptions", {"BlockSize": 2})],
-          [0], [1])
+    check(
+        tensors, [Op("DEPTH_TO_SPACE", [0], [1], "DepthToSpaceOptions", {"BlockSize": 2})], [0], [1]
+    )
 
 
 def test_prelu_and_unary_ops():
     c = 4
-    tensors = [T("x", (1, 3, 3, c)), T("alpha", (1, 1, c), data=weights(1, 1, c)),
-               T("p", (1, 3, 3, c)), T("r", (1, 3, 3, c)), T("l", (1, 3, 3, c)),
-               T("hs", (1, 3, 3, c)), T("t", (1, 3, 3, c)), T("r6", (1, 3, 3, c))]
-    ops = [Op("PRELU", [0, 1], [2]), Op("RELU", [0], [3]), Op("LOGISTIC", [0], [4]),
-           Op("HARD_SWISH", [0], [5]), Op("TANH", [0], [6]), Op("RELU6", [0], [7])]
+    tensors = [
+        T("x", (1, 3, 3, c)),
+        T("alpha", (1, 1, c), data=weights(1, 1, c)),
+        T("p", (1, 3, 3, c)),
+        T("r", (1, 3, 3, c)),
+        T("l", (1, 3, 3, c)),
+        T("hs", (1, 3, 3, c)),
+        T("t", (1, 3, 3, c)),
+        T("r6", (1, 3, 3, c)),
+    ]
+    ops = [
+        Op("PRELU", [0, 1], [2]),
+        Op("RELU", [0], [3]),
+        Op("LOGISTIC", [0], [4]),
+        Op("HARD_SWISH", [0], [5]),
+        Op("TANH", [0], [6]),
+        Op("RELU6", [0], [7]),
+    ]
     check(tensors, ops, [0], [2, 3, 4, 5, 6, 7], lo=-8.0, hi=8.0)
 
 
@@ -287,22 +424,46 @@ def test_prelu_and_unary_ops():
 def test_mean_then_fully_connected(keep):
     c, o = 6, 4
     mean_shape = (1, 1, 1, c) if keep else (1, c)
-    tensors = [T("x", (1, 5, 4, c)), T("axes", (2,), np.int32, data=[1, 2]), T("m", mean_shape),
-               T("w", (o, c), data=weights(o, c)), T("b", (o,), data=weights(o)), T("y", (1, o))]
-    ops = [Op("MEAN", [0, 1], [2], "ReducerOptions", {"KeepDims": keep}),
-           Op("FULLY_CONNECTED", [2, 3, 4], [5], "FullyConnectedOptions",
-              {"FusedActivationFunction": ACT["RELU"]})]
+    tensors = [
+        T("x", (1, 5, 4, c)),
+        T("axes", (2,), np.int32, data=[1, 2]),
+        T("m", mean_shape),
+        T("w", (o, c), data=weights(o, c)),
+        T("b", (o,), data=weights(o)),
+        T("y", (1, o)),
+    ]
+    ops = [
+        Op("MEAN", [0, 1], [2], "ReducerOptions", {"KeepDims": keep}),
+        Op(
+            "FULLY_CONNECTED",
+            [2, 3, 4],
+            [5],
+            "FullyConnectedOptions",
+            {"FusedActivationFunction": ACT["RELU"]},
+        ),
+    ]
     check(tensors, ops, [0], [5])
 
 
 def test_fully_connected_over_a_spatial_map_flattens_in_nhwc_order():
-    tensors = [T("x", (1, 2, 3, 4)), T("w", (4, 1, 1, 4), data=weights(4, 1, 1, 4)),
-               T("c", (1, 2, 3, 4)), T("fw", (5, 24), data=weights(5, 24)), T("y", (1, 5)),
-               T("b", (4,), data=weights(4))]
-    ops = [Op("CONV_2D", [0, 1, 5], [2], "Conv2DOptions",
-              {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1,
-               "DilationHFactor": 1}),
-           Op("FULLY_CONNECTED", [2, 3, -1], [4], "FullyConnectedOptions", {})]
+    tensors = [
+        T("x", (1, 2, 3, 4)),
+        T("w", (4, 1, 1, 4), data=weights(4, 1, 1, 4)),
+        T("c", (1, 2, 3, 4)),
+        T("fw", (5, 24), data=weights(5, 24)),
+        T("y", (1, 5)),
+        T("b", (4,), data=weights(4)),
+    ]
+    ops = [
+        Op(
+            "CONV_2D",
+            [0, 1, 5],
+            [2],
+            "Conv2DOptions",
+            {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1, "DilationHFactor": 1},
+        ),
+        Op("FULLY_CONNECTED", [2, 3, -1], [4], "FullyConnectedOptions", {}),
+    ]
     check(tensors, ops, [0], [4])
 
 
@@ -316,22 +477,29 @@ def test_fully_connected_over_a_spatial_map_flattens_in_nhwc_order():
     ],
 )
 def test_strided_slice(begin, end, strides, bm, em, sm, out):
-    tensors = [T("x", (1, 3, 4, 3)), T("b", (4,), np.int32, data=begin),
-               T("e", (4,), np.int32, data=end), T("s", (4,), np.int32, data=strides),
-               T("y", out)]
+    tensors = [
+        T("x", (1, 3, 4, 3)),
+        T("b", (4,), np.int32, data=begin),
+        T("e", (4,), np.int32, data=end),
+        T("s", (4,), np.int32, data=strides),
+        T("y", out),
+    ]
     opts = {"BeginMask": bm, "EndMask": em, "ShrinkAxisMask": sm}
-    check(tensors, [Op("STRIDED_SLICE", [0, 1, 2, 3], [4], "StridedSliceOptions", opts)],
-          [0], [4])
+    check(tensors, [Op("STRIDED_SLICE", [0, 1, 2, 3], [4], "StridedSliceOptions", opts)], [0], [4])
 
 
-@pytest.mark.parametrize("padding,stride,k,size", [("SAME", 2, 2, 4), ("SAME", 2, 3, 4),
-                                                  ("VALID", 2, 3, 3)])
+@pytest.mark.parametrize(
+    "padding,stride,k,size", [("SAME", 2, 2, 4), ("SAME", 2, 3, 4), ("VALID", 2, 3, 3)]
+)
 def test_transpose_conv_builtin(padding, stride, k, size):
     cin, cout = 3, 2
     oh = size * stride if padding == "SAME" else (size - 1) * stride + k
-    tensors = [T("shape", (4,), np.int32, data=[1, oh, oh, cout]),
-               T("w", (cout, k, k, cin), data=weights(cout, k, k, cin)),
-               T("x", (1, size, size, cin)), T("y", (1, oh, oh, cout))]
+    tensors = [
+        T("shape", (4,), np.int32, data=[1, oh, oh, cout]),
+        T("w", (cout, k, k, cin), data=weights(cout, k, k, cin)),
+        T("x", (1, size, size, cin)),
+        T("y", (1, oh, oh, cout)),
+    ]
     opts = {"Padding": PADDING[padding], "StrideW": stride, "StrideH": stride}
     check(tensors, [Op("TRANSPOSE_CONV", [0, 1, 2], [3], "TransposeConvOptions", opts)], [2], [3])
 
@@ -339,8 +507,12 @@ def test_transpose_conv_builtin(padding, stride, k, size):
 def test_mediapipe_convolution2d_transpose_bias():
     cin, cout = 4, 2
     raw = struct.pack("<3i", 1, 2, 2)  # TfLiteTransposeConvParams: SAME, stride 2x2
-    tensors = [T("x", (1, 3, 3, cin)), T("w", (cout, 2, 2, cin), data=weights(cout, 2, 2, cin)),
-               T("b", (cout,), data=weights(cout)), T("y", (1, 6, 6, cout))]
+    tensors = [
+        T("x", (1, 3, 3, cin)),
+        T("w", (cout, 2, 2, cin), data=weights(cout, 2, 2, cin)),
+        T("b", (cout,), data=weights(cout)),
+        T("y", (1, 6, 6, cout)),
+    ]
     op = Op("CUSTOM:Convolution2DTransposeBias", [0, 1, 2], [3], custom_options=raw)
     try:
         check(tensors, [op], [0], [3])
@@ -351,13 +523,21 @@ def test_mediapipe_convolution2d_transpose_bias():
 def test_conv_add_relu6_fusion_matches_and_fuses():
     c = 8
     conv = {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1, "DilationHFactor": 1}
-    tensors = [T("x", (1, 6, 6, c)), T("w1", (c, 3, 3, c), data=weights(c, 3, 3, c)),
-               T("a", (1, 6, 6, c)), T("w2", (c, 1, 1, c), data=weights(c, 1, 1, c)),
-               T("b2", (c,), data=weights(c)), T("bo", (1, 6, 6, c)), T("y", (1, 6, 6, c)),
-               T("b1", (c,), data=weights(c))]
-    ops = [Op("CONV_2D", [0, 1, 7], [2], "Conv2DOptions", {**conv, "FusedActivationFunction": 3}),
-           Op("CONV_2D", [2, 3, 4], [5], "Conv2DOptions", conv),
-           Op("ADD", [5, 2], [6], "AddOptions", {"FusedActivationFunction": ACT["RELU6"]})]
+    tensors = [
+        T("x", (1, 6, 6, c)),
+        T("w1", (c, 3, 3, c), data=weights(c, 3, 3, c)),
+        T("a", (1, 6, 6, c)),
+        T("w2", (c, 1, 1, c), data=weights(c, 1, 1, c)),
+        T("b2", (c,), data=weights(c)),
+        T("bo", (1, 6, 6, c)),
+        T("y", (1, 6, 6, c)),
+        T("b1", (c,), data=weights(c)),
+    ]
+    ops = [
+        Op("CONV_2D", [0, 1, 7], [2], "Conv2DOptions", {**conv, "FusedActivationFunction": 3}),
+        Op("CONV_2D", [2, 3, 4], [5], "Conv2DOptions", conv),
+        Op("ADD", [5, 2], [6], "AddOptions", {"FusedActivationFunction": ACT["RELU6"]}),
+    ]
     data = check(tensors, ops, [0], [6])
     model = convert_tflite(data, "tiny")
     assert [n.op_type for n in model.graph.node].count("FusedConv") == 1
@@ -376,8 +556,9 @@ def test_constant_decoding_is_bit_exact(kind):
         tensors[1] = T("w", shape, np.float16, data=w)
     elif kind == "int8":
         q = W_RNG.integers(-128, 128, size=shape).astype(np.int8)
-        tensors[1] = T("w", shape, np.int8, data=q, scale=[0.0137, 0.71, 3.3e-5],
-                       zero_point=[0, -3, 7], axis=0)
+        tensors[1] = T(
+            "w", shape, np.int8, data=q, scale=[0.0137, 0.71, 3.3e-5], zero_point=[0, -3, 7], axis=0
+        )
     else:
         dense = weights(*shape).astype(np.float16)
         dense[np.abs(dense) < 0.3] = 0
@@ -404,13 +585,21 @@ def test_unfusing_for_cuda_gives_the_same_numbers():
 
     c = 16
     conv = {"Padding": 0, "StrideW": 1, "StrideH": 1, "DilationWFactor": 1, "DilationHFactor": 1}
-    tensors = [T("x", (1, 5, 5, c)), T("w1", (c, 3, 3, c), data=weights(c, 3, 3, c)),
-               T("a", (1, 5, 5, c)), T("w2", (c, 1, 1, c), data=weights(c, 1, 1, c)),
-               T("b2", (c,), data=weights(c)), T("bo", (1, 5, 5, c)), T("y", (1, 5, 5, c)),
-               T("b1", (c,), data=weights(c))]
-    ops = [Op("CONV_2D", [0, 1, 7], [2], "Conv2DOptions", {**conv, "FusedActivationFunction": 3}),
-           Op("CONV_2D", [2, 3, 4], [5], "Conv2DOptions", conv),
-           Op("ADD", [5, 2], [6], "AddOptions", {"FusedActivationFunction": ACT["RELU6"]})]
+    tensors = [
+        T("x", (1, 5, 5, c)),
+        T("w1", (c, 3, 3, c), data=weights(c, 3, 3, c)),
+        T("a", (1, 5, 5, c)),
+        T("w2", (c, 1, 1, c), data=weights(c, 1, 1, c)),
+        T("b2", (c,), data=weights(c)),
+        T("bo", (1, 5, 5, c)),
+        T("y", (1, 5, 5, c)),
+        T("b1", (c,), data=weights(c)),
+    ]
+    ops = [
+        Op("CONV_2D", [0, 1, 7], [2], "Conv2DOptions", {**conv, "FusedActivationFunction": 3}),
+        Op("CONV_2D", [2, 3, 4], [5], "Conv2DOptions", conv),
+        Op("ADD", [5, 2], [6], "AddOptions", {"FusedActivationFunction": ACT["RELU6"]}),
+    ]
     model = convert_tflite(build(tensors, ops, [0], [6]), "tiny")
     x = np.random.default_rng(3).uniform(-2, 2, (1, 5, 5, c)).astype(np.float32)
     opts = ort.SessionOptions()

@@ -66,8 +66,7 @@ def test_densify_column_major_traversal():
 
 def test_densify_blocks_by_hand():
     # 4x4 in 2x2 blocks; block (0,1) and block (1,0) stored, dense inside.
-    sp = Sparsity((0, 1, 2, 3), (0, 1),
-                  (_dense(2), _csr([0, 1, 2], [1, 0]), _dense(2), _dense(2)))
+    sp = Sparsity((0, 1, 2, 3), (0, 1), (_dense(2), _csr([0, 1, 2], [1, 0]), _dense(2), _dense(2)))
     out = densify(np.arange(1, 9, dtype=np.float32), (4, 4), sp)
     want = np.zeros((4, 4), np.float32)
     want[0:2, 2:4] = [[1, 2], [3, 4]]
@@ -94,8 +93,12 @@ def test_dequantize_float16_and_int8_per_channel():
 
 def test_sparse_reader_round_trip():
     sp = Sparse([0, 1], [("dense", 2), ("csr", [0, 1, 3], [1, 0, 2])])
-    tensors = [T("x", (2, 3)), T("w", (2, 3), data=np.array([7, 5, 6], np.float32), sparsity=sp),
-               T("d", (2, 3)), T("y", (2, 3))]
+    tensors = [
+        T("x", (2, 3)),
+        T("w", (2, 3), data=np.array([7, 5, 6], np.float32), sparsity=sp),
+        T("d", (2, 3)),
+        T("y", (2, 3)),
+    ]
     ops = [Op("DENSIFY", [1], [2]), Op("ADD", [0, 2], [3], "AddOptions", {})]
     t = read_tflite(build(tensors, ops, [0], [3]), "t").tensors[1]
     assert t.sparsity is not None and t.data.shape == (3,)

@@ -16,9 +16,13 @@ import numpy as np
 import tflite
 
 TYPES = {
-    np.dtype(np.float32): 0, np.dtype(np.float16): 1, np.dtype(np.int32): 2,
-    np.dtype(np.uint8): 3, np.dtype(np.int64): 4, np.dtype(np.int8): 9,
-}  # fmt: skip
+    np.dtype(np.float32): 0,
+    np.dtype(np.float16): 1,
+    np.dtype(np.int32): 2,
+    np.dtype(np.uint8): 3,
+    np.dtype(np.int64): 4,
+    np.dtype(np.int8): 9,
+}
 PADDING = {"SAME": 0, "VALID": 1}
 ACT = {"NONE": 0, "RELU": 1, "RELU_N1_TO_1": 2, "RELU6": 3, "TANH": 4}
 

@@ -49,16 +49,20 @@ def test_a_cut_is_implausible():
 
 def test_empty_window_is_implausible():
     img = textured()
-    res = flow_targets(img, img, np.ones(img.shape[:2], bool), (0, 0, 4, 4),
-                       np.array([[1.0, 1.0]]))
+    res = flow_targets(img, img, np.ones(img.shape[:2], bool), (0, 0, 4, 4), np.array([[1.0, 1.0]]))
     assert not res.plausible and not res.valid.any()
 
 
 @pytest.mark.parametrize("dx", [0.0, 4.0])
 def test_points_outside_the_crop_are_invalid(dx):
     synth = textured()
-    res = flow_targets(synth, shift(synth, dx, 0), np.ones(synth.shape[:2], bool),
-                       (100, 100, 100, 100), np.array([[150.0, 150.0], [20.0, 20.0]]))
+    res = flow_targets(
+        synth,
+        shift(synth, dx, 0),
+        np.ones(synth.shape[:2], bool),
+        (100, 100, 100, 100),
+        np.array([[150.0, 150.0], [20.0, 20.0]]),
+    )
     assert res.valid.tolist() == [True, False]
 
 

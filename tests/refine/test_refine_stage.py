@@ -72,8 +72,9 @@ def test_chunks_as_separate_jobs_match_one_run(seq, tmp_path):
     args = ["--chunk", "4", "--overlap", "2", "--quiet", "--vertices", "600"]
 
     def refine(work, *extra):
-        return subprocess.Popen([sys.executable, "-m", "monocap.cli.app", "refine", str(work),
-                                 *args, *extra])
+        return subprocess.Popen(
+            [sys.executable, "-m", "monocap.cli.app", "refine", str(work), *args, *extra]
+        )
 
     # Both sides in fresh processes: run inside this long-lived test process, the reference
     # once differed from the shards in the last bits (which LM then carries along).

@@ -33,8 +33,9 @@ def test_lambert_intensity_follows_the_cosine() -> None:
         assert n[0, 2] < 0  # towards the camera
         out = shade_lambert(rasterize(v, f, cam, win), f, n, (1.0, 0.5, 0.0), ambient=0.2)
         want = (0.2 + 0.8 * cosine) * np.array([1.0, 0.5, 0.0])
-        np.testing.assert_allclose(out.rgb[out.mask], np.broadcast_to(want, (out.mask.sum(), 3)),
-                                   atol=1e-5)  # fmt: skip
+        np.testing.assert_allclose(
+            out.rgb[out.mask], np.broadcast_to(want, (out.mask.sum(), 3)), atol=1e-5
+        )
         assert (out.rgb[~out.mask] == 0).all()
 
 

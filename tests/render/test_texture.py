@@ -44,8 +44,9 @@ def test_sample_bilinear_matches_cv2_remap() -> None:
 
 def test_uv_corners_map_to_texture_image_corners() -> None:
     uv = np.array([[0.0, 1.0], [1.0, 0.0], [0.5, 0.5]])
-    np.testing.assert_allclose(uv_to_texel(uv, (100, 200)), [[-0.5, -0.5], [199.5, 99.5],
-                                                              [99.5, 49.5]])  # fmt: skip
+    np.testing.assert_allclose(
+        uv_to_texel(uv, (100, 200)), [[-0.5, -0.5], [199.5, 99.5], [99.5, 49.5]]
+    )
 
 
 def test_uv_raster_covers_the_layout_once(sphere) -> None:
@@ -70,9 +71,13 @@ def test_render_textured_shows_the_texture(sphere, camera, pattern) -> None:
     np.testing.assert_array_equal(out.mask, fr.mask)
     # Independent check: colour at each pixel = texture at its interpolated uv.
     coords = interpolate(fr, uv_to_texel(uv, tex.shape[:2]), uvt)[fr.mask]
-    ref = cv2.remap(tex, coords[None, :, 0].astype(np.float32),
-                    coords[None, :, 1].astype(np.float32), cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)[0]  # fmt: skip
+    ref = cv2.remap(
+        tex,
+        coords[None, :, 0].astype(np.float32),
+        coords[None, :, 1].astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )[0]
     np.testing.assert_allclose(out.rgb[out.mask], ref, atol=0.5)
     assert (out.rgb[~out.mask] == 0).all()
 

@@ -74,8 +74,12 @@ def test_side_view_shows_the_depth_axis(model) -> None:
 
 
 def test_keypoints_drawn_at_their_pixels() -> None:
-    out = overlay.draw_keypoints(_frame(), {"body": np.array([[20.0, 30.0], [np.nan, 5.0]])},
-                                 {"L_hand": np.array([[100.0, 60.0]])}, radius=2)  # fmt: skip
+    out = overlay.draw_keypoints(
+        _frame(),
+        {"body": np.array([[20.0, 30.0], [np.nan, 5.0]])},
+        {"L_hand": np.array([[100.0, 60.0]])},
+        radius=2,
+    )
     assert tuple(out[30, 20]) == overlay.GROUP_BGR["body"]
     assert tuple(out[60, 100]) == tuple(BACKGROUND)  # rings are hollow
     assert np.any(out[60, 104] != BACKGROUND)
@@ -103,8 +107,7 @@ def test_render_png_frames_match_the_overlay(tmp_path: Path, model) -> None:
     assert result.kind == "png" and result.size == SIZE
     img = cv2.imread(str(files[1]))
     src = cv2.imread(str(tmp_path / "frames" / "img001.png"))
-    expected = overlay.draw_mesh(src, skin_mesh(model, known_params(model, 1)), model.faces,
-                                 CAMERA)  # fmt: skip
+    expected = overlay.draw_mesh(src, skin_mesh(model, known_params(model, 1)), model.faces, CAMERA)
     body = np.any(expected != src, axis=2)
     body[:20, :60] = False  # the frame-number label
     assert np.array_equal(img[body], expected[body])
@@ -113,19 +116,34 @@ def test_render_png_frames_match_the_overlay(tmp_path: Path, model) -> None:
 def test_cli_render(tmp_path: Path) -> None:
     work = make_work(tmp_path, n_frames=3)
     out = tmp_path / "o.avi"
-    res = runner.invoke(app, ["render", str(work.root), "--to", str(out), "--side-view",
-                              "--keypoints", "--frames", "1:3", "-q"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "render",
+            str(work.root),
+            "--to",
+            str(out),
+            "--side-view",
+            "--keypoints",
+            "--frames",
+            "1:3",
+            "-q",
+        ],
+    )
     assert res.exit_code == 0, res.output
     cap = cv2.VideoCapture(str(out))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 2
     cap.release()
 
 
-@pytest.mark.parametrize(("args", "code", "message"), [
-    (["--to", "o.gif"], UsageError.exit_code, ".mp4"),
-    (["--to", "o.mp4", "--stage", "refine"], StageInputMissing.exit_code, "no refine results"),
-    (["--to", "o.mp4", "--opacity", "2"], UsageError.exit_code, "--opacity"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("args", "code", "message"),
+    [
+        (["--to", "o.gif"], UsageError.exit_code, ".mp4"),
+        (["--to", "o.mp4", "--stage", "refine"], StageInputMissing.exit_code, "no refine results"),
+        (["--to", "o.mp4", "--opacity", "2"], UsageError.exit_code, "--opacity"),
+    ],
+)
 def test_cli_render_errors(tmp_path: Path, args, code, message) -> None:
     work = make_work(tmp_path, n_frames=2)
     args = [str(tmp_path / a) if a.startswith("o.") else a for a in args]

@@ -1,4 +1,3 @@
-
 from typer.testing import CliRunner
 
 from monocap.cli.app import app
@@ -9,8 +8,10 @@ runner = CliRunner()
 
 def test_report_is_one_self_contained_page(tmp_path):
     work, *_ = make_work(tmp_path, n=4, seed=2, cut_at=2)
-    assert runner.invoke(app, ["refine", str(work.root), "--quiet", "--vertices", "300"]
-                         ).exit_code == 0
+    assert (
+        runner.invoke(app, ["refine", str(work.root), "--quiet", "--vertices", "300"]).exit_code
+        == 0
+    )
     (work.root / "fit" / "000003.npz").unlink()
     work.write_failure("fit", 3, "no person detected in this frame")
     res = runner.invoke(app, ["report", str(work.root), "--thumbs", "3"])
@@ -30,7 +31,10 @@ def test_report_needs_results(tmp_path, image_dir):
     from monocap.io.workdir import WorkDir
 
     w = WorkDir(tmp_path / "w")
-    w.init(open_source(image_dir).info, default_intrinsics(64, 48),
-           {"start": 0, "end": None, "step": 1})
+    w.init(
+        open_source(image_dir).info,
+        default_intrinsics(64, 48),
+        {"start": 0, "end": None, "step": 1},
+    )
     res = runner.invoke(app, ["report", str(w.root)])
     assert res.exit_code == 11 and "monocap run" in res.output

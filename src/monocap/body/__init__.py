@@ -51,8 +51,24 @@ from monocap.body.model import (
 )
 
 __all__ = [
-    "BodyModel", "BodyParams", "JacobianPlan", "KeypointGroup", "ParamLayout", "PointSet",
-    "PriorBlock", "effective_pose", "free_layout", "load_body_model", "point_set",
-    "points_and_jacobian", "points_forward", "posed_joints", "read_body_model", "rest_joints",
-    "rest_vertices", "save_body_model", "skin_mesh", "vertex_point_set",
-]  # fmt: skip
+    "BodyModel",
+    "BodyParams",
+    "JacobianPlan",
+    "KeypointGroup",
+    "ParamLayout",
+    "PointSet",
+    "PriorBlock",
+    "effective_pose",
+    "free_layout",
+    "load_body_model",
+    "point_set",
+    "points_and_jacobian",
+    "points_forward",
+    "posed_joints",
+    "read_body_model",
+    "rest_joints",
+    "rest_vertices",
+    "save_body_model",
+    "skin_mesh",
+    "vertex_point_set",
+]

@@ -42,24 +42,63 @@ from monocap.errors import BadModelFile, SourceNotFound
 
 log = logging.getLogger(__name__)
 
-FILES = ("adam_v1_plus2.json", "adam_blendshapes_348_delta_norm.json", "InitializeAdamData.h",
-         "mesh_nofeet.obj", "correspondences_nofeet.txt")  # fmt: skip
+FILES = (
+    "adam_v1_plus2.json",
+    "adam_blendshapes_348_delta_norm.json",
+    "InitializeAdamData.h",
+    "mesh_nofeet.obj",
+    "correspondences_nofeet.txt",
+)
 CM = 0.01  # Adam's centimetres to metres
 # Adam's frame is SMPL's (y up, the face towards +z, as mesh_nofeet.obj shows); ours is
 # x left, y down, z back: a half turn about x. (x = the subject's left in both.)
 AXES = np.diag([1.0, -1.0, -1.0])
 SMPL_JOINTS = (
-    "pelvis", "L_hip", "R_hip", "spine1", "L_knee", "R_knee", "spine2", "L_ankle", "R_ankle",
-    "spine3", "L_foot", "R_foot", "neck", "L_collar", "R_collar", "head", "L_shoulder",
-    "R_shoulder", "L_elbow", "R_elbow", "L_wrist", "R_wrist",
-)  # fmt: skip
+    "pelvis",
+    "L_hip",
+    "R_hip",
+    "spine1",
+    "L_knee",
+    "R_knee",
+    "spine2",
+    "L_ankle",
+    "R_ankle",
+    "spine3",
+    "L_foot",
+    "R_foot",
+    "neck",
+    "L_collar",
+    "R_collar",
+    "head",
+    "L_shoulder",
+    "R_shoulder",
+    "L_elbow",
+    "R_elbow",
+    "L_wrist",
+    "R_wrist",
+)
 # small_coco_reg rows (cocoplus order: r/l ankle knee hip, wrists elbows shoulders, neck,
 # head top, nose, l/r eye, l/r ear), as the reader's map_cocoreg_to_measure implies.
 COCOREG_FOR_BODY = {
-    "nose": 14, "neck": 12, "R_shoulder": 8, "R_elbow": 7, "R_wrist": 6, "L_shoulder": 9,
-    "L_elbow": 10, "L_wrist": 11, "R_hip": 2, "R_knee": 1, "R_ankle": 0, "L_hip": 3,
-    "L_knee": 4, "L_ankle": 5, "R_eye": 16, "L_eye": 15, "R_ear": 18, "L_ear": 17,
-}  # fmt: skip
+    "nose": 14,
+    "neck": 12,
+    "R_shoulder": 8,
+    "R_elbow": 7,
+    "R_wrist": 6,
+    "L_shoulder": 9,
+    "L_elbow": 10,
+    "L_wrist": 11,
+    "R_hip": 2,
+    "R_knee": 1,
+    "R_ankle": 0,
+    "L_hip": 3,
+    "L_knee": 4,
+    "L_ankle": 5,
+    "R_eye": 16,
+    "L_eye": 15,
+    "R_ear": 18,
+    "L_ear": 17,
+}
 # Feet vertices of the real Adam mesh (the reader's fitting code): big toe, small toe, heel
 # pair (their mean).
 FEET_VERTICES = {"L": (12239, 12289, (12368, 12357)), "R": (14328, 14288, (14357, 14361))}
@@ -72,8 +111,9 @@ def _triplets(value, name: str) -> sp.csr_matrix:
         arr = np.asarray(value, dtype=np.float64)
         shape = (int(arr[0, 0]), int(arr[0, 1]))
         body = arr[1:]
-        return sp.csr_matrix((body[:, 2], (body[:, 0].astype(np.int64),
-                                           body[:, 1].astype(np.int64))), shape=shape)  # fmt: skip
+        return sp.csr_matrix(
+            (body[:, 2], (body[:, 0].astype(np.int64), body[:, 1].astype(np.int64))), shape=shape
+        )
     except (ValueError, IndexError, TypeError) as err:
         raise BadModelFile(f"Adam: {name} is not a triplet list ({err})") from err
 
@@ -106,11 +146,15 @@ def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
         elif parts[0] == "f":
             corners = [p.split("/") for p in parts[1:4]]
             faces.append([int(c[0]) - 1 for c in corners])
-            uv_faces.append([int(c[1]) - 1 if len(c) > 1 and c[1] else int(c[0]) - 1
-                             for c in corners])  # fmt: skip
-    return (np.array(verts, dtype=np.float64).reshape(-1, 3), np.array(uvs).reshape(-1, 2),
-            np.array(faces, dtype=np.int64).reshape(-1, 3),
-            np.array(uv_faces, dtype=np.int64).reshape(-1, 3))  # fmt: skip
+            uv_faces.append(
+                [int(c[1]) - 1 if len(c) > 1 and c[1] else int(c[0]) - 1 for c in corners]
+            )
+    return (
+        np.array(verts, dtype=np.float64).reshape(-1, 3),
+        np.array(uvs).reshape(-1, 2),
+        np.array(faces, dtype=np.int64).reshape(-1, 3),
+        np.array(uv_faces, dtype=np.int64).reshape(-1, 3),
+    )
 
 
 def _expressions(corr_path: Path, u_exp: np.ndarray, n_v: int):
@@ -144,9 +188,15 @@ def _keypoints(data: dict, coco: sp.csr_matrix, n_v: int) -> dict[str, KeypointG
         vk += [k] * row.nnz
         vi += list(row.indices)
         vw += list(row.data)
-    groups["body"] = KeypointGroup(skeleton.BODY_KEYPOINTS, np.array(vk, np.int64),
-                                   np.array(vi, np.int64), np.array(vw, np.float64),
-                                   empty_i, empty_i, empty_f)  # fmt: skip
+    groups["body"] = KeypointGroup(
+        skeleton.BODY_KEYPOINTS,
+        np.array(vk, np.int64),
+        np.array(vi, np.int64),
+        np.array(vw, np.float64),
+        empty_i,
+        empty_i,
+        empty_f,
+    )
     for side, key, wrist in (("L", "lHand", 20), ("R", "rHand", 21)):
         adam = np.asarray(data[f"correspond_adam2{key}_adamIdx"], dtype=np.int64).reshape(-1)
         hand = np.asarray(data[f"correspond_adam2{key}_{key}Idx"], dtype=np.int64).reshape(-1)
@@ -156,16 +206,25 @@ def _keypoints(data: dict, coco: sp.csr_matrix, n_v: int) -> dict[str, KeypointG
         if len(kp) != len(skeleton.HAND_KEYPOINTS):
             raise BadModelFile(f"Adam: {key} correspondences cover {len(kp)} of 21 keypoints")
         groups[f"{side}_hand"] = KeypointGroup(
-            skeleton.hand_keypoint_names(side), empty_i, empty_i, empty_f,
-            np.arange(21), np.array([joint_of[k] for k in kp]), np.ones(21),
-        )  # fmt: skip
+            skeleton.hand_keypoint_names(side),
+            empty_i,
+            empty_i,
+            empty_f,
+            np.arange(21),
+            np.array([joint_of[k] for k in kp]),
+            np.ones(21),
+        )
     if n_v == ADAM_VERTICES:
         for side, (big, small, heel) in FEET_VERTICES.items():
             groups[f"{side}_foot"] = KeypointGroup(
-                skeleton.FOOT_KEYPOINTS, np.array([0, 1, 2, 2]),
-                np.array([big, small, *heel]), np.array([1.0, 1.0, 0.5, 0.5]),
-                empty_i, empty_i, empty_f,
-            )  # fmt: skip
+                skeleton.FOOT_KEYPOINTS,
+                np.array([0, 1, 2, 2]),
+                np.array([big, small, *heel]),
+                np.array([1.0, 1.0, 0.5, 0.5]),
+                empty_i,
+                empty_i,
+                empty_f,
+            )
     f_idx = np.asarray(data["correspond_adam2face70_face70Idx"], dtype=np.int64).reshape(-1)
     f_vert = np.asarray(data["correspond_adam2face70_adamIdx"], dtype=np.int64).reshape(-1)
     vertex_of = dict(zip(f_idx.tolist(), f_vert.tolist(), strict=True))
@@ -179,8 +238,15 @@ def _keypoints(data: dict, coco: sp.csr_matrix, n_v: int) -> dict[str, KeypointG
         vk += [k] * len(have)
         vi += have
         vw += [1.0 / len(have)] * len(have)
-    groups["face"] = KeypointGroup(tuple(names), np.array(vk, np.int64), np.array(vi, np.int64),
-                                   np.array(vw), empty_i, empty_i, empty_f)  # fmt: skip
+    groups["face"] = KeypointGroup(
+        tuple(names),
+        np.array(vk, np.int64),
+        np.array(vi, np.int64),
+        np.array(vw),
+        empty_i,
+        empty_i,
+        empty_f,
+    )
     return groups
 
 
@@ -247,10 +313,15 @@ def _assemble(model_dir: Path, data: dict, pca: dict) -> BodyModel:
     coco = _triplets(data["small_coco_reg"], "small_coco_reg")
     keypoints = _keypoints(data, coco, n_v)
     groups = {
-        "root": (0,), "torso": (3, 6, 9), "head": (12, 15), "legs": (1, 2, 4, 5),
-        "feet": (7, 8, 10, 11), "arms": (13, 14, 16, 17, 18, 19, 20, 21),
-        "L_hand": tuple(range(22, 42)), "R_hand": tuple(range(42, 62)),
-    }  # fmt: skip
+        "root": (0,),
+        "torso": (3, 6, 9),
+        "head": (12, 15),
+        "legs": (1, 2, 4, 5),
+        "feet": (7, 8, 10, 11),
+        "arms": (13, 14, 16, 17, 18, 19, 20, 21),
+        "L_hand": tuple(range(22, 42)),
+        "R_hand": tuple(range(42, 62)),
+    }
     groups["body"] = tuple(range(22))
     prior = {}
     if "pose_prior_mu" in data and "pose_prior_A" in data:
@@ -264,24 +335,36 @@ def _assemble(model_dir: Path, data: dict, pca: dict) -> BodyModel:
         if n:
             # Re-express in our frame: theta_ours = AXES theta_adam per joint.
             rot = np.kron(np.eye(n), AXES)
-            prior["body"] = PriorBlock(np.arange(n), rot @ p_mu[: 3 * n],
-                                       p_A[:, : 3 * n] @ rot.T)  # fmt: skip
+            prior["body"] = PriorBlock(np.arange(n), rot @ p_mu[: 3 * n], p_A[:, : 3 * n] @ rot.T)
     model = BodyModel(
-        name="adam", source=f"Adam (Joo, Simon, Sheikh 2018), Monocular Total Capture release "
+        name="adam",
+        source=f"Adam (Joo, Simon, Sheikh 2018), Monocular Total Capture release "
         f"files in {model_dir}; not redistributable",
-        joint_names=_joint_names(n_j, data), parents=parents,
-        template=mu.reshape(n_v, 3) @ AXES.T * CM, faces=faces, uv=uv, uv_faces=uv_faces,
+        joint_names=_joint_names(n_j, data),
+        parents=parents,
+        template=mu.reshape(n_v, 3) @ AXES.T * CM,
+        faces=faces,
+        uv=uv,
+        uv_faces=uv_faces,
         shape_basis=np.einsum("ab,vbs->vas", AXES, U.reshape(n_v, 3, n_s)) * CM,
         joints_template=(jreg @ mu).reshape(n_j, 3) @ AXES.T * CM,
-        joints_shape_basis=np.einsum("ab,jbs->jas", AXES, np.asarray(jreg @ U).reshape(
-            n_j, 3, n_s)) * CM,
-        expr_names=tuple(f"adam_exp{e:03d}" for e in range(n_e)), expr_vertices=expr_vertices,
-        expr_basis=expr_basis, skin_index=skin_index, skin_weight=skin_weight,
-        keypoints=keypoints, joint_groups=groups, coupling_dst=np.zeros(0, np.int64),
-        coupling_src=np.zeros(0, np.int64), coupling_matrix=np.zeros((0, 3, 3)), prior=prior,
+        joints_shape_basis=np.einsum("ab,jbs->jas", AXES, np.asarray(jreg @ U).reshape(n_j, 3, n_s))
+        * CM,
+        expr_names=tuple(f"adam_exp{e:03d}" for e in range(n_e)),
+        expr_vertices=expr_vertices,
+        expr_basis=expr_basis,
+        skin_index=skin_index,
+        skin_weight=skin_weight,
+        keypoints=keypoints,
+        joint_groups=groups,
+        coupling_dst=np.zeros(0, np.int64),
+        coupling_src=np.zeros(0, np.int64),
+        coupling_matrix=np.zeros((0, 3, 3)),
+        prior=prior,
         limit_frames=np.broadcast_to(np.eye(3), (n_j, 3, 3)).copy(),
-        limit_lower=np.full((n_j, 3), -np.inf), limit_upper=np.full((n_j, 3), np.inf),
-    )  # fmt: skip
+        limit_lower=np.full((n_j, 3), -np.inf),
+        limit_upper=np.full((n_j, 3), np.inf),
+    )
     validate(model, str(model_dir))
     log.info("loaded Adam from %s: %d vertices, %d joints", model_dir, n_v, n_j)
     return model

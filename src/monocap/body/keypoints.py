@@ -59,10 +59,12 @@ def _build(model: BodyModel, names, kp, vidx, vw, jkp, jidx, jw) -> PointSet:
     all_kp = np.concatenate([t_kp, jkp]).astype(np.int64)
     all_bone = np.concatenate([t_bone, jidx]).astype(np.int64)
     all_a = np.concatenate([t_a, jw])
-    m0 = np.concatenate([t_a[:, None] * model.template[t_vert],
-                         jw[:, None] * model.joints_template[jidx]])  # fmt: skip
-    dphi = np.concatenate([t_a[:, None, None] * model.shape_basis[t_vert],
-                           jw[:, None, None] * heads_basis[jidx]])  # fmt: skip
+    m0 = np.concatenate(
+        [t_a[:, None] * model.template[t_vert], jw[:, None] * model.joints_template[jidx]]
+    )
+    dphi = np.concatenate(
+        [t_a[:, None, None] * model.shape_basis[t_vert], jw[:, None, None] * heads_basis[jidx]]
+    )
     # Expressions only move vertex terms on face vertices.
     expr_pos = np.full(model.n_vertices, -1, dtype=np.int64)
     expr_pos[model.expr_vertices] = np.arange(len(model.expr_vertices))
@@ -90,11 +92,20 @@ def _build(model: BodyModel, names, kp, vidx, vw, jkp, jidx, jw) -> PointSet:
     chain = np.flatnonzero(sub.any(axis=1))
     B = np.asarray(gather @ (sub[chain].T * a[:, None]))  # (K, n)
     return PointSet(
-        names=tuple(names), pair_kp=pair_kp, pair_bone=pair_bone, pair_a=a, m0=merge(m0),
-        dm_phi=merge(dphi), expr_pairs=expr_pairs, dm_sigma=dsig_full[expr_pairs],
-        gather=gather, chain=chain, B=B, expr_gather=sp.csr_matrix(gather[:, expr_pairs]),
+        names=tuple(names),
+        pair_kp=pair_kp,
+        pair_bone=pair_bone,
+        pair_a=a,
+        m0=merge(m0),
+        dm_phi=merge(dphi),
+        expr_pairs=expr_pairs,
+        dm_sigma=dsig_full[expr_pairs],
+        gather=gather,
+        chain=chain,
+        B=B,
+        expr_gather=sp.csr_matrix(gather[:, expr_pairs]),
         point_weight=np.asarray(gather @ a),
-    )  # fmt: skip
+    )
 
 
 def point_set(model: BodyModel, groups: Sequence[str]) -> PointSet:
@@ -110,11 +121,15 @@ def point_set(model: BodyModel, groups: Sequence[str]) -> PointSet:
     names = [n for kp, _ in parts for n in kp.names]
     cat = np.concatenate
     return _build(
-        model, names,
-        cat([kp.vertex_kp + o for kp, o in parts]), cat([kp.vertex_index for kp, _ in parts]),
-        cat([kp.vertex_weight for kp, _ in parts]), cat([kp.joint_kp + o for kp, o in parts]),
-        cat([kp.joint_index for kp, _ in parts]), cat([kp.joint_weight for kp, _ in parts]),
-    )  # fmt: skip
+        model,
+        names,
+        cat([kp.vertex_kp + o for kp, o in parts]),
+        cat([kp.vertex_index for kp, _ in parts]),
+        cat([kp.vertex_weight for kp, _ in parts]),
+        cat([kp.joint_kp + o for kp, o in parts]),
+        cat([kp.joint_index for kp, _ in parts]),
+        cat([kp.joint_weight for kp, _ in parts]),
+    )
 
 
 def vertex_point_set(model: BodyModel, vertices: np.ndarray) -> PointSet:
@@ -122,8 +137,16 @@ def vertex_point_set(model: BodyModel, vertices: np.ndarray) -> PointSet:
     vertices = np.asarray(vertices, dtype=np.int64)
     n = len(vertices)
     empty_i, empty_f = np.zeros(0, np.int64), np.zeros(0)
-    return _build(model, [f"v{v}" for v in vertices], np.arange(n), vertices, np.ones(n),
-                  empty_i, empty_i, empty_f)  # fmt: skip
+    return _build(
+        model,
+        [f"v{v}" for v in vertices],
+        np.arange(n),
+        vertices,
+        np.ones(n),
+        empty_i,
+        empty_i,
+        empty_f,
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,8 +215,7 @@ def free_layout(
         joints += [j for j in model.joint_groups[g] if j not in joints]
     n_s = model.n_shape if shape is True else int(shape)
     n_e = model.n_expr if expression is True else int(expression)
-    return ParamLayout(tuple(joints), translation, min(n_s, model.n_shape),
-                       min(n_e, model.n_expr))  # fmt: skip
+    return ParamLayout(tuple(joints), translation, min(n_s, model.n_shape), min(n_e, model.n_expr))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,10 +246,11 @@ class JacobianPlan:
         free = list(layout.joints)
         couplings = [
             (free.index(int(s)), int(d), np.asarray(m))
-            for d, s, m in zip(model.coupling_dst, model.coupling_src, model.coupling_matrix,
-                               strict=True)
+            for d, s, m in zip(
+                model.coupling_dst, model.coupling_src, model.coupling_matrix, strict=True
+            )
             if s in free
-        ]  # fmt: skip
+        ]
         feeds = [(f, j, np.eye(3)) for f, j in enumerate(free)] + couplings
         eff = np.array(sorted({j for _, j, _ in feeds}), dtype=np.int64)
         pos = {int(j): i for i, j in enumerate(eff)}
@@ -237,11 +260,19 @@ class JacobianPlan:
         link_key = k_idx * len(eff) + i_idx
         links, link_of = np.unique(link_key, return_inverse=True)
         n_l = len(links)
-        link_sum = sp.csr_matrix((np.ones(len(q_idx)), (link_of, q_idx)),
-                                 shape=(n_l, len(points.pair_kp)))  # fmt: skip
+        link_sum = sp.csr_matrix(
+            (np.ones(len(q_idx)), (link_of, q_idx)), shape=(n_l, len(points.pair_kp))
+        )
         link_k, link_eff = links // max(len(eff), 1), links % max(len(eff), 1)
-        parts: dict[str, list] = {"dl": [], "dk": [], "df": [], "cl": [], "ck": [], "cf": [],
-                                  "cm": []}  # fmt: skip
+        parts: dict[str, list] = {
+            "dl": [],
+            "dk": [],
+            "df": [],
+            "cl": [],
+            "ck": [],
+            "cf": [],
+            "cm": [],
+        }
         for n, (f, j, mat) in enumerate(feeds):
             ls = np.flatnonzero(link_eff == pos[j])
             tag = "d" if n < len(free) else "c"
@@ -252,15 +283,25 @@ class JacobianPlan:
                 parts["cm"].append(np.broadcast_to(mat, (len(ls), 3, 3)))
 
         def cat(key: str) -> np.ndarray:
-            return np.concatenate(parts[key]).astype(np.int64) if parts[key] else np.zeros(
-                0, np.int64)  # fmt: skip
+            return (
+                np.concatenate(parts[key]).astype(np.int64) if parts[key] else np.zeros(0, np.int64)
+            )
 
         return JacobianPlan(
-            points=points, layout=layout, eff=eff, link_eff=link_eff, link_sum=link_sum,
-            link_B=np.asarray(link_sum @ points.pair_a), dir_link=cat("dl"), dir_k=cat("dk"),
-            dir_f=cat("df"), cpl_link=cat("cl"), cpl_k=cat("ck"), cpl_f=cat("cf"),
+            points=points,
+            layout=layout,
+            eff=eff,
+            link_eff=link_eff,
+            link_sum=link_sum,
+            link_B=np.asarray(link_sum @ points.pair_a),
+            dir_link=cat("dl"),
+            dir_k=cat("dk"),
+            dir_f=cat("df"),
+            cpl_link=cat("cl"),
+            cpl_k=cat("ck"),
+            cpl_f=cat("cf"),
             cpl_mat=np.concatenate(parts["cm"]) if parts["cm"] else np.zeros((0, 3, 3)),
-        )  # fmt: skip
+        )
 
 
 def _pairs(model: BodyModel, params: BodyParams, pts: PointSet):

@@ -73,12 +73,17 @@ def rotation_log(rot: np.ndarray) -> np.ndarray:
     cos = np.clip((np.trace(rot, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
     angle = np.arccos(cos)
     vee = np.stack(
-        [rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0],
-         rot[..., 1, 0] - rot[..., 0, 1]], axis=-1,
-    )  # fmt: skip
+        [
+            rot[..., 2, 1] - rot[..., 1, 2],
+            rot[..., 0, 2] - rot[..., 2, 0],
+            rot[..., 1, 0] - rot[..., 0, 1],
+        ],
+        axis=-1,
+    )
     sin = np.sin(angle)
     out = np.where(
-        (sin > 1e-6)[..., None], vee * (angle / (2.0 * np.where(sin > 1e-6, sin, 1.0)))[..., None],
+        (sin > 1e-6)[..., None],
+        vee * (angle / (2.0 * np.where(sin > 1e-6, sin, 1.0)))[..., None],
         0.5 * vee,
     )
     # Near pi the antisymmetric part vanishes: take the axis from the symmetric part instead.

@@ -133,9 +133,11 @@ class BodyParams:
     @staticmethod
     def zeros(model: BodyModel) -> BodyParams:
         return BodyParams(
-            theta=np.zeros((model.n_joints, 3)), t=np.zeros(3),
-            phi=np.zeros(model.n_shape), sigma=np.zeros(model.n_expr),
-        )  # fmt: skip
+            theta=np.zeros((model.n_joints, 3)),
+            t=np.zeros(3),
+            phi=np.zeros(model.n_shape),
+            sigma=np.zeros(model.n_expr),
+        )
 
     def replace(self, **changes: np.ndarray) -> BodyParams:
         return dataclasses.replace(self, **changes)
@@ -163,9 +165,10 @@ def effective_pose(model: BodyModel, theta: np.ndarray) -> np.ndarray:
         return theta
     out = theta.copy()
     np.add.at(
-        out, model.coupling_dst, np.einsum("cab,cb->ca", model.coupling_matrix,
-                                           theta[model.coupling_src])
-    )  # fmt: skip
+        out,
+        model.coupling_dst,
+        np.einsum("cab,cb->ca", model.coupling_matrix, theta[model.coupling_src]),
+    )
     return out
 
 
@@ -212,15 +215,21 @@ def save_body_model(model: BodyModel, path: Path) -> None:
     """Write a model as a compressed ``.npz`` (float32 arrays, no pickles)."""
     f32 = np.float32
     arrays: dict[str, np.ndarray] = {
-        "format_version": np.asarray(FORMAT_VERSION), "name": np.asarray(model.name),
-        "source": np.asarray(model.source), "joint_names": _strings(model.joint_names),
-        "parents": model.parents.astype(np.int16), "template": model.template.astype(f32),
-        "faces": model.faces.astype(np.int32), "uv": model.uv.astype(f32),
-        "uv_faces": model.uv_faces.astype(np.int32), "shape_basis": model.shape_basis.astype(f32),
+        "format_version": np.asarray(FORMAT_VERSION),
+        "name": np.asarray(model.name),
+        "source": np.asarray(model.source),
+        "joint_names": _strings(model.joint_names),
+        "parents": model.parents.astype(np.int16),
+        "template": model.template.astype(f32),
+        "faces": model.faces.astype(np.int32),
+        "uv": model.uv.astype(f32),
+        "uv_faces": model.uv_faces.astype(np.int32),
+        "shape_basis": model.shape_basis.astype(f32),
         "joints_template": model.joints_template.astype(f32),
         "joints_shape_basis": model.joints_shape_basis.astype(f32),
-        "expr_names": _strings(model.expr_names), "expr_vertices": model.expr_vertices.astype(
-            np.int32), "expr_basis": model.expr_basis.astype(f32),
+        "expr_names": _strings(model.expr_names),
+        "expr_vertices": model.expr_vertices.astype(np.int32),
+        "expr_basis": model.expr_basis.astype(f32),
         "skin_index": model.skin_index.astype(np.int16),
         "skin_weight": model.skin_weight.astype(f32),
         "coupling_dst": model.coupling_dst.astype(np.int16),
@@ -230,7 +239,7 @@ def save_body_model(model: BodyModel, path: Path) -> None:
         "limit_lower": model.limit_lower.astype(f32),
         "limit_upper": model.limit_upper.astype(f32),
         "group_names": _strings(model.joint_groups),
-    }  # fmt: skip
+    }
     for gname, joints in model.joint_groups.items():
         arrays[f"group__{gname}"] = np.asarray(joints, dtype=np.int16)
     for kname, kp in model.keypoints.items():
@@ -283,31 +292,49 @@ def _from_arrays(data) -> BodyModel:
         p = f"kp__{kname}__"
         keypoints[kname] = KeypointGroup(
             names=tuple(str(s) for s in data[p + "names"]),
-            vertex_kp=_i64(data, p + "vertex_kp"), vertex_index=_i64(data, p + "vertex_index"),
-            vertex_weight=_f64(data, p + "vertex_weight"), joint_kp=_i64(data, p + "joint_kp"),
-            joint_index=_i64(data, p + "joint_index"), joint_weight=_f64(data, p + "joint_weight"),
-        )  # fmt: skip
+            vertex_kp=_i64(data, p + "vertex_kp"),
+            vertex_index=_i64(data, p + "vertex_index"),
+            vertex_weight=_f64(data, p + "vertex_weight"),
+            joint_kp=_i64(data, p + "joint_kp"),
+            joint_index=_i64(data, p + "joint_index"),
+            joint_weight=_f64(data, p + "joint_weight"),
+        )
     groups = {str(g): tuple(int(j) for j in data[f"group__{g}"]) for g in data["group_names"]}
     prior = {
-        str(n): PriorBlock(joints=_i64(data, f"prior__{n}__joints"),
-                           mu=_f64(data, f"prior__{n}__mu"), A=_f64(data, f"prior__{n}__A"))
+        str(n): PriorBlock(
+            joints=_i64(data, f"prior__{n}__joints"),
+            mu=_f64(data, f"prior__{n}__mu"),
+            A=_f64(data, f"prior__{n}__A"),
+        )
         for n in data["prior_names"]
-    }  # fmt: skip
+    }
     return BodyModel(
-        name=str(data["name"]), source=str(data["source"]),
-        joint_names=tuple(str(s) for s in data["joint_names"]), parents=_i64(data, "parents"),
-        template=_f64(data, "template"), faces=_i64(data, "faces"), uv=_f64(data, "uv"),
-        uv_faces=_i64(data, "uv_faces"), shape_basis=_f64(data, "shape_basis"),
+        name=str(data["name"]),
+        source=str(data["source"]),
+        joint_names=tuple(str(s) for s in data["joint_names"]),
+        parents=_i64(data, "parents"),
+        template=_f64(data, "template"),
+        faces=_i64(data, "faces"),
+        uv=_f64(data, "uv"),
+        uv_faces=_i64(data, "uv_faces"),
+        shape_basis=_f64(data, "shape_basis"),
         joints_template=_f64(data, "joints_template"),
         joints_shape_basis=_f64(data, "joints_shape_basis"),
         expr_names=tuple(str(s) for s in data["expr_names"]),
-        expr_vertices=_i64(data, "expr_vertices"), expr_basis=_f64(data, "expr_basis"),
-        skin_index=_i64(data, "skin_index"), skin_weight=_f64(data, "skin_weight"),
-        keypoints=keypoints, joint_groups=groups, coupling_dst=_i64(data, "coupling_dst"),
-        coupling_src=_i64(data, "coupling_src"), coupling_matrix=_f64(data, "coupling_matrix"),
-        prior=prior, limit_frames=_f64(data, "limit_frames"),
-        limit_lower=_f64(data, "limit_lower"), limit_upper=_f64(data, "limit_upper"),
-    )  # fmt: skip
+        expr_vertices=_i64(data, "expr_vertices"),
+        expr_basis=_f64(data, "expr_basis"),
+        skin_index=_i64(data, "skin_index"),
+        skin_weight=_f64(data, "skin_weight"),
+        keypoints=keypoints,
+        joint_groups=groups,
+        coupling_dst=_i64(data, "coupling_dst"),
+        coupling_src=_i64(data, "coupling_src"),
+        coupling_matrix=_f64(data, "coupling_matrix"),
+        prior=prior,
+        limit_frames=_f64(data, "limit_frames"),
+        limit_lower=_f64(data, "limit_lower"),
+        limit_upper=_f64(data, "limit_upper"),
+    )
 
 
 def validate(model: BodyModel, where: str) -> None:
@@ -320,13 +347,17 @@ def validate(model: BodyModel, where: str) -> None:
         (model.shape_basis.shape[:2] == (n_v, 3), "shape_basis"),
         (model.joints_template.shape == (n_j, 3), "joints_template"),
         (model.joints_shape_basis.shape == (n_j, 3, model.n_shape), "joints_shape_basis"),
-        (model.expr_basis.shape == (len(model.expr_vertices), 3, len(model.expr_names)),
-         "expr_basis"),
-        (model.skin_index.shape == model.skin_weight.shape and len(model.skin_index) == n_v,
-         "skin weights"),
+        (
+            model.expr_basis.shape == (len(model.expr_vertices), 3, len(model.expr_names)),
+            "expr_basis",
+        ),
+        (
+            model.skin_index.shape == model.skin_weight.shape and len(model.skin_index) == n_v,
+            "skin weights",
+        ),
         (model.faces.ndim == 2 and model.faces.shape[1] == 3, "faces"),
         (model.uv_faces.shape == model.faces.shape, "uv_faces"),
-    ]  # fmt: skip
+    ]
     problems += [name for ok, name in checks if not ok]
     if model.faces.size and (model.faces.min() < 0 or model.faces.max() >= n_v):
         problems.append("faces index out of range")

@@ -53,8 +53,21 @@ def _register() -> None:
     from monocap.cli import synth as synth_cmd
 
     # The order of `monocap --help`: the pipeline, its outputs, then the tools.
-    for module in (run_cmd, detect, fit_cmd, refine_cmd, export_cmd, render_cmd, plot_cmd,
-                   report_cmd, status, synth_cmd, eval_cmd, models, model_cmd):
+    for module in (
+        run_cmd,
+        detect,
+        fit_cmd,
+        refine_cmd,
+        export_cmd,
+        render_cmd,
+        plot_cmd,
+        report_cmd,
+        status,
+        synth_cmd,
+        eval_cmd,
+        models,
+        model_cmd,
+    ):
         module.register(app)
 
 

@@ -31,32 +31,43 @@ EndOpt = Annotated[
 StepOpt = Annotated[int, typer.Option(help="Process every STEP-th frame.")]
 ShardOpt = Annotated[
     str | None,
-    typer.Option(help="Take only the K-th of N contiguous blocks of frames, e.g. 3/10.",
-                 show_default=False),
-]  # fmt: skip
+    typer.Option(
+        help="Take only the K-th of N contiguous blocks of frames, e.g. 3/10.", show_default=False
+    ),
+]
 ForceOpt = Annotated[
     bool, typer.Option("--force", help="Redo frames that are done; accept another source.")
 ]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary.")]
 FocalOpt = Annotated[
     float | None,
-    typer.Option(help="Focal length in pixels (principal point at the image centre).",
-                 show_default=False),
-]  # fmt: skip
+    typer.Option(
+        help="Focal length in pixels (principal point at the image centre).", show_default=False
+    ),
+]
 IntrinsicsOpt = Annotated[
     Path | None,
-    typer.Option(help="JSON file with fx, fy, cx, cy in pixels.", exists=True, dir_okay=False,
-                 show_default=False),
-]  # fmt: skip
+    typer.Option(
+        help="JSON file with fx, fy, cx, cy in pixels.",
+        exists=True,
+        dir_okay=False,
+        show_default=False,
+    ),
+]
 ModelOpt = Annotated[
-    str, typer.Option("--model", help="Body model: 'default' (embedded, from Anny), 'adam', "
-                                      "or a model .npz.")
-]  # fmt: skip
+    str,
+    typer.Option(
+        "--model", help="Body model: 'default' (embedded, from Anny), 'adam', or a model .npz."
+    ),
+]
 ModelDirOpt = Annotated[
     Path | None,
-    typer.Option("--model-dir", help="Directory of the Adam release files (--model adam).",
-                 show_default=False),
-]  # fmt: skip
+    typer.Option(
+        "--model-dir",
+        help="Directory of the Adam release files (--model adam).",
+        show_default=False,
+    ),
+]
 ModelsDirOpt = Annotated[
     Path | None,
     typer.Option(help="Where `monocap models fetch` put the networks.", show_default=False),
@@ -64,7 +75,7 @@ ModelsDirOpt = Annotated[
 FpsOpt = Annotated[
     float | None,
     typer.Option(help="Frame rate of an image sequence (videos know theirs).", show_default=False),
-]  # fmt: skip
+]
 
 
 def camera_from_options(

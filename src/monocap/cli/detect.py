@@ -29,14 +29,22 @@ from monocap.errors import UsageError
 
 NetOpt = Annotated[
     Path | None,
-    typer.Option(exists=True, dir_okay=False, show_default=False,
-                 help="ONNX network of the paper's kind (S and L maps); needs its card."),
-]  # fmt: skip
+    typer.Option(
+        exists=True,
+        dir_okay=False,
+        show_default=False,
+        help="ONNX network of the paper's kind (S and L maps); needs its card.",
+    ),
+]
 CardOpt = Annotated[
     Path | None,
-    typer.Option(exists=True, dir_okay=False, show_default=False,
-                 help="JSON card of the plug-in network (docs/detect.md)."),
-]  # fmt: skip
+    typer.Option(
+        exists=True,
+        dir_okay=False,
+        show_default=False,
+        help="JSON card of the plug-in network (docs/detect.md).",
+    ),
+]
 
 
 def _plugin(net: Path | None, card: Path | None, what: str, keypoints: int, parts: int):
@@ -82,14 +90,21 @@ def detect(
 
     if step < 1:
         raise UsageError(f"--step must be at least 1, not {step}")
-    body = _plugin(body_net, body_card, "body", len(skeleton.BODY_KEYPOINTS),
-                   len(skeleton.BODY_PARTS))  # fmt: skip
-    hand = _plugin(hand_net, hand_card, "hand", len(skeleton.HAND_KEYPOINTS),
-                   len(skeleton.HAND_PARTS))  # fmt: skip
+    body = _plugin(
+        body_net, body_card, "body", len(skeleton.BODY_KEYPOINTS), len(skeleton.BODY_PARTS)
+    )
+    hand = _plugin(
+        hand_net, hand_card, "hand", len(skeleton.HAND_KEYPOINTS), len(skeleton.HAND_PARTS)
+    )
     nets = DefaultNetworks.open(models_dir)
     ctx = context_for_source(source, out, start, end, step, focal, intrinsics, fps, force)
-    stage = DetectStage(nets, body_plugin=body, hand_plugin=hand, debug_vis=debug_vis,
-                        model_ids=default_model_ids(models_dir))  # fmt: skip
+    stage = DetectStage(
+        nets,
+        body_plugin=body,
+        hand_plugin=hand,
+        debug_vis=debug_vis,
+        model_ids=default_model_ids(models_dir),
+    )
     report = run_and_summarise(stage, ctx, shard, force, quiet)
     if report.failed and report.computed == 0 and report.skipped == 0:
         raise typer.Exit(code=13)

@@ -18,24 +18,39 @@ class StageChoice(str, Enum):
 
 @handle_errors
 def eval_command(
-    work_dir: Annotated[Path, typer.Argument(help="Work directory with detect and fit/refine "
-                                                  "results.", show_default=False)],
+    work_dir: Annotated[
+        Path,
+        typer.Argument(
+            help="Work directory with detect and fit/refine results.", show_default=False
+        ),
+    ],
     gt: Annotated[
         Path,
-        typer.Option("--gt", show_default=False,
-                     help="Ground truth: a `monocap synth` folder or gt.npz, a joints npz, or "
-                          "a COCO-WholeBody .json."),
+        typer.Option(
+            "--gt",
+            show_default=False,
+            help="Ground truth: a `monocap synth` folder or gt.npz, a joints npz, or "
+            "a COCO-WholeBody .json.",
+        ),
     ],
     stage: Annotated[StageChoice, typer.Option(help="Which stage's results to score.")] = (
-        StageChoice.fit),
+        StageChoice.fit
+    ),
     out: Annotated[
         Path | None,
-        typer.Option(help="Where to write the scores (default WORK/eval.json, or "
-                          "WORK/eval-refine.json for --stage refine).", show_default=False),
+        typer.Option(
+            help="Where to write the scores (default WORK/eval.json, or "
+            "WORK/eval-refine.json for --stage refine).",
+            show_default=False,
+        ),
     ] = None,
     in_image: Annotated[
-        bool, typer.Option("--in-image-only", help="Score 3D points only where the true 2D point "
-                                                   "is inside the image (upper-body framings).")
+        bool,
+        typer.Option(
+            "--in-image-only",
+            help="Score 3D points only where the true 2D point "
+            "is inside the image (upper-body framings).",
+        ),
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Do not print the table.")] = False,
 ) -> None:

@@ -13,9 +13,12 @@ from monocap.cli.errors import handle_errors
 
 FramesOpt = Annotated[
     str | None,
-    typer.Option("--frames", help="Source frames A:B (B exclusive; A: or :B leave an end open).",
-                 show_default=False),
-]  # fmt: skip
+    typer.Option(
+        "--frames",
+        help="Source frames A:B (B exclusive; A: or :B leave an end open).",
+        show_default=False,
+    ),
+]
 
 
 class StageChoice(str, Enum):
@@ -25,9 +28,10 @@ class StageChoice(str, Enum):
 
 StageOpt = Annotated[
     StageChoice | None,
-    typer.Option(help="Which results to read (default: refine if present, else fit).",
-                 show_default=False),
-]  # fmt: skip
+    typer.Option(
+        help="Which results to read (default: refine if present, else fit).", show_default=False
+    ),
+]
 
 
 @handle_errors
@@ -35,23 +39,29 @@ def export(
     work_dir: WorkArg,
     to: Annotated[
         Path,
-        typer.Option("--to", help="Output file; the extension picks the format: .glb .bvh .obj "
-                                  ".ply (a folder of per-frame meshes) .csv .json .npz.",
-                     show_default=False),
-    ],  # fmt: skip
+        typer.Option(
+            "--to",
+            help="Output file; the extension picks the format: .glb .bvh .obj "
+            ".ply (a folder of per-frame meshes) .csv .json .npz.",
+            show_default=False,
+        ),
+    ],
     stage: StageOpt = None,
     frames: FramesOpt = None,
     fps: Annotated[
         float | None,
-        typer.Option(help="Frame rate to write (default: the work directory's).",
-                     show_default=False),
-    ] = None,  # fmt: skip
+        typer.Option(
+            help="Frame rate to write (default: the work directory's).", show_default=False
+        ),
+    ] = None,
     max_influences: Annotated[
         int | None,
-        typer.Option(help=".glb: keep the N strongest skinning influences per vertex (4 for "
-                          "engines that read one JOINTS set); default all.",
-                     show_default=False),
-    ] = None,  # fmt: skip
+        typer.Option(
+            help=".glb: keep the N strongest skinning influences per vertex (4 for "
+            "engines that read one JOINTS set); default all.",
+            show_default=False,
+        ),
+    ] = None,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary line.")] = False,
@@ -68,8 +78,9 @@ def export(
     format_of(to)  # an unknown extension fails before the model loads
     rng = parse_frame_range(frames)
     body = load_body_model(model, model_dir)
-    result = export_work(work_dir, to, body, None if stage is None else stage.value, rng, fps,
-                         max_influences)  # fmt: skip
+    result = export_work(
+        work_dir, to, body, None if stage is None else stage.value, rng, fps, max_influences
+    )
     if not quiet:
         typer.echo(result.summary(), err=True)
 

@@ -42,26 +42,37 @@ def fit(
     quiet: QuietOpt = False,
     shape: Annotated[
         Path | None,
-        typer.Option(exists=True, dir_okay=False, show_default=False,
-                     help="Reuse this shape (a shape.npz) instead of estimating one."),
-    ] = None,  # fmt: skip
+        typer.Option(
+            exists=True,
+            dir_okay=False,
+            show_default=False,
+            help="Reuse this shape (a shape.npz) instead of estimating one.",
+        ),
+    ] = None,
     projection: Annotated[
         ProjectionChoice,
-        typer.Option(help="Camera model: full perspective with meta.json's intrinsics, or the "
-                          "paper's weak perspective."),
-    ] = ProjectionChoice.perspective,  # fmt: skip
+        typer.Option(
+            help="Camera model: full perspective with meta.json's intrinsics, or the "
+            "paper's weak perspective."
+        ),
+    ] = ProjectionChoice.perspective,
     upper_body: Annotated[
         UpperBodyChoice,
-        typer.Option(help="Assume torso and legs point straight down (upper-body-only "
-                          "video): auto = in frames where no knee or ankle is seen."),
-    ] = UpperBodyChoice.auto,  # fmt: skip
+        typer.Option(
+            help="Assume torso and legs point straight down (upper-body-only "
+            "video): auto = in frames where no knee or ankle is seen."
+        ),
+    ] = UpperBodyChoice.auto,
     shape_frames: Annotated[
         int, typer.Option(help="Frames, spread over the video, to estimate the shape on.")
     ] = 8,
     shape_weight: Annotated[
-        float, typer.Option(help="Weight of the shape prior R^phi when estimating the "
-                                 "sequence's shape. The default suits the default detector; "
-                                 "lower it (e.g. 1) for a network whose POFs are accurate.")
+        float,
+        typer.Option(
+            help="Weight of the shape prior R^phi when estimating the "
+            "sequence's shape. The default suits the default detector; "
+            "lower it (e.g. 1) for a network whose POFs are accurate."
+        ),
     ] = 1000.0,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
@@ -85,11 +96,13 @@ def fit(
     body = KeypointModel(load_body_model(model, model_dir))
     if not shape_weight >= 0:
         raise UsageError(f"--shape-weight must be >= 0, not {shape_weight}")
-    settings = FitSettings(projection=projection.value, upper_body=upper_body.value,
-                           weights=Weights(shape=shape_weight))  # fmt: skip
+    settings = FitSettings(
+        projection=projection.value,
+        upper_body=upper_body.value,
+        weights=Weights(shape=shape_weight),
+    )
     seq_shape = prepare_shape(ctx, body, settings, shape, shape_frames, force)
-    stage = FitStage(body, model_label(model),
-                     seq_shape, settings)  # fmt: skip
+    stage = FitStage(body, model_label(model), seq_shape, settings)
     report = run_and_summarise(stage, ctx, shard, force, quiet)
     if report.failed and report.computed == 0 and report.skipped == 0:
         raise typer.Exit(code=13)

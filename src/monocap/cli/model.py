@@ -36,8 +36,10 @@ def info(model: ModelOpt = "default", model_dir: ModelDirOpt = None) -> None:
     m = load_body_model(model, model_dir)
     typer.echo(f"model {m.name}: {m.source}")
     typer.echo(f"  mesh: {m.n_vertices} vertices, {len(m.faces)} triangles, {len(m.uv)} uv coords")
-    typer.echo(f"  shape basis S = {m.n_shape}; expression basis E = {m.n_expr} "
-               f"on {len(m.expr_vertices)} vertices")  # fmt: skip
+    typer.echo(
+        f"  shape basis S = {m.n_shape}; expression basis E = {m.n_expr} "
+        f"on {len(m.expr_vertices)} vertices"
+    )
     if m.n_expr:
         typer.echo(f"  expressions: {', '.join(m.expr_names)}")
     typer.echo(f"  joints J = {m.n_joints}:")
@@ -47,13 +49,17 @@ def info(model: ModelOpt = "default", model_dir: ModelDirOpt = None) -> None:
     typer.echo("  joint groups (free for the fitter):")
     for g, joints in m.joint_groups.items():
         typer.echo(f"    {g:<8} {len(joints):3d}: {', '.join(m.joint_names[j] for j in joints)}")
-    typer.echo(f"  coupled joints: {len(m.coupling_dst)} terms "
-               f"({', '.join(sorted({m.joint_names[d] for d in m.coupling_dst}))})")  # fmt: skip
+    typer.echo(
+        f"  coupled joints: {len(m.coupling_dst)} terms "
+        f"({', '.join(sorted({m.joint_names[d] for d in m.coupling_dst}))})"
+    )
     typer.echo("  keypoint groups:")
     for g, kp in m.keypoints.items():
         typer.echo(f"    {g:<7} {len(kp.names):3d}: {', '.join(kp.names)}")
-    typer.echo("  pose prior blocks: " + ", ".join(
-        f"{n} ({len(b.joints)} joints)" for n, b in m.prior.items()))  # fmt: skip
+    typer.echo(
+        "  pose prior blocks: "
+        + ", ".join(f"{n} ({len(b.joints)} joints)" for n, b in m.prior.items())
+    )
 
 
 @handle_errors
@@ -73,8 +79,9 @@ def export_rest(
     from monocap.body.mesh import split_uv_seams
 
     m = load_body_model(model, model_dir)
-    verts = rest_vertices(m, parse_floats(phi, m.n_shape, "phi"),
-                          parse_floats(sigma, m.n_expr, "sigma"))  # fmt: skip
+    verts = rest_vertices(
+        m, parse_floats(phi, m.n_shape, "phi"), parse_floats(sigma, m.n_expr, "sigma")
+    )
     if len(m.uv):
         vertex_of, uv_of, faces = split_uv_seams(m.faces, m.uv_faces)
         visual = trimesh.visual.TextureVisuals(uv=m.uv[uv_of])

@@ -118,8 +118,9 @@ def info(
     ]
     for t in e.inputs:
         lo, hi = t.value_range or (0.0, 1.0)
-        lines.append(f"  {t.name}: {_fmt_shape(t.shape)} {t.dtype} {t.layout}, values in "
-                     f"[{lo:g}, {hi:g}]")
+        lines.append(
+            f"  {t.name}: {_fmt_shape(t.shape)} {t.dtype} {t.layout}, values in [{lo:g}, {hi:g}]"
+        )
     lines.append("outputs:")
     lines += [f"  {t.name}: {_fmt_shape(t.shape)} {t.dtype} {t.layout}".rstrip() for t in e.outputs]
     typer.echo("\n".join(lines))

@@ -16,18 +16,24 @@ def plot(
     work_dir: WorkArg,
     joint: Annotated[
         list[str] | None,
-        typer.Option(help="Keypoint to plot over time (repeatable): a body name such as "
-                          "L_shoulder, or group/name such as L_hand/L_index4."),
-    ] = None,  # fmt: skip
+        typer.Option(
+            help="Keypoint to plot over time (repeatable): a body name such as "
+            "L_shoulder, or group/name such as L_hand/L_index4."
+        ),
+    ] = None,
     gt: Annotated[
         Path | None,
-        typer.Option(exists=True, dir_okay=False, help="Ground truth to draw as well "
-                     "(gt.npz or a joints npz, docs/eval.md).", show_default=False),
-    ] = None,  # fmt: skip
+        typer.Option(
+            exists=True,
+            dir_okay=False,
+            help="Ground truth to draw as well (gt.npz or a joints npz, docs/eval.md).",
+            show_default=False,
+        ),
+    ] = None,
     out: Annotated[
         Path | None,
         typer.Option(help="Folder for the PNGs (default WORK/plots).", show_default=False),
-    ] = None,  # fmt: skip
+    ] = None,
 ) -> None:
     """Plot joint trajectories (fit vs refine, and ground truth) and per-frame quality.
 
@@ -44,12 +50,16 @@ def plot(
     folder = out or work.root / "plots"
     for name in joint or ["L_shoulder"]:
         tr = trajectories(work, name, gt)
-        path = trajectory_plot(folder / f"trajectory_{name.replace('/', '_')}.png", tr.frames,
-                               tr.points, name, meta.fps)  # fmt: skip
+        path = trajectory_plot(
+            folder / f"trajectory_{name.replace('/', '_')}.png",
+            tr.frames,
+            tr.points,
+            name,
+            meta.fps,
+        )
         typer.echo(str(path))
     q = quality(work, pick_stage(work, None))
-    typer.echo(str(quality_plot(folder / "quality.png", q.frames, q.reprojection_px,
-                                q.confidence)))  # fmt: skip
+    typer.echo(str(quality_plot(folder / "quality.png", q.frames, q.reprojection_px, q.confidence)))
 
 
 def register(app: typer.Typer) -> None:

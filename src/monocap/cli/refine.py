@@ -29,15 +29,14 @@ def refine(
     force: ForceOpt = False,
     quiet: QuietOpt = False,
     chunk: Annotated[
-        int, typer.Option(help="Restart the recursion every CHUNK frames (0: never), so chunks "
-                               "can run as separate jobs; shards are cut at chunk boundaries.")
+        int,
+        typer.Option(
+            help="Restart the recursion every CHUNK frames (0: never), so chunks "
+            "can run as separate jobs; shards are cut at chunk boundaries."
+        ),
     ] = 0,
-    overlap: Annotated[
-        int, typer.Option(help="Frames blended at each chunk seam.")
-    ] = 5,
-    vertices: Annotated[
-        int, typer.Option(help="Surface vertices tracked by optical flow.")
-    ] = 1500,
+    overlap: Annotated[int, typer.Option(help="Frames blended at each chunk seam.")] = 5,
+    vertices: Annotated[int, typer.Option(help="Surface vertices tracked by optical flow.")] = 1500,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
 ) -> None:
@@ -61,8 +60,9 @@ def refine(
     selected = ctx.meta.selected()
     chunking = Chunking(chunk, overlap if chunk else 0)
     kmodel = KeypointModel(load_body_model(model, model_dir))
-    stage = RefineStage(kmodel, model_label(model), RefineSettings(n_vertices=vertices),
-                        chunking, selected)  # fmt: skip
+    stage = RefineStage(
+        kmodel, model_label(model), RefineSettings(n_vertices=vertices), chunking, selected
+    )
     indices = chunking.shard_blocks(selected, Shard.parse(shard))
     report = run_stage(stage, ctx, indices, force=force, progress=not quiet)
     if not quiet:

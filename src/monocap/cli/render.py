@@ -17,17 +17,22 @@ def render(
     work_dir: WorkArg,
     to: Annotated[
         Path,
-        typer.Option("--to", help="Output: .mp4 (MPEG-4), .avi (Motion-JPEG), or .png / a "
-                                  "folder name for PNG frames.", show_default=False),
-    ],  # fmt: skip
+        typer.Option(
+            "--to",
+            help="Output: .mp4 (MPEG-4), .avi (Motion-JPEG), or .png / a "
+            "folder name for PNG frames.",
+            show_default=False,
+        ),
+    ],
     side_view: Annotated[
         bool, typer.Option("--side-view", help="Add a panel with the mesh seen from the side.")
     ] = False,
     keypoints: Annotated[
         bool,
-        typer.Option("--keypoints", help="Draw the model's keypoints (dots) and the detected "
-                                         "ones (rings)."),
-    ] = False,  # fmt: skip
+        typer.Option(
+            "--keypoints", help="Draw the model's keypoints (dots) and the detected ones (rings)."
+        ),
+    ] = False,
     stage: StageOpt = None,
     frames: FramesOpt = None,
     opacity: Annotated[float, typer.Option(help="Mesh opacity over the frame, 0 to 1.")] = 0.7,
@@ -52,9 +57,16 @@ def render(
     rng = parse_frame_range(frames)
     body = load_body_model(model, model_dir)
     result = render_work(
-        work_dir, to, body, None if stage is None else stage.value, rng, side_view=side_view,
-        keypoints=keypoints, style=OverlayStyle(opacity=opacity), progress=not quiet,
-    )  # fmt: skip
+        work_dir,
+        to,
+        body,
+        None if stage is None else stage.value,
+        rng,
+        side_view=side_view,
+        keypoints=keypoints,
+        style=OverlayStyle(opacity=opacity),
+        progress=not quiet,
+    )
     if not quiet:
         typer.echo(result.summary(), err=True)
 

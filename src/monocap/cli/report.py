@@ -44,28 +44,34 @@ def report(
         raise StageInputMissing(f"{work_dir} has no results yet; run `monocap run` first")
     rows = frame_rows(work, stage)
     selected = meta.selected()
-    statuses = [stage_status(work, s, selected) for s in work.stages()
-                if s in ("detect", "fit", "refine")]  # fmt: skip
+    statuses = [
+        stage_status(work, s, selected) for s in work.stages() if s in ("detect", "fit", "refine")
+    ]
     counts = [(st.stage, st.done, st.failed, st.missing) for st in statuses]
     pics: list[tuple[int, str]] = []
     with tempfile.TemporaryDirectory() as tmp:
         plots = []
         if stage is not None:
             tr = trajectories(work, joint)
-            plots.append(trajectory_plot(Path(tmp) / "trajectory.png", tr.frames, tr.points,
-                                         joint, meta.fps))  # fmt: skip
+            plots.append(
+                trajectory_plot(Path(tmp) / "trajectory.png", tr.frames, tr.points, joint, meta.fps)
+            )
             q = quality(work, stage)
-            plots.append(quality_plot(Path(tmp) / "quality.png", q.frames, q.reprojection_px,
-                                      q.confidence))  # fmt: skip
+            plots.append(
+                quality_plot(Path(tmp) / "quality.png", q.frames, q.reprojection_px, q.confidence)
+            )
             pics = _thumbnails(work_dir, stage, thumbs)
         summary = [
-            ("source", f"{meta.source['path']} ({meta.source['kind']}, "
-                       f"{meta.image_size[0]}x{meta.image_size[1]}, {meta.fps:g} fps)"),
+            (
+                "source",
+                f"{meta.source['path']} ({meta.source['kind']}, "
+                f"{meta.image_size[0]}x{meta.image_size[1]}, {meta.fps:g} fps)",
+            ),
             ("frames", f"{len(selected)} selected of {meta.frame_count}"),
             ("camera", f"fx {meta.camera.fx:.1f}, fy {meta.camera.fy:.1f} ({meta.camera.origin})"),
             ("results from", stage or "detect only"),
             ("versions", ", ".join(f"{k} {v}" for k, v in sorted(meta.versions.items()))),
-        ]  # fmt: skip
+        ]
         page = render_html(f"monocap report: {work_dir}", summary, counts, plots, pics, rows)
     target = to or work.root / "report.html"
     write_bytes_atomic(target, page.encode())

@@ -55,8 +55,19 @@ def run(
 
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
-    detect(source, out, start=start, end=end, step=step, force=force, quiet=quiet,
-           focal=focal, intrinsics=intrinsics, fps=fps, models_dir=models_dir)  # fmt: skip
+    detect(
+        source,
+        out,
+        start=start,
+        end=end,
+        step=step,
+        force=force,
+        quiet=quiet,
+        focal=focal,
+        intrinsics=intrinsics,
+        fps=fps,
+        models_dir=models_dir,
+    )
     seconds["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     fit(out, force=force, quiet=quiet)
@@ -73,11 +84,17 @@ def run(
     for stage, secs in seconds.items():
         st = stage_status(work, stage, selected)
         rate = f"{st.done / secs:.1f} frames/s" if secs > 0 and st.done else "-"
-        typer.echo(f"  {stage:<7} {st.done:>6} done {st.failed:>5} failed {st.missing:>5} "
-                   f"missing  {secs:8.1f} s  {rate}", err=True)  # fmt: skip
+        typer.echo(
+            f"  {stage:<7} {st.done:>6} done {st.failed:>5} failed {st.missing:>5} "
+            f"missing  {secs:8.1f} s  {rate}",
+            err=True,
+        )
     last = "refine" if refine else "fit"
-    typer.echo(f"  results: {work.stage_dir(last)}  (export: monocap export {out} --to "
-               f"capture.glb; look: monocap report {out})", err=True)  # fmt: skip
+    typer.echo(
+        f"  results: {work.stage_dir(last)}  (export: monocap export {out} --to "
+        f"capture.glb; look: monocap report {out})",
+        err=True,
+    )
 
 
 def register(app: typer.Typer) -> None:

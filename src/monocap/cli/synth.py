@@ -31,18 +31,23 @@ def _size(text: str) -> tuple[int, int]:
 
 @handle_errors
 def synth(
-    out: Annotated[Path, typer.Argument(help="Folder to write frames and gt.npz into.",
-                                        show_default=False)],  # fmt: skip
+    out: Annotated[
+        Path, typer.Argument(help="Folder to write frames and gt.npz into.", show_default=False)
+    ],
     frames: Annotated[int, typer.Option(help="Number of frames.")] = 24,
     motion: Annotated[
         str, typer.Option(help="gesture, walk, turn, face, or a BVH file (see --joint-map).")
     ] = "gesture",
     joint_map: Annotated[
         Path | None,
-        typer.Option(exists=True, dir_okay=False, show_default=False,
-                     help="JSON {bvh joint: model joint} for a BVH motion (default: a map "
-                          "for CMU-style names)."),
-    ] = None,  # fmt: skip
+        typer.Option(
+            exists=True,
+            dir_okay=False,
+            show_default=False,
+            help="JSON {bvh joint: model joint} for a BVH motion (default: a map "
+            "for CMU-style names).",
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Seed: the same seed gives the same sequence.")] = 0,
     view: Annotated[
         str, typer.Option(help="front, three-quarter, side, back, or degrees of turn.")
@@ -52,16 +57,23 @@ def synth(
     fps: Annotated[float, typer.Option(help="Frame rate of the sequence.")] = 30.0,
     backgrounds: Annotated[
         Path | None,
-        typer.Option(exists=True, file_okay=False, show_default=False,
-                     help="Folder of images to draw backgrounds from (default: procedural)."),
-    ] = None,  # fmt: skip
+        typer.Option(
+            exists=True,
+            file_okay=False,
+            show_default=False,
+            help="Folder of images to draw backgrounds from (default: procedural).",
+        ),
+    ] = None,
     noise: Annotated[
         float, typer.Option(help="Sensor noise in grey levels (0: clean, compact PNGs).")
     ] = 2.0,
     fmt: Annotated[
         FrameFormat,
-        typer.Option("--format", help="png or jpg: OUT/frames/NNNNNN.png|jpg (jpg: quality 95, "
-                                      "small); mp4: OUT/video.mp4."),
+        typer.Option(
+            "--format",
+            help="png or jpg: OUT/frames/NNNNNN.png|jpg (jpg: quality 95, "
+            "small); mp4: OUT/video.mp4.",
+        ),
     ] = FrameFormat.png,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")] = False,
 ) -> None:
@@ -77,22 +89,35 @@ def synth(
 
     w, h = _size(size)
     procedural = not motion.lower().endswith(".bvh")
-    settings = SynthSettings(frames=frames, width=w, height=h, fps=fps, seed=seed,
-                             motion=motion if procedural else "bvh", view=view,
-                             framing=framing, backgrounds=backgrounds, noise=noise)  # fmt: skip
+    settings = SynthSettings(
+        frames=frames,
+        width=w,
+        height=h,
+        fps=fps,
+        seed=seed,
+        motion=motion if procedural else "bvh",
+        view=view,
+        framing=framing,
+        backgrounds=backgrounds,
+        noise=noise,
+    )
     settings.check()
     if (out / "gt.npz").exists() and not force:
         raise UsageError(f"{out} already holds a sequence (gt.npz); use --force to overwrite")
     model = load_body_model()
-    bvh_motion = None if procedural else load_bvh_motion(model, Path(motion), joint_map,
-                                                         frames, fps)  # fmt: skip
+    bvh_motion = (
+        None if procedural else load_bvh_motion(model, Path(motion), joint_map, frames, fps)
+    )
     prep = prepare(model, settings, bvh_motion)
     out.mkdir(parents=True, exist_ok=True)
     gt = ground_truth(model, prep)
     written = write_frames(out, render_frames(model, prep), fmt.value, fps, frames)
     write_gt(out, gt)
-    typer.echo(f"synth: {frames} frames ({prep.motion.name}, view {view}, {framing}) -> "
-               f"{written}; ground truth {out / 'gt.npz'}", err=True)  # fmt: skip
+    typer.echo(
+        f"synth: {frames} frames ({prep.motion.name}, view {view}, {framing}) -> "
+        f"{written}; ground truth {out / 'gt.npz'}",
+        err=True,
+    )
 
 
 def register(app: typer.Typer) -> None:

@@ -71,16 +71,16 @@ def decode_detections(
     raw_boxes: np.ndarray, raw_scores: np.ndarray, crop_to_image: np.ndarray, min_score: float
 ) -> list[PersonDetection]:
     """Detector outputs ``(1, 2254, 12)`` and ``(1, 2254, 1)`` -> people, best first."""
-    dets = anc.decode(raw_boxes, raw_scores, _ANCHORS, DETECTOR_SIZE, anc.POSE_KEYPOINTS,
-                      min_score)  # fmt: skip
+    dets = anc.decode(raw_boxes, raw_scores, _ANCHORS, DETECTOR_SIZE, anc.POSE_KEYPOINTS, min_score)
     dets = anc.weighted_nms(dets)
     people = []
     for b, k, s in zip(dets.boxes, dets.keypoints, dets.scores, strict=True):
         # Normalised tensor coordinates -> tensor pixels (centre convention) -> image.
         corners = apply_affine(crop_to_image, b.reshape(2, 2) * DETECTOR_SIZE - 0.5)
         kps = apply_affine(crop_to_image, k * DETECTOR_SIZE - 0.5)
-        people.append(PersonDetection(corners.reshape(4).astype(np.float32),
-                                      kps.astype(np.float32), float(s)))  # fmt: skip
+        people.append(
+            PersonDetection(corners.reshape(4).astype(np.float32), kps.astype(np.float32), float(s))
+        )
     return people
 
 
@@ -148,8 +148,12 @@ def refine_from_heatmap(uv: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
 
 
 def decode_landmarks(
-    landmarks: np.ndarray, flag: np.ndarray, heatmap: np.ndarray, world: np.ndarray,
-    crop_to_image: np.ndarray, roi: Roi,
+    landmarks: np.ndarray,
+    flag: np.ndarray,
+    heatmap: np.ndarray,
+    world: np.ndarray,
+    crop_to_image: np.ndarray,
+    roi: Roi,
 ) -> PoseLandmarks:
     """Landmark outputs ``(1, 195)``, ``(1, 1)``, ``(1, 64, 64, 39)``, ``(1, 117)`` -> image.
 

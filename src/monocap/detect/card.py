@@ -58,7 +58,8 @@ class NetworkCard:
         """Validate a card for a network with ``keypoints`` S and ``3 * parts`` L channels."""
         try:
             card = NetworkCard(
-                input=str(d["input"]), input_size=int(d.get("input_size", 368)),
+                input=str(d["input"]),
+                input_size=int(d.get("input_size", 368)),
                 layout=str(d.get("layout", "NCHW")).upper(),
                 color=str(d.get("color", "BGR")).upper(),
                 mean=tuple(float(v) for v in d.get("mean", (0.0, 0.0, 0.0))),
@@ -68,7 +69,7 @@ class NetworkCard:
                 l_output=str(d["L"]["output"]),
                 l_channels=tuple(int(c) for c in d["L"]["channels"]),
                 output_layout=str(d.get("output_layout", "NCHW")).upper(),
-            )  # fmt: skip
+            )
         except (KeyError, TypeError, ValueError) as err:
             raise UsageError(f"network card: missing or bad field ({err!r})") from err
         problems = []
@@ -117,8 +118,9 @@ def _channels(out: np.ndarray, layout: str, pick: tuple[int, ...]) -> np.ndarray
     return a[list(pick)]
 
 
-def maps_from_outputs(outputs: dict[str, np.ndarray], card: NetworkCard
-                      ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def maps_from_outputs(
+    outputs: dict[str, np.ndarray], card: NetworkCard
+) -> tuple[np.ndarray, np.ndarray]:
     """The card's S ``(K, 46, 46)`` and L ``(3P, 46, 46)`` from the network's outputs."""
     s = _channels(outputs[card.s_output], card.output_layout, card.s_channels)
     l_maps = _channels(outputs[card.l_output], card.output_layout, card.l_channels)
@@ -155,7 +157,11 @@ class MapMeasurement:
 
 
 def run_card_network(
-    model: Model, card: NetworkCard, image: np.ndarray, roi: Roi, parts: np.ndarray,
+    model: Model,
+    card: NetworkCard,
+    image: np.ndarray,
+    roi: Roi,
+    parts: np.ndarray,
     flip: bool = False,
 ) -> MapMeasurement:
     """Run a plug-in network on the ``roi`` crop of ``image`` and measure from its maps."""
@@ -170,5 +176,12 @@ def run_card_network(
     xy = apply_affine(affine, kp.xy).astype(np.float32)
     # Only parts whose joints were both found get an orientation confidence.
     conf_joint = np.minimum(kp.confidence[parts[:, 0]], kp.confidence[parts[:, 1]])
-    return MapMeasurement(s, l_maps, affine, xy, kp.confidence, ori.direction,
-                          (ori.confidence * (conf_joint > 0)).astype(np.float32))  # fmt: skip
+    return MapMeasurement(
+        s,
+        l_maps,
+        affine,
+        xy,
+        kp.confidence,
+        ori.direction,
+        (ori.confidence * (conf_joint > 0)).astype(np.float32),
+    )

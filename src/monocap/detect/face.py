@@ -39,8 +39,10 @@ def roi_from_pose(pose_xy: np.ndarray) -> Roi:
     eyes = (p[2] + p[5]) / 2
     mouth = (p[9] + p[10]) / 2
     centre = POSE_ROI_EYE_WEIGHT * eyes + (1 - POSE_ROI_EYE_WEIGHT) * mouth
-    size = max(POSE_ROI_EARS * float(np.hypot(*(p[7] - p[8]))),
-               POSE_ROI_EYE_MOUTH * float(np.hypot(*(eyes - mouth))))  # fmt: skip
+    size = max(
+        POSE_ROI_EARS * float(np.hypot(*(p[7] - p[8]))),
+        POSE_ROI_EYE_MOUTH * float(np.hypot(*(eyes - mouth))),
+    )
     return Roi(float(centre[0]), float(centre[1]), size, size, _level_angle(p[5], p[2]))
 
 

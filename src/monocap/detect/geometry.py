@@ -52,9 +52,7 @@ def normalize_angle(a: float) -> float:
     return float(a - 2 * math.pi * math.floor((a + math.pi) / (2 * math.pi)))
 
 
-def roi_from_alignment(
-    center: np.ndarray, scale_point: np.ndarray, target_angle: float
-) -> Roi:
+def roi_from_alignment(center: np.ndarray, scale_point: np.ndarray, target_angle: float) -> Roi:
     """MediaPipe's AlignmentPointsRects: a square around ``center`` of side 2 |scale - center|.
 
     The rotation turns the vector center -> scale_point onto ``target_angle`` (radians,
@@ -68,8 +66,9 @@ def roi_from_alignment(
     return Roi(float(c[0]), float(c[1]), size, size, angle)
 
 
-def roi_from_direction(center: np.ndarray, start: np.ndarray, end: np.ndarray,
-                       target_angle: float, size: float) -> Roi:
+def roi_from_direction(
+    center: np.ndarray, start: np.ndarray, end: np.ndarray, target_angle: float, size: float
+) -> Roi:
     """A square of side ``size`` at ``center`` rotated so start -> end points at target."""
     d = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
     angle = normalize_angle(target_angle - math.atan2(-d[1], d[0]))
@@ -77,7 +76,10 @@ def roi_from_direction(center: np.ndarray, start: np.ndarray, end: np.ndarray,
 
 
 def transform_roi(
-    roi: Roi, scale: float = 1.0, shift_x: float = 0.0, shift_y: float = 0.0,
+    roi: Roi,
+    scale: float = 1.0,
+    shift_x: float = 0.0,
+    shift_y: float = 0.0,
     square_long: bool = True,
 ) -> Roi:
     """MediaPipe's RectTransformation: shift (fractions of the size, in the rect's own axes),
@@ -92,8 +94,9 @@ def transform_roi(
     return Roi(cx, cy, w * scale, h * scale, roi.angle)
 
 
-def crop_to_image(roi: Roi, out_w: int, out_h: int, flip: bool = False,
-                  letterbox: bool = True) -> np.ndarray:
+def crop_to_image(
+    roi: Roi, out_w: int, out_h: int, flip: bool = False, letterbox: bool = True
+) -> np.ndarray:
     """``(2, 3) float64`` affine from crop pixels (``out_w x out_h``) to image pixels.
 
     With ``letterbox`` the rectangle is first grown on its short side to the crop's aspect
@@ -106,8 +109,9 @@ def crop_to_image(roi: Roi, out_w: int, out_h: int, flip: bool = False,
             h = w / aspect
         else:
             w = h * aspect
-    rot = np.array([[math.cos(roi.angle), -math.sin(roi.angle)],
-                    [math.sin(roi.angle), math.cos(roi.angle)]])  # fmt: skip
+    rot = np.array(
+        [[math.cos(roi.angle), -math.sin(roi.angle)], [math.sin(roi.angle), math.cos(roi.angle)]]
+    )
     sx, sy = w / out_w, h / out_h
     ox = -w / 2
     if flip:
@@ -136,16 +140,23 @@ def apply_affine(m: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return pts @ m[:, :2].T + m[:, 2]
 
 
-def crop_image(image: np.ndarray, roi: Roi, out_w: int, out_h: int,
-               flip: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def crop_image(
+    image: np.ndarray, roi: Roi, out_w: int, out_h: int, flip: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Warp the ROI of ``image`` to an ``out_h x out_w`` crop, zero outside the image.
 
     Returns the crop (same dtype and channels as ``image``) and the ``(2, 3)`` crop-to-image
     affine.
     """
     m = crop_to_image(roi, out_w, out_h, flip=flip)
-    crop = cv2.warpAffine(image, m, (out_w, out_h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)  # fmt: skip
+    crop = cv2.warpAffine(
+        image,
+        m,
+        (out_w, out_h),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
     return crop, m
 
 

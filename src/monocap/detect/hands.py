@@ -90,8 +90,13 @@ class HandLandmarks:
 
 
 def decode_landmarks(
-    landmarks: np.ndarray, flag: np.ndarray, handedness: np.ndarray, world: np.ndarray,
-    crop_to_image: np.ndarray, roi: Roi, flipped: bool,
+    landmarks: np.ndarray,
+    flag: np.ndarray,
+    handedness: np.ndarray,
+    world: np.ndarray,
+    crop_to_image: np.ndarray,
+    roi: Roi,
+    flipped: bool,
 ) -> HandLandmarks:
     """Hand network outputs ``(1, 63)``, ``(1, 1)``, ``(1, 1)``, ``(1, 63)`` -> image."""
     raw = np.asarray(landmarks, dtype=np.float64).reshape(NUM_LANDMARKS, 3)
@@ -102,8 +107,9 @@ def decode_landmarks(
         w3 = w3 * np.array([-1.0, 1.0, 1.0])  # mirror back: the network saw a mirrored hand
         right = 1.0 - right
     w3 = w3 @ rotation_z(roi.angle).T
-    return HandLandmarks(xy.astype(np.float32), w3.astype(np.float32),
-                         float(np.asarray(flag).reshape(-1)[0]), right)  # fmt: skip
+    return HandLandmarks(
+        xy.astype(np.float32), w3.astype(np.float32), float(np.asarray(flag).reshape(-1)[0]), right
+    )
 
 
 def roi_from_landmarks(xy: np.ndarray) -> Roi:

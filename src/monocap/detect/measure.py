@@ -20,13 +20,25 @@ MAP_SIZE = 46  # maps are 46 x 46: stride 8 of a 368 crop, as in the paper
 
 # COCO-18 keypoint -> BlazePose landmark index (-1: midpoint of the shoulders 11 and 12).
 BODY_FROM_BLAZEPOSE: tuple[int, ...] = (
-    0, -1,          # nose, neck
-    12, 14, 16,     # R shoulder, elbow, wrist
-    11, 13, 15,     # L shoulder, elbow, wrist
-    24, 26, 28,     # R hip, knee, ankle
-    23, 25, 27,     # L hip, knee, ankle
-    5, 2, 8, 7,     # R eye, L eye, R ear, L ear (eye = BlazePose's eye centre)
-)  # fmt: skip
+    0,
+    -1,  # nose, neck
+    12,
+    14,
+    16,  # R shoulder, elbow, wrist
+    11,
+    13,
+    15,  # L shoulder, elbow, wrist
+    24,
+    26,
+    28,  # R hip, knee, ankle
+    23,
+    25,
+    27,  # L hip, knee, ankle
+    5,
+    2,
+    8,
+    7,  # R eye, L eye, R ear, L ear (eye = BlazePose's eye centre)
+)
 # (left, right) foot -> BlazePose (big toe, small toe, heel); -1: the network lacks it.
 FEET_FROM_BLAZEPOSE: tuple[tuple[int, int, int], ...] = ((31, -1, 29), (32, -1, 30))
 
@@ -82,8 +94,12 @@ def part_directions(
 
 
 def onto_interpretation_planes(
-    direction: np.ndarray, xy: np.ndarray, conf: np.ndarray, parts: np.ndarray,
-    k: np.ndarray, min_px: float = 4.0,
+    direction: np.ndarray,
+    xy: np.ndarray,
+    conf: np.ndarray,
+    parts: np.ndarray,
+    k: np.ndarray,
+    min_px: float = 4.0,
 ) -> np.ndarray:
     """Part directions ``(P, 3)`` turned into the plane that their 2D segment sees.
 
@@ -142,9 +158,7 @@ def resample_maps(maps: np.ndarray, size: int = MAP_SIZE) -> np.ndarray:
     return np.matmul(np.matmul(ay, maps), ax.T).astype(np.float32, copy=False)
 
 
-def body_confidence_maps(
-    heatmap: np.ndarray, map_xy: np.ndarray, conf: np.ndarray
-) -> np.ndarray:
+def body_confidence_maps(heatmap: np.ndarray, map_xy: np.ndarray, conf: np.ndarray) -> np.ndarray:
     """S for the body ``(18, 46, 46) float32``: BlazePose's heatmap channels (resampled) for
     the joints it has, a Gaussian of height ``conf`` at ``map_xy`` for the neck."""
     shape = (MAP_SIZE, MAP_SIZE)
@@ -164,5 +178,6 @@ def orientation_fields(
     map_xy: np.ndarray, direction: np.ndarray, dir_conf: np.ndarray, parts: np.ndarray
 ) -> np.ndarray:
     """L ``(3P, 46, 46) float32`` from part directions (parts with confidence 0 stay empty)."""
-    return pof.rasterise_pofs(map_xy, direction, parts, (MAP_SIZE, MAP_SIZE),
-                              valid=np.asarray(dir_conf) > 0)  # fmt: skip
+    return pof.rasterise_pofs(
+        map_xy, direction, parts, (MAP_SIZE, MAP_SIZE), valid=np.asarray(dir_conf) > 0
+    )

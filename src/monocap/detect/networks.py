@@ -118,7 +118,6 @@ def default_model_ids(models_dir: Path | None = None) -> dict[str, str]:
     return ids
 
 
-
 def open_plugin_model(path: Path, layout: str = "NCHW") -> Model:
     """A user's plug-in ``.onnx`` network as an OnnxModel (BadModelFile when unreadable)."""
     from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
@@ -127,8 +126,14 @@ def open_plugin_model(path: Path, layout: str = "NCHW") -> Model:
     from monocap.nets.store import OnnxModel
 
     # onnxruntime's own load errors (InvalidProtobuf, ...) are not RuntimeErrors.
-    load_errors = (ort_state.Fail, ort_state.InvalidGraph, ort_state.InvalidProtobuf,
-                   ort_state.InvalidArgument, ort_state.NoSuchFile, ort_state.NotImplemented)
+    load_errors = (
+        ort_state.Fail,
+        ort_state.InvalidGraph,
+        ort_state.InvalidProtobuf,
+        ort_state.InvalidArgument,
+        ort_state.NoSuchFile,
+        ort_state.NotImplemented,
+    )
     try:
         return OnnxModel(path, name=Path(path).stem, input_layout=layout)
     except load_errors as err:

@@ -70,11 +70,17 @@ class PartResult:
     @staticmethod
     def missing(k: int, p: int, presence: float = 0.0) -> PartResult:
         return PartResult(
-            xy=_nan(k, 2), conf=np.zeros(k, np.float32), direction=np.zeros((p, 3), np.float32),
-            dir_conf=np.zeros(p, np.float32), S=np.zeros((k, MAP_SIZE, MAP_SIZE), np.float32),
-            L=np.zeros((3 * p, MAP_SIZE, MAP_SIZE), np.float32), map_to_image=_nan(2, 3),
-            roi=None, presence=presence, next_roi=None,
-        )  # fmt: skip
+            xy=_nan(k, 2),
+            conf=np.zeros(k, np.float32),
+            direction=np.zeros((p, 3), np.float32),
+            dir_conf=np.zeros(p, np.float32),
+            S=np.zeros((k, MAP_SIZE, MAP_SIZE), np.float32),
+            L=np.zeros((3 * p, MAP_SIZE, MAP_SIZE), np.float32),
+            map_to_image=_nan(2, 3),
+            roi=None,
+            presence=presence,
+            next_roi=None,
+        )
 
     def fields(self, prefix: str) -> dict[str, np.ndarray]:
         return {
@@ -105,8 +111,9 @@ class FaceResult:
 
     @staticmethod
     def missing(presence: float = 0.0) -> FaceResult:
-        return FaceResult(_nan(K_FACE, 2), np.zeros(K_FACE, np.float32), _nan(468, 2),
-                          None, presence, None)  # fmt: skip
+        return FaceResult(
+            _nan(K_FACE, 2), np.zeros(K_FACE, np.float32), _nan(468, 2), None, presence, None
+        )
 
     def fields(self) -> dict[str, np.ndarray]:
         return {
@@ -140,15 +147,20 @@ class FrameDetection:
     @staticmethod
     def empty(people: int = 0, track_age: int = 0) -> FrameDetection:
         return FrameDetection(
-            presence=0.0, source=SOURCE_NONE, people=people,
+            presence=0.0,
+            source=SOURCE_NONE,
+            people=people,
             body=PartResult.missing(K_BODY, P_BODY),
             left_hand=PartResult.missing(K_HAND, P_HAND),
             right_hand=PartResult.missing(K_HAND, P_HAND),
-            face=FaceResult.missing(), feet_xy=_nan(2, 3, 2),
+            face=FaceResult.missing(),
+            feet_xy=_nan(2, 3, 2),
             feet_conf=np.zeros((2, 3), np.float32),
-            body_landmarks=_nan(33, 2), body_landmarks_conf=np.zeros(33, np.float32),
-            body_world=_nan(33, 3), track_age=track_age,
-        )  # fmt: skip
+            body_landmarks=_nan(33, 2),
+            body_landmarks_conf=np.zeros(33, np.float32),
+            body_world=_nan(33, 3),
+            track_age=track_age,
+        )
 
     def to_record(self) -> dict[str, np.ndarray]:
         """The flat dict of arrays written to ``WORK/detect/NNNNNN.npz``."""

@@ -36,14 +36,22 @@ class PlugIn:
     name: str
 
 
-def _with_plugin(part: PartResult, plug: PlugIn, image: np.ndarray, parts: np.ndarray,
-                 flip: bool) -> PartResult:  # fmt: skip
+def _with_plugin(
+    part: PartResult, plug: PlugIn, image: np.ndarray, parts: np.ndarray, flip: bool
+) -> PartResult:
     if part.roi is None:
         return part
     m = run_card_network(plug.model, plug.card, image, part.roi, parts, flip=flip)
-    return dataclasses.replace(part, xy=m.xy, conf=m.conf, direction=m.direction,
-                               dir_conf=m.dir_conf, S=m.S, L=m.L,
-                               map_to_image=m.map_to_image)  # fmt: skip
+    return dataclasses.replace(
+        part,
+        xy=m.xy,
+        conf=m.conf,
+        direction=m.direction,
+        dir_conf=m.dir_conf,
+        S=m.S,
+        L=m.L,
+        map_to_image=m.map_to_image,
+    )
 
 
 class DetectStage:
@@ -86,12 +94,14 @@ class DetectStage:
         # The frame itself is fingerprinted by the driver; the camera shapes the 3D output.
         return repr(ctx.meta.camera.to_dict())
 
-    def detect(self, ctx: StageContext, image: np.ndarray,
-               previous: dict[str, np.ndarray] | None) -> FrameDetection:  # fmt: skip
+    def detect(
+        self, ctx: StageContext, image: np.ndarray, previous: dict[str, np.ndarray] | None
+    ) -> FrameDetection:
         """The frame's detection as a dataclass (what :meth:`process` writes)."""
         k = ctx.meta.camera.matrix()
-        fd = detect_frame(self.nets, image, k, TrackState.from_record(previous),
-                          self.detect_settings, self.pool)  # fmt: skip
+        fd = detect_frame(
+            self.nets, image, k, TrackState.from_record(previous), self.detect_settings, self.pool
+        )
         if fd.presence <= 0:
             return fd
         if self.body_plugin is not None:

@@ -100,11 +100,17 @@ def _body_result(pl: bp.PoseLandmarks, roi: Roi, k: np.ndarray) -> tuple[PartRes
     affine = ms.map_to_image(roi)
     map_xy = ms.to_map(affine, xy)
     result = PartResult(
-        xy=xy, conf=conf, direction=direction, dir_conf=dir_conf,
+        xy=xy,
+        conf=conf,
+        direction=direction,
+        dir_conf=dir_conf,
         S=ms.body_confidence_maps(pl.heatmap, map_xy, conf),
         L=ms.orientation_fields(map_xy, direction, dir_conf, ms.BODY_PARTS),
-        map_to_image=affine, roi=roi, presence=pl.score, next_roi=bp.roi_from_landmarks(pl.xy),
-    )  # fmt: skip
+        map_to_image=affine,
+        roi=roi,
+        presence=pl.score,
+        next_roi=bp.roi_from_landmarks(pl.xy),
+    )
     return result, world
 
 
@@ -116,8 +122,9 @@ def _contains(roi: Roi, point: np.ndarray) -> bool:
     return abs(u) <= roi.width / 2 and abs(v) <= roi.height / 2
 
 
-def _recrop_roi(nets: DefaultNetworks, image: np.ndarray, pl: bp.PoseLandmarks,
-                side: str) -> Roi | None:  # fmt: skip
+def _recrop_roi(
+    nets: DefaultNetworks, image: np.ndarray, pl: bp.PoseLandmarks, side: str
+) -> Roi | None:
     """The hand region from the pose's wrist, pinky and index, refined by the re-crop net."""
     w, pinky, index = hd.POSE_HAND_LANDMARKS[side]
     search = hd.roi_from_pose(pl.xy[w], pl.xy[pinky], pl.xy[index])
@@ -134,8 +141,13 @@ def _hand_at(nets: DefaultNetworks, image: np.ndarray, roi: Roi, flip: bool) -> 
 
 
 def _hand(
-    nets: DefaultNetworks, image: np.ndarray, pl: bp.PoseLandmarks, side: str,
-    previous: Roi | None, k: np.ndarray, s: DetectSettings,
+    nets: DefaultNetworks,
+    image: np.ndarray,
+    pl: bp.PoseLandmarks,
+    side: str,
+    previous: Roi | None,
+    k: np.ndarray,
+    s: DetectSettings,
 ) -> PartResult:
     wrist = pl.xy[hd.POSE_HAND_LANDMARKS[side][0]]
     if pl.visibility[hd.POSE_HAND_LANDMARKS[side][0]] < s.min_wrist_visibility:
@@ -165,11 +177,17 @@ def _hand(
     affine = ms.map_to_image(roi)
     map_xy = ms.to_map(affine, hl.xy)
     return PartResult(
-        xy=hl.xy, conf=conf, direction=direction, dir_conf=dir_conf,
+        xy=hl.xy,
+        conf=conf,
+        direction=direction,
+        dir_conf=dir_conf,
         S=ms.gaussian_maps(map_xy, conf),
         L=ms.orientation_fields(map_xy, direction, dir_conf, ms.HAND_PARTS),
-        map_to_image=affine, roi=roi, presence=hl.score, next_roi=hd.roi_from_landmarks(hl.xy),
-    )  # fmt: skip
+        map_to_image=affine,
+        roi=roi,
+        presence=hl.score,
+        next_roi=hd.roi_from_landmarks(hl.xy),
+    )
 
 
 def _face_at(nets: DefaultNetworks, image: np.ndarray, roi: Roi) -> fc.FaceMesh:
@@ -179,7 +197,10 @@ def _face_at(nets: DefaultNetworks, image: np.ndarray, roi: Roi) -> fc.FaceMesh:
 
 
 def _face(
-    nets: DefaultNetworks, image: np.ndarray, pl: bp.PoseLandmarks, previous: Roi | None,
+    nets: DefaultNetworks,
+    image: np.ndarray,
+    pl: bp.PoseLandmarks,
+    previous: Roi | None,
     s: DetectSettings,
 ) -> FaceResult:
     from_pose = fc.roi_from_pose(pl.xy[:33]) if pl.visibility[0] >= s.min_face else None
@@ -200,8 +221,12 @@ def _face(
 
 
 def detect_frame(
-    nets: DefaultNetworks, image: np.ndarray, k: np.ndarray, state: TrackState,
-    s: DetectSettings, pool: Executor | None = None,
+    nets: DefaultNetworks,
+    image: np.ndarray,
+    k: np.ndarray,
+    state: TrackState,
+    s: DetectSettings,
+    pool: Executor | None = None,
 ) -> FrameDetection:
     """Detect the target person in ``image`` (BGR uint8 ``(H, W, 3)``) given the previous
     frame's ``state`` and the camera matrix ``k (3, 3)``.
@@ -230,9 +255,11 @@ def detect_frame(
             pl = _pose(nets, image, roi)
     if pl.score < s.min_body:
         return FrameDetection.empty(people=people)
-    jobs = [(_hand, (nets, image, pl, "L", state.left_hand, k, s)),
-            (_hand, (nets, image, pl, "R", state.right_hand, k, s)),
-            (_face, (nets, image, pl, state.face, s))]  # fmt: skip
+    jobs = [
+        (_hand, (nets, image, pl, "L", state.left_hand, k, s)),
+        (_hand, (nets, image, pl, "R", state.right_hand, k, s)),
+        (_face, (nets, image, pl, state.face, s)),
+    ]
     if pool is None:
         left, right, face = (fn(*args) for fn, args in jobs)
     else:
@@ -243,8 +270,17 @@ def detect_frame(
     conf33 = pl.visibility[:33]
     feet_xy, feet_conf = ms.feet_keypoints(pl.xy[:33], conf33)
     return FrameDetection(
-        presence=pl.score, source=source, people=people, body=body,
-        left_hand=left, right_hand=right, face=face,
-        feet_xy=feet_xy, feet_conf=feet_conf, body_landmarks=pl.xy[:33].copy(),
-        body_landmarks_conf=conf33.astype(np.float32), body_world=world33, track_age=age,
-    )  # fmt: skip
+        presence=pl.score,
+        source=source,
+        people=people,
+        body=body,
+        left_hand=left,
+        right_hand=right,
+        face=face,
+        feet_xy=feet_xy,
+        feet_conf=feet_conf,
+        body_landmarks=pl.xy[:33].copy(),
+        body_landmarks_conf=conf33.astype(np.float32),
+        body_world=world33,
+        track_age=age,
+    )

@@ -25,8 +25,9 @@ def _arrow_colour(z: float) -> tuple[int, int, int]:
     return int(255 * t), 60, int(255 * (1 - t))  # BGR: red near, blue far
 
 
-def _draw_part(img: np.ndarray, rec: dict, prefix: str, parts: np.ndarray, colour: tuple,
-               scale: float) -> None:  # fmt: skip
+def _draw_part(
+    img: np.ndarray, rec: dict, prefix: str, parts: np.ndarray, colour: tuple, scale: float
+) -> None:
     xy, conf = rec[f"{prefix}_xy"], rec[f"{prefix}_conf"]
     direction, dconf = rec[f"{prefix}_dir"], rec[f"{prefix}_dir_conf"]
     roi = roi_or_none(rec.get(f"{prefix}_roi"))
@@ -35,14 +36,26 @@ def _draw_part(img: np.ndarray, rec: dict, prefix: str, parts: np.ndarray, colou
     for p, (m, n) in enumerate(parts):
         a, b = xy[m], xy[n]
         if conf[m] > 0.3 and conf[n] > 0.3 and _ok(a) and _ok(b):
-            cv2.line(img, tuple(np.round(a).astype(int)), tuple(np.round(b).astype(int)), colour,
-                     1, cv2.LINE_AA)  # fmt: skip
+            cv2.line(
+                img,
+                tuple(np.round(a).astype(int)),
+                tuple(np.round(b).astype(int)),
+                colour,
+                1,
+                cv2.LINE_AA,
+            )
             if dconf[p] > 0.3:
                 mid = (a + b) / 2
                 tip = mid + scale * direction[p, :2]
-                cv2.arrowedLine(img, tuple(np.round(mid).astype(int)),
-                                tuple(np.round(tip).astype(int)), _arrow_colour(direction[p, 2]),
-                                2, cv2.LINE_AA, tipLength=0.3)  # fmt: skip
+                cv2.arrowedLine(
+                    img,
+                    tuple(np.round(mid).astype(int)),
+                    tuple(np.round(tip).astype(int)),
+                    _arrow_colour(direction[p, 2]),
+                    2,
+                    cv2.LINE_AA,
+                    tipLength=0.3,
+                )
     for k in range(len(xy)):
         if conf[k] > 0.3 and _ok(xy[k]):
             cv2.circle(img, tuple(np.round(xy[k]).astype(int)), 2, colour, -1, cv2.LINE_AA)

@@ -25,17 +25,39 @@ log = logging.getLogger(__name__)
 
 REGIONS: tuple[str, ...] = ("skin", "shirt", "trousers", "shoes", "hair", "eyes")
 # Skin tones (sRGB, from light to dark) and clothing colours to draw from.
-SKIN_TONES = np.array([
-    [0.96, 0.80, 0.69], [0.90, 0.72, 0.58], [0.80, 0.60, 0.46], [0.66, 0.46, 0.33],
-    [0.50, 0.34, 0.24], [0.36, 0.24, 0.17],
-])  # fmt: skip
-CLOTH_COLOURS = np.array([
-    [0.15, 0.25, 0.55], [0.60, 0.10, 0.12], [0.12, 0.45, 0.22], [0.85, 0.85, 0.82],
-    [0.20, 0.20, 0.22], [0.75, 0.55, 0.20], [0.45, 0.30, 0.55], [0.35, 0.55, 0.70],
-    [0.55, 0.50, 0.42], [0.90, 0.45, 0.20],
-])  # fmt: skip
-HAIR_COLOURS = np.array([[0.08, 0.06, 0.05], [0.25, 0.15, 0.08], [0.45, 0.30, 0.15],
-                         [0.70, 0.55, 0.35], [0.35, 0.35, 0.35]])  # fmt: skip
+SKIN_TONES = np.array(
+    [
+        [0.96, 0.80, 0.69],
+        [0.90, 0.72, 0.58],
+        [0.80, 0.60, 0.46],
+        [0.66, 0.46, 0.33],
+        [0.50, 0.34, 0.24],
+        [0.36, 0.24, 0.17],
+    ]
+)
+CLOTH_COLOURS = np.array(
+    [
+        [0.15, 0.25, 0.55],
+        [0.60, 0.10, 0.12],
+        [0.12, 0.45, 0.22],
+        [0.85, 0.85, 0.82],
+        [0.20, 0.20, 0.22],
+        [0.75, 0.55, 0.20],
+        [0.45, 0.30, 0.55],
+        [0.35, 0.55, 0.70],
+        [0.55, 0.50, 0.42],
+        [0.90, 0.45, 0.20],
+    ]
+)
+HAIR_COLOURS = np.array(
+    [
+        [0.08, 0.06, 0.05],
+        [0.25, 0.15, 0.08],
+        [0.45, 0.30, 0.15],
+        [0.70, 0.55, 0.35],
+        [0.35, 0.35, 0.35],
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -55,8 +77,17 @@ def vertex_regions(model: BodyModel, long_sleeves: bool, shorts: bool) -> np.nda
     names = np.asarray(model.joint_names)[main]
     base = np.char.partition(names.astype(str), ".")[:, 0]
     region = np.zeros(model.n_vertices, dtype=np.int64)
-    shirt = {"spine01", "spine02", "spine03", "spine04", "spine05", "clavicle", "shoulder01",
-             "upperarm01", "upperarm02"}  # fmt: skip
+    shirt = {
+        "spine01",
+        "spine02",
+        "spine03",
+        "spine04",
+        "spine05",
+        "clavicle",
+        "shoulder01",
+        "upperarm01",
+        "upperarm02",
+    }
     if long_sleeves:
         shirt |= {"lowerarm01", "lowerarm02"}
     trousers = {"root", "pelvis", "upperleg01", "upperleg02"}
@@ -73,8 +104,10 @@ def vertex_regions(model: BodyModel, long_sleeves: bool, shorts: bool) -> np.nda
         top, bottom = rest[head, 1].min(), rest[head, 1].max()
         front = rest[head, 2].min()
         y, z = rest[:, 1], rest[:, 2]
-        hair = head & ((y < top + 0.33 * (bottom - top)) | (z > front + 0.13)
-                       & (y < top + 0.6 * (bottom - top)))  # fmt: skip
+        hair = head & (
+            (y < top + 0.33 * (bottom - top))
+            | (z > front + 0.13) & (y < top + 0.6 * (bottom - top))
+        )
         region[hair] = 4
     return region
 
@@ -139,7 +172,7 @@ def procedural_background(size: tuple[int, int], rng: np.random.Generator) -> np
         # Furniture-like rectangles and picture frames.
         x0, y0 = int(rng.integers(0, w)), int(rng.integers(0, horizon))
         rw, rh = int(rng.integers(w // 20, w // 4)), int(rng.integers(h // 20, h // 3))
-        img[y0:y0 + rh, x0:x0 + rw] = rng.uniform(0.1, 0.9, size=3)
+        img[y0 : y0 + rh, x0 : x0 + rw] = rng.uniform(0.1, 0.9, size=3)
     if rng.random() < 0.5:  # floor boards or tiles
         period = int(rng.integers(12, 40))
         lines = (np.arange(w) % period) < 2
@@ -150,8 +183,7 @@ def procedural_background(size: tuple[int, int], rng: np.random.Generator) -> np
     return np.clip(img * 255.0, 0, 255).astype(np.uint8)
 
 
-def image_background(path: Path, size: tuple[int, int], rng: np.random.Generator
-                     ) -> np.ndarray:  # fmt: skip
+def image_background(path: Path, size: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
     """A random image of the folder ``path``, cropped to the aspect of ``size`` (W, H) and
     resized: ``(H, W, 3) uint8`` RGB."""
     exts = {".png", ".jpg", ".jpeg", ".bmp", ".webp", ".tif", ".tiff"}
@@ -168,6 +200,6 @@ def image_background(path: Path, size: tuple[int, int], rng: np.random.Generator
     cw, ch = int(np.ceil(w / scale)), int(np.ceil(h / scale))
     x0 = int(rng.integers(0, iw - cw + 1))
     y0 = int(rng.integers(0, ih - ch + 1))
-    crop = img[y0:y0 + ch, x0:x0 + cw]
+    crop = img[y0 : y0 + ch, x0 : x0 + cw]
     out = cv2.resize(crop, (w, h), interpolation=cv2.INTER_AREA)
     return cv2.cvtColor(out, cv2.COLOR_BGR2RGB)

@@ -29,13 +29,27 @@ BVH_TO_MODEL = np.diag([1.0, -1.0, -1.0])
 
 # CMU / Mixamo style names -> model joints (a "prefix:" such as "mixamorig:" is ignored).
 DEFAULT_JOINT_MAP: dict[str, str] = {
-    "Hips": "root", "LeftUpLeg": "upperleg01.L", "LeftLeg": "lowerleg01.L",
-    "LeftFoot": "foot.L", "RightUpLeg": "upperleg01.R", "RightLeg": "lowerleg01.R",
-    "RightFoot": "foot.R", "Spine": "spine04", "Spine1": "spine02", "Spine2": "spine01",
-    "Neck": "neck01", "Head": "head", "LeftShoulder": "clavicle.L", "LeftArm": "upperarm01.L",
-    "LeftForeArm": "lowerarm01.L", "LeftHand": "wrist.L", "RightShoulder": "clavicle.R",
-    "RightArm": "upperarm01.R", "RightForeArm": "lowerarm01.R", "RightHand": "wrist.R",
-}  # fmt: skip
+    "Hips": "root",
+    "LeftUpLeg": "upperleg01.L",
+    "LeftLeg": "lowerleg01.L",
+    "LeftFoot": "foot.L",
+    "RightUpLeg": "upperleg01.R",
+    "RightLeg": "lowerleg01.R",
+    "RightFoot": "foot.R",
+    "Spine": "spine04",
+    "Spine1": "spine02",
+    "Spine2": "spine01",
+    "Neck": "neck01",
+    "Head": "head",
+    "LeftShoulder": "clavicle.L",
+    "LeftArm": "upperarm01.L",
+    "LeftForeArm": "lowerarm01.L",
+    "LeftHand": "wrist.L",
+    "RightShoulder": "clavicle.R",
+    "RightArm": "upperarm01.R",
+    "RightForeArm": "lowerarm01.R",
+    "RightHand": "wrist.R",
+}
 
 
 @dataclass(frozen=True)
@@ -85,23 +99,29 @@ def parse_bvh(text: str) -> BvhData:
                 i += 1
             elif tok == "OFFSET":
                 if stack[-1] >= 0:
-                    offsets[stack[-1]] = [float(v) for v in tokens[i + 1:i + 4]]
+                    offsets[stack[-1]] = [float(v) for v in tokens[i + 1 : i + 4]]
                 i += 4
             elif tok == "CHANNELS":
                 n = int(tokens[i + 1])
-                channels[stack[-1]] = tuple(tokens[i + 2:i + 2 + n])
+                channels[stack[-1]] = tuple(tokens[i + 2 : i + 2 + n])
                 i += 2 + n
             else:
                 raise ValueError(f"unexpected token {tok!r}")
         n_frames = int(tokens[i + 2])
         frame_time = float(tokens[i + 5])
         n_ch = sum(len(c) for c in channels)
-        values = np.asarray(tokens[i + 6:i + 6 + n_frames * n_ch], dtype=np.float64)
+        values = np.asarray(tokens[i + 6 : i + 6 + n_frames * n_ch], dtype=np.float64)
         values = values.reshape(n_frames, n_ch)
     except (IndexError, ValueError) as err:
         raise BadGroundTruth(f"not a readable BVH file ({err})") from err
-    return BvhData(tuple(names), np.asarray(parents, np.int64), np.asarray(offsets),
-                   tuple(channels), values, frame_time)  # fmt: skip
+    return BvhData(
+        tuple(names),
+        np.asarray(parents, np.int64),
+        np.asarray(offsets),
+        tuple(channels),
+        values,
+        frame_time,
+    )
 
 
 def _axis_rotation(axis: str, degrees: np.ndarray) -> np.ndarray:
@@ -166,18 +186,20 @@ def read_joint_map(path: Path | None) -> dict[str, str]:
     return {str(k).split(":")[-1]: v for k, v in mapping.items()}
 
 
-def retarget(model: BodyModel, bvh: BvhData, mapping: dict[str, str], n_frames: int,
-             fps: float) -> Motion:  # fmt: skip
+def retarget(
+    model: BodyModel, bvh: BvhData, mapping: dict[str, str], n_frames: int, fps: float
+) -> Motion:
     """The BVH motion on the model: ``n_frames`` at ``fps`` (nearest BVH frames)."""
     pairs = {model.joint(m): bvh.names.index(b) for b, m in mapping.items() if b in bvh.names}
     if model.joint("root") not in pairs:
         raise UsageError("the joint map must map some BVH joint to the model's 'root'")
     times = np.arange(n_frames) / fps
-    pick = np.clip(np.rint(times / max(bvh.frame_time, 1e-6)).astype(int), 0,
-                   bvh.values.shape[0] - 1)  # fmt: skip
-    glob_b, root_pos = global_rotations(BvhData(bvh.names, bvh.parents, bvh.offsets,
-                                                bvh.channels, bvh.values[pick],
-                                                bvh.frame_time))  # fmt: skip
+    pick = np.clip(
+        np.rint(times / max(bvh.frame_time, 1e-6)).astype(int), 0, bvh.values.shape[0] - 1
+    )
+    glob_b, root_pos = global_rotations(
+        BvhData(bvh.names, bvh.parents, bvh.offsets, bvh.channels, bvh.values[pick], bvh.frame_time)
+    )
     # Rest positions of both skeletons (model axes) to correct rest-pose differences.
     rest_b = np.zeros((len(bvh.names), 3))
     for j in range(len(bvh.names)):
@@ -222,8 +244,9 @@ def retarget(model: BodyModel, bvh: BvhData, mapping: dict[str, str], n_frames: 
     return Motion("bvh", theta, np.zeros(n_frames), pos, np.zeros((n_frames, model.n_expr)))
 
 
-def load_bvh_motion(model: BodyModel, path: Path, joint_map: Path | None, n_frames: int,
-                    fps: float) -> Motion:  # fmt: skip
+def load_bvh_motion(
+    model: BodyModel, path: Path, joint_map: Path | None, n_frames: int, fps: float
+) -> Motion:
     """Read a BVH file and retarget ``n_frames`` of it at ``fps`` (see :func:`retarget`)."""
     try:
         text = Path(path).read_text()
@@ -233,6 +256,11 @@ def load_bvh_motion(model: BodyModel, path: Path, joint_map: Path | None, n_fram
         bvh = parse_bvh(text)
     except BadGroundTruth as err:
         raise BadGroundTruth(f"{path}: {err}") from err
-    log.info("BVH %s: %d joints, %d frames at %.1f fps", path, len(bvh.names),
-             bvh.values.shape[0], 1.0 / max(bvh.frame_time, 1e-6))  # fmt: skip
+    log.info(
+        "BVH %s: %d joints, %d frames at %.1f fps",
+        path,
+        len(bvh.names),
+        bvh.values.shape[0],
+        1.0 / max(bvh.frame_time, 1e-6),
+    )
     return retarget(model, bvh, read_joint_map(joint_map), n_frames, fps)

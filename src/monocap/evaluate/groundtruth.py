@@ -68,8 +68,9 @@ class GroundTruth:
         return bool(self.valid_2d.any())
 
 
-def standard_from_groups(points: np.ndarray, groups: Iterable[str], starts: np.ndarray
-                         ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def standard_from_groups(
+    points: np.ndarray, groups: Iterable[str], starts: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Scatter ``points (..., K', D)`` stacked by ``groups`` / ``starts (G + 1,)`` into the
     standard layout: ``(..., K, D)`` (NaN where absent) and ``(..., K) bool`` present."""
     points = np.asarray(points, dtype=np.float64)
@@ -82,8 +83,8 @@ def standard_from_groups(points: np.ndarray, groups: Iterable[str], starts: np.n
             continue
         sl = SLICES[g]
         n = min(int(starts[i + 1] - starts[i]), sl.stop - sl.start)
-        out[..., sl.start:sl.start + n, :] = points[..., starts[i]:starts[i] + n, :]
-        have[..., sl.start:sl.start + n] = True
+        out[..., sl.start : sl.start + n, :] = points[..., starts[i] : starts[i] + n, :]
+        have[..., sl.start : sl.start + n] = True
     return out, have
 
 
@@ -95,8 +96,7 @@ def write_gt(out: Path, gt: dict[str, np.ndarray]) -> None:
     write_json_atomic(Path(out) / "camera.json", {"fx": fx, "fy": fy, "cx": cx, "cy": cy})
 
 
-def write_frames(out: Path, frames: Iterable[np.ndarray], fmt: str, fps: float, count: int
-                 ) -> Path:  # fmt: skip
+def write_frames(out: Path, frames: Iterable[np.ndarray], fmt: str, fps: float, count: int) -> Path:
     """Write RGB ``(H, W, 3) uint8`` frames as ``OUT/frames/NNNNNN.png`` (or ``.jpg``,
     quality 95) or ``OUT/video.mp4``."""
     out = Path(out)
@@ -135,13 +135,21 @@ def read_gt_npz(path: Path) -> GroundTruth:
         p3, have = standard_from_groups(d["keypoints"], groups, d["keypoint_starts"])
         p2, _ = standard_from_groups(d["keypoints_2d"], groups, d["keypoint_starts"])
         frames = np.asarray(d["frames"], np.int64)
-        in_image = standard_from_groups(d["in_image"][..., None].astype(float), groups,
-                                        d["keypoint_starts"])[0][..., 0] > 0.5  # fmt: skip
+        in_image = (
+            standard_from_groups(
+                d["in_image"][..., None].astype(float), groups, d["keypoint_starts"]
+            )[0][..., 0]
+            > 0.5
+        )
         camera = np.asarray(d["camera"], np.float64)
         visible = None
         if "visible" in d:
-            visible = standard_from_groups(d["visible"][..., None].astype(float), groups,
-                                           d["keypoint_starts"])[0][..., 0] > 0.5  # fmt: skip
+            visible = (
+                standard_from_groups(
+                    d["visible"][..., None].astype(float), groups, d["keypoint_starts"]
+                )[0][..., 0]
+                > 0.5
+            )
     except (KeyError, ValueError, OSError, IndexError, zipfile.BadZipFile) as err:
         raise BadGroundTruth(f"{path}: not a monocap gt.npz ({err})") from err
     valid3 = have & np.isfinite(p3).all(axis=-1)
@@ -159,11 +167,11 @@ def read_joints_npz(path: Path) -> GroundTruth:
         joints = np.asarray(d["joints"], np.float64)
         names = [str(n) for n in d["names"]]
     except (KeyError, ValueError, OSError, zipfile.BadZipFile) as err:
-        raise BadGroundTruth(f"{path}: a joints npz needs 'joints' (F, K, 3) and 'names' (K,) "
-                             f"({err})") from err  # fmt: skip
+        raise BadGroundTruth(
+            f"{path}: a joints npz needs 'joints' (F, K, 3) and 'names' (K,) ({err})"
+        ) from err
     if joints.ndim != 3 or joints.shape[2] != 3 or joints.shape[1] != len(names):
-        raise BadGroundTruth(f"{path}: 'joints' must be (F, {len(names)}, 3), "
-                             f"not {joints.shape}")  # fmt: skip
+        raise BadGroundTruth(f"{path}: 'joints' must be (F, {len(names)}, 3), not {joints.shape}")
     n_f = joints.shape[0]
     unit = str(d["unit"]) if "unit" in d else "m"
     if unit not in ("m", "mm"):
@@ -185,25 +193,50 @@ def read_joints_npz(path: Path) -> GroundTruth:
         p3[:, target] = joints[:, k]
         ok[:, target] = valid[:, k] & np.isfinite(joints[:, k]).all(axis=-1)
     if unknown:
-        log.warning("%s: ignoring %d joints with names outside the standard layout: %s",
-                    path, len(unknown), ", ".join(unknown[:8]))  # fmt: skip
+        log.warning(
+            "%s: ignoring %d joints with names outside the standard layout: %s",
+            path,
+            len(unknown),
+            ", ".join(unknown[:8]),
+        )
     if not ok.any():
-        raise BadGroundTruth(f"{path}: no joint name matches the standard layout "
-                             "(docs/eval.md lists the names)")  # fmt: skip
-    return GroundTruth(frames, p3, np.full((n_f, K_STANDARD, 2), np.nan), ok,
-                       np.zeros_like(ok), "joints-npz")  # fmt: skip
+        raise BadGroundTruth(
+            f"{path}: no joint name matches the standard layout (docs/eval.md lists the names)"
+        )
+    return GroundTruth(
+        frames, p3, np.full((n_f, K_STANDARD, 2), np.nan), ok, np.zeros_like(ok), "joints-npz"
+    )
 
 
 # ------------------------------------------------------------------- COCO-WholeBody
 # COCO body order: nose, L/R eye, L/R ear, L/R shoulder, elbow, wrist, hip, knee, ankle.
 COCO_BODY_TO_STANDARD: tuple[str, ...] = (
-    "nose", "L_eye", "R_eye", "L_ear", "R_ear", "L_shoulder", "R_shoulder", "L_elbow",
-    "R_elbow", "L_wrist", "R_wrist", "L_hip", "R_hip", "L_knee", "R_knee", "L_ankle", "R_ankle",
-)  # fmt: skip
+    "nose",
+    "L_eye",
+    "R_eye",
+    "L_ear",
+    "R_ear",
+    "L_shoulder",
+    "R_shoulder",
+    "L_elbow",
+    "R_elbow",
+    "L_wrist",
+    "R_wrist",
+    "L_hip",
+    "R_hip",
+    "L_knee",
+    "R_knee",
+    "L_ankle",
+    "R_ankle",
+)
 COCO_FOOT_TO_STANDARD: tuple[str, ...] = (
-    "L_foot/big_toe", "L_foot/small_toe", "L_foot/heel",
-    "R_foot/big_toe", "R_foot/small_toe", "R_foot/heel",
-)  # fmt: skip
+    "L_foot/big_toe",
+    "L_foot/small_toe",
+    "L_foot/heel",
+    "R_foot/big_toe",
+    "R_foot/small_toe",
+    "R_foot/heel",
+)
 
 
 def _triplets(ann: dict, key: str, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -265,9 +298,15 @@ def read_coco_wholebody(path: Path) -> GroundTruth:
         if (flag > 0).sum() > (flags[f] > 0).sum():
             p2[f], flags[f] = xy, flag
     ok = flags > 0
-    return GroundTruth(np.arange(n_f, dtype=np.int64), np.full((n_f, K_STANDARD, 3), np.nan),
-                       p2, np.zeros_like(ok), ok, "coco-wholebody",
-                       visible=flags >= 2)  # fmt: skip
+    return GroundTruth(
+        np.arange(n_f, dtype=np.int64),
+        np.full((n_f, K_STANDARD, 3), np.nan),
+        p2,
+        np.zeros_like(ok),
+        ok,
+        "coco-wholebody",
+        visible=flags >= 2,
+    )
 
 
 def load_ground_truth(path: Path) -> GroundTruth:

@@ -42,8 +42,9 @@ def procrustes(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarra
     return scale, rot, mu_t - scale * rot @ mu_s
 
 
-def procrustes_align(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray | None = None
-                     ) -> np.ndarray:
+def procrustes_align(
+    pred: np.ndarray, gt: np.ndarray, valid: np.ndarray | None = None
+) -> np.ndarray:
     """Align each frame of ``pred`` to ``gt`` by its own similarity transform (valid points)."""
     mask = _mask(pred.shape, valid)
     out = np.array(pred, dtype=float, copy=True)
@@ -64,8 +65,9 @@ def mean_error(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray | None = None
     return float(np.linalg.norm(pred - gt, axis=-1)[mask].mean())
 
 
-def mpjpe(pred: np.ndarray, gt: np.ndarray, root: tuple[int, ...] | None,
-          valid: np.ndarray | None = None) -> float:
+def mpjpe(
+    pred: np.ndarray, gt: np.ndarray, root: tuple[int, ...] | None, valid: np.ndarray | None = None
+) -> float:
     """Mean per-joint position error in mm, after root alignment when ``root`` is given."""
     if root is not None:
         pred, gt = root_align(pred, root), root_align(gt, root)
@@ -103,8 +105,9 @@ def jitter(points: np.ndarray, valid: np.ndarray | None = None) -> float:
     return MM * mean_error(acc, np.zeros_like(acc), mask)
 
 
-def pck(pred: np.ndarray, gt: np.ndarray, threshold: float | np.ndarray,
-        valid: np.ndarray | None = None) -> float:
+def pck(
+    pred: np.ndarray, gt: np.ndarray, threshold: float | np.ndarray, valid: np.ndarray | None = None
+) -> float:
     """Fraction of valid keypoints within ``threshold`` (scalar, or ``(F,)`` per frame)."""
     mask = _mask(pred.shape, valid)
     if not mask.any():

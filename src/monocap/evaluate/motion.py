@@ -42,10 +42,19 @@ GESTURE_DEG: dict[str, tuple[tuple[float, float], ...]] = {
 
 # Expression channels a key pose may set, and the largest weight drawn for each.
 EXPRESSION_MAX: dict[str, float] = {
-    "jawOpen": 0.6, "mouthSmileLeft": 0.8, "mouthSmileRight": 0.8, "browInnerUp": 0.8,
-    "browDownLeft": 0.5, "browDownRight": 0.5, "eyeBlinkLeft": 1.0, "eyeBlinkRight": 1.0,
-    "mouthPucker": 0.6, "cheekPuff": 0.5, "eyeWideLeft": 0.6, "eyeWideRight": 0.6,
-}  # fmt: skip
+    "jawOpen": 0.6,
+    "mouthSmileLeft": 0.8,
+    "mouthSmileRight": 0.8,
+    "browInnerUp": 0.8,
+    "browDownLeft": 0.5,
+    "browDownRight": 0.5,
+    "eyeBlinkLeft": 1.0,
+    "eyeBlinkRight": 1.0,
+    "mouthPucker": 0.6,
+    "cheekPuff": 0.5,
+    "eyeWideLeft": 0.6,
+    "eyeWideRight": 0.6,
+}
 
 
 @dataclass(frozen=True)
@@ -112,8 +121,13 @@ def _matches(name: str, pattern: str) -> bool:
     return fnmatch.fnmatchcase(name, pattern)
 
 
-def gesture_local(model: BodyModel, n_frames: int, rng: np.random.Generator,
-                  key_every: int = 20, scale: float = 1.0) -> np.ndarray:  # fmt: skip
+def gesture_local(
+    model: BodyModel,
+    n_frames: int,
+    rng: np.random.Generator,
+    key_every: int = 20,
+    scale: float = 1.0,
+) -> np.ndarray:
     """Random arm, hand, torso and head gestures: local angles ``(F, J, 3)`` degrees."""
     n_keys = len(_keys(n_frames, key_every))
     keys = np.zeros((n_keys, model.n_joints, 3))
@@ -146,8 +160,7 @@ def finger_keys(model: BodyModel, n_keys: int, rng: np.random.Generator) -> np.n
     return keys
 
 
-def walk_local(model: BodyModel, n_frames: int, fps: float, rng: np.random.Generator
-               ) -> np.ndarray:  # fmt: skip
+def walk_local(model: BodyModel, n_frames: int, fps: float, rng: np.random.Generator) -> np.ndarray:
     """A walking cycle in place: legs, counter-swinging arms, a little torso twist."""
     period = rng.uniform(0.9, 1.2) * fps  # frames per gait cycle
     phase = 2 * np.pi * (np.arange(n_frames) / period + rng.uniform())
@@ -174,8 +187,13 @@ def walk_local(model: BodyModel, n_frames: int, fps: float, rng: np.random.Gener
     return local
 
 
-def expression_keys(model: BodyModel, n_frames: int, rng: np.random.Generator,
-                    key_every: int = 15, amount: float = 1.0) -> np.ndarray:  # fmt: skip
+def expression_keys(
+    model: BodyModel,
+    n_frames: int,
+    rng: np.random.Generator,
+    key_every: int = 15,
+    amount: float = 1.0,
+) -> np.ndarray:
     """Facial expressions: ``(F, E)`` weights, a random few channels per key pose."""
     n_keys = len(_keys(n_frames, key_every))
     keys = np.zeros((n_keys, model.n_expr))
@@ -187,14 +205,16 @@ def expression_keys(model: BodyModel, n_frames: int, rng: np.random.Generator,
     return np.clip(smooth_keys(keys, n_frames), 0.0, 1.0)
 
 
-def procedural_motion(model: BodyModel, name: str, n_frames: int, rng: np.random.Generator,
-                      fps: float = 30.0) -> Motion:  # fmt: skip
+def procedural_motion(
+    model: BodyModel, name: str, n_frames: int, rng: np.random.Generator, fps: float = 30.0
+) -> Motion:
     """One of :data:`MOTIONS`: ``gesture`` (arms, hands, head, expressions), ``walk`` (in
     place), ``turn`` (a slow turn of up to +-70 degrees with gestures), ``face`` (mostly
     expressions and head motion)."""
     if name not in MOTIONS:
-        raise UsageError(f"unknown motion {name!r}; choose one of {', '.join(MOTIONS)} "
-                         "or give a BVH file")  # fmt: skip
+        raise UsageError(
+            f"unknown motion {name!r}; choose one of {', '.join(MOTIONS)} or give a BVH file"
+        )
     if n_frames < 1:
         raise UsageError(f"--frames must be at least 1, not {n_frames}")
     yaw = np.zeros(n_frames)

@@ -22,7 +22,10 @@ log = logging.getLogger(__name__)
 STAGE_FIELDS = ("keypoints", "keypoint_groups", "keypoint_starts", "camera")
 DETECT_GROUPS = {"body": "body", "left_hand": "L_hand", "right_hand": "R_hand", "face": "face"}
 DETECT_FIELDS = tuple(f"{p}_{s}" for p in DETECT_GROUPS for s in ("xy", "conf")) + (
-    "feet_xy", "feet_conf", "presence")  # fmt: skip
+    "feet_xy",
+    "feet_conf",
+    "presence",
+)
 
 
 @dataclass(frozen=True)
@@ -72,8 +75,10 @@ def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predicti
     """Read ``stage`` and detect results of ``frames (F,)`` from the work directory."""
     work = WorkDir(work_dir)
     if not work.stage_dir(stage).is_dir() and not work.stage_dir("detect").is_dir():
-        raise StageInputMissing(f"{work_dir} has neither {stage}/ nor detect/ results; run "
-                                f"`monocap detect` and `monocap {stage}` first")  # fmt: skip
+        raise StageInputMissing(
+            f"{work_dir} has neither {stage}/ nor detect/ results; run "
+            f"`monocap detect` and `monocap {stage}` first"
+        )
     n = len(frames)
     p3 = np.full((n, K_STANDARD, 3), np.nan)
     p2 = np.full((n, K_STANDARD, 2), np.nan)
@@ -86,8 +91,9 @@ def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predicti
     for i, f in enumerate(frames):
         rec = work.read_frame(stage, int(f), STAGE_FIELDS)
         if rec is not None and "keypoints" in rec:
-            pts, have = standard_from_groups(rec["keypoints"], [str(g) for g in
-                                             rec["keypoint_groups"]], rec["keypoint_starts"])
+            pts, have = standard_from_groups(
+                rec["keypoints"], [str(g) for g in rec["keypoint_groups"]], rec["keypoint_starts"]
+            )
             p3[i], v3[i] = pts, have & np.isfinite(pts).all(axis=1)
             p2[i] = project(pts, rec["camera"])
             has_stage[i] = True

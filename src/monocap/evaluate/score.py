@@ -60,8 +60,11 @@ UNITS: dict[str, Unit] = {
     "face": Unit("face", _range("face"), _range("face"), _range("face"), 0.1),
 }
 GROUPS: dict[str, tuple[str, ...]] = {
-    "body": ("body",), "hands": ("L_hand", "R_hand"), "feet": ("feet",), "face": ("face",),
-}  # fmt: skip
+    "body": ("body",),
+    "hands": ("L_hand", "R_hand"),
+    "feet": ("feet",),
+    "face": ("face",),
+}
 
 
 @dataclass(frozen=True)
@@ -122,8 +125,9 @@ def _clean(a: np.ndarray) -> np.ndarray:
     return np.nan_to_num(np.asarray(a, dtype=np.float64), nan=0.0)
 
 
-def aligned_3d(unit: Unit, pred: np.ndarray, gt: np.ndarray, valid: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def aligned_3d(
+    unit: Unit, pred: np.ndarray, gt: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Root-aligned points of ``unit``: pred, gt ``(F, n, 3)`` and the mask ``(F, n)``.
 
     A frame counts only where the root points are valid in both.
@@ -136,8 +140,9 @@ def aligned_3d(unit: Unit, pred: np.ndarray, gt: np.ndarray, valid: np.ndarray
     return p, g, valid[:, list(unit.points)] & roots_ok[:, None]
 
 
-def root_error(unit: Unit, pred: np.ndarray, gt: np.ndarray, valid: np.ndarray
-               ) -> tuple[float, int]:  # fmt: skip
+def root_error(
+    unit: Unit, pred: np.ndarray, gt: np.ndarray, valid: np.ndarray
+) -> tuple[float, int]:
     """Mean distance (mm) between the predicted and true root positions (camera coordinates,
     no alignment): depth and scale errors show here first. Returns (error, frames)."""
     ok = valid[:, list(unit.root)].all(axis=1)
@@ -162,12 +167,14 @@ def box_size(points_2d: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.where(valid.any(axis=1), span, 0.0)
 
 
-def _score_2d(unit: Unit, pred: np.ndarray, ok: np.ndarray, gt: GroundTruth
-              ) -> tuple[float, float, int]:  # fmt: skip
+def _score_2d(
+    unit: Unit, pred: np.ndarray, ok: np.ndarray, gt: GroundTruth
+) -> tuple[float, float, int]:
     pts = list(unit.points)
     valid = ok[:, pts] & gt.valid_2d[:, pts]
-    thr = unit.pck_fraction * box_size(gt.points_2d[:, list(unit.box)],
-                                       gt.valid_2d[:, list(unit.box)])  # fmt: skip
+    thr = unit.pck_fraction * box_size(
+        gt.points_2d[:, list(unit.box)], gt.valid_2d[:, list(unit.box)]
+    )
     p, g = _clean(pred[:, pts]), _clean(gt.points_2d[:, pts])
     n = int(valid.sum())
     return metrics.mean_error(p, g, valid), metrics.pck(p, g, thr, valid), n
@@ -198,11 +205,18 @@ def score_group(names: tuple[str, ...], gt: GroundTruth, pred: Predictions) -> G
             p, g, m = aligned_3d(u, pred.points_3d, gt.points_3d, valid)
             n = int(m.sum())
             mp.append((metrics.MM * metrics.mean_error(p, g, m), n))
-            pa_pts = metrics.procrustes_align(_clean(pred.points_3d[:, list(u.points)]),
-                                              _clean(gt.points_3d[:, list(u.points)]), m)
-            pa.append((metrics.MM * metrics.mean_error(pa_pts,
-                                                       _clean(gt.points_3d[:, list(u.points)]),
-                                                       m), n))  # fmt: skip
+            pa_pts = metrics.procrustes_align(
+                _clean(pred.points_3d[:, list(u.points)]),
+                _clean(gt.points_3d[:, list(u.points)]),
+                m,
+            )
+            pa.append(
+                (
+                    metrics.MM
+                    * metrics.mean_error(pa_pts, _clean(gt.points_3d[:, list(u.points)]), m),
+                    n,
+                )
+            )
             acc.append((metrics.accel_error(p, g, m), n))
             jit.append((metrics.jitter(p, m), n))
             jit_gt.append((metrics.jitter(g, m), n))
@@ -219,16 +233,23 @@ def score_group(names: tuple[str, ...], gt: GroundTruth, pred: Predictions) -> G
                 hit = vis & (pred.detect_conf[:, pts] >= DETECT_MIN_CONF)
                 det_vis.append((float(hit.sum()) / max(int(vis.sum()), 1), int(vis.sum())))
     return GroupScore(
-        mpjpe_mm=_weighted(mp), pa_mpjpe_mm=_weighted(pa), accel_error_mm=_weighted(acc),
-        jitter_mm=_weighted(jit), jitter_gt_mm=_weighted(jit_gt), root_error_mm=_weighted(root),
+        mpjpe_mm=_weighted(mp),
+        pa_mpjpe_mm=_weighted(pa),
+        accel_error_mm=_weighted(acc),
+        jitter_mm=_weighted(jit),
+        jitter_gt_mm=_weighted(jit_gt),
+        root_error_mm=_weighted(root),
         points_3d=int(sum(n for _, n in mp)),
         error_2d_px=_weighted([(e, n) for e, _, n in s2]),
-        pck=_weighted([(c, n) for _, c, n in s2]), points_2d=int(sum(n for _, _, n in s2)),
+        pck=_weighted([(c, n) for _, c, n in s2]),
+        points_2d=int(sum(n for _, _, n in s2)),
         detect_error_px=_weighted([(e, n) for e, _, n in d2]),
         detect_pck=_weighted([(c, n) for _, c, n in d2]),
-        detected=_weighted(det), points_in_image=int(sum(n for _, n in det)),
-        detected_visible=_weighted(det_vis), points_visible=int(sum(n for _, n in det_vis)),
-    )  # fmt: skip
+        detected=_weighted(det),
+        points_in_image=int(sum(n for _, n in det)),
+        detected_visible=_weighted(det_vis),
+        points_visible=int(sum(n for _, n in det_vis)),
+    )
 
 
 def evaluate(gt: GroundTruth, pred: Predictions, in_image_only: bool = False) -> EvalResult:
@@ -243,14 +264,22 @@ def evaluate(gt: GroundTruth, pred: Predictions, in_image_only: bool = False) ->
     person = (pred.presence > 0.5) & seen
     groups = {g: score_group(units, gt, pred) for g, units in GROUPS.items()}
     return EvalResult(
-        stage=pred.stage, gt_source=gt.source, frames=int(len(gt.frames)),
-        stage_frames=int(pred.has_stage.sum()), detect_frames=int(pred.has_detect.sum()),
-        person_detected=float(person.sum() / max(int(seen.sum()), 1)), groups=groups,
+        stage=pred.stage,
+        gt_source=gt.source,
+        frames=int(len(gt.frames)),
+        stage_frames=int(pred.has_stage.sum()),
+        detect_frames=int(pred.has_detect.sum()),
+        person_detected=float(person.sum() / max(int(seen.sum()), 1)),
+        groups=groups,
         in_image_only=bool(in_image_only and gt.has_2d),
         frame_indices=tuple(int(f) for f in gt.frames),
-        per_frame_mpjpe_mm={g: tuple(float(v) for v in per_frame_mpjpe(units, gt, pred))
-                            for g, units in GROUPS.items()} if gt.has_3d else None,
-    )  # fmt: skip
+        per_frame_mpjpe_mm={
+            g: tuple(float(v) for v in per_frame_mpjpe(units, gt, pred))
+            for g, units in GROUPS.items()
+        }
+        if gt.has_3d
+        else None,
+    )
 
 
 def _fmt(v: float, digits: int = 1, percent: bool = False) -> str:
@@ -259,22 +288,40 @@ def _fmt(v: float, digits: int = 1, percent: bool = False) -> str:
     return f"{100 * v:.{digits}f}%" if percent else f"{v:.{digits}f}"
 
 
-TABLE_HEADER = ("group", "MPJPE mm", "PA-MPJPE mm", "root mm", "accel mm/f²",
-                "jitter (gt) mm/f²", "2D px", "PCK", "detect 2D px", "detect PCK",
-                "detected (visible)")  # fmt: skip
+TABLE_HEADER = (
+    "group",
+    "MPJPE mm",
+    "PA-MPJPE mm",
+    "root mm",
+    "accel mm/f²",
+    "jitter (gt) mm/f²",
+    "2D px",
+    "PCK",
+    "detect 2D px",
+    "detect PCK",
+    "detected (visible)",
+)
 
 
 def table_rows(result: EvalResult) -> list[tuple[str, ...]]:
     """One row per group, formatted for :data:`TABLE_HEADER`."""
     rows = []
     for g, s in result.groups.items():
-        rows.append((
-            g, _fmt(s.mpjpe_mm), _fmt(s.pa_mpjpe_mm), _fmt(s.root_error_mm, 0),
-            _fmt(s.accel_error_mm, 2),
-            f"{_fmt(s.jitter_mm, 2)} ({_fmt(s.jitter_gt_mm, 2)})", _fmt(s.error_2d_px),
-            _fmt(s.pck, 0, True), _fmt(s.detect_error_px), _fmt(s.detect_pck, 0, True),
-            f"{_fmt(s.detected, 0, True)} ({_fmt(s.detected_visible, 0, True)})",
-        ))  # fmt: skip
+        rows.append(
+            (
+                g,
+                _fmt(s.mpjpe_mm),
+                _fmt(s.pa_mpjpe_mm),
+                _fmt(s.root_error_mm, 0),
+                _fmt(s.accel_error_mm, 2),
+                f"{_fmt(s.jitter_mm, 2)} ({_fmt(s.jitter_gt_mm, 2)})",
+                _fmt(s.error_2d_px),
+                _fmt(s.pck, 0, True),
+                _fmt(s.detect_error_px),
+                _fmt(s.detect_pck, 0, True),
+                f"{_fmt(s.detected, 0, True)} ({_fmt(s.detected_visible, 0, True)})",
+            )
+        )
     return rows
 
 
@@ -282,8 +329,10 @@ def markdown_table(result: EvalResult) -> list[str]:
     """The scores as Markdown table lines (the CLI prints these)."""
     lines = ["| " + " | ".join(TABLE_HEADER) + " |", "|" + "---|" * len(TABLE_HEADER)]
     lines += ["| " + " | ".join(r) + " |" for r in table_rows(result)]
-    lines.append(f"\n{result.stage}: {result.stage_frames}/{result.frames} frames, detect "
-                 f"{result.detect_frames}/{result.frames}, person found in "
-                 f"{_fmt(result.person_detected, 0, True)} (ground truth: {result.gt_source}"
-                 + ("; 3D: in-image points only)" if result.in_image_only else ")"))
+    lines.append(
+        f"\n{result.stage}: {result.stage_frames}/{result.frames} frames, detect "
+        f"{result.detect_frames}/{result.frames}, person found in "
+        f"{_fmt(result.person_detected, 0, True)} (ground truth: {result.gt_source}"
+        + ("; 3D: in-image points only)" if result.in_image_only else ")")
+    )
     return lines

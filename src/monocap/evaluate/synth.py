@@ -81,8 +81,9 @@ class SynthSettings:
         try:
             return float(self.view)
         except ValueError as err:
-            raise UsageError(f"--view must be one of {', '.join(VIEWS)} or degrees, "
-                             f"not {self.view!r}") from err  # fmt: skip
+            raise UsageError(
+                f"--view must be one of {', '.join(VIEWS)} or degrees, not {self.view!r}"
+            ) from err
 
     def check(self) -> None:
         if self.frames < 1:
@@ -130,9 +131,14 @@ def yaw_rotation(yaw: float) -> np.ndarray:
     return np.array([0.0, -yaw, 0.0])
 
 
-def place_person(model: BodyModel, phi: np.ndarray, camera: tuple[float, float, float, float],
-                 size: tuple[int, int], framing: str, rng: np.random.Generator
-                 ) -> np.ndarray:  # fmt: skip
+def place_person(
+    model: BodyModel,
+    phi: np.ndarray,
+    camera: tuple[float, float, float, float],
+    size: tuple[int, int],
+    framing: str,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Where the root's head goes ``(3,)``, camera metres, to frame the rest body."""
     fx, fy, cx, cy = camera
     w, h = size
@@ -209,17 +215,32 @@ def _log_rotation(rot: np.ndarray) -> np.ndarray:
     return vec.reshape(3)
 
 
-def render_frame(model: BodyModel, scene: Scene, params: BodyParams,
-                 rng: np.random.Generator, noise: float = 2.0) -> np.ndarray:  # fmt: skip
+def render_frame(
+    model: BodyModel, scene: Scene, params: BodyParams, rng: np.random.Generator, noise: float = 2.0
+) -> np.ndarray:
     """One ``(H, W, 3) uint8`` RGB frame of the person over the scene's background."""
     h, w = scene.background.shape[:2]
     verts = skin_mesh(model, params)
     window = crop_window(project_points(verts, scene.camera), (w, h), margin=2)
     frags = rasterize(verts, model.faces, scene.camera, window, cull_backfaces=True)
-    tex = render_textured(verts, model.faces, model.uv, model.uv_faces,
-                          scene.appearance.texture, scene.camera, window, fragments=frags)
-    light = shade_lambert(frags, model.faces, vertex_normals(verts, model.faces), (1.0, 1.0, 1.0),
-                          light_dir=scene.light_dir, ambient=scene.ambient)  # fmt: skip
+    tex = render_textured(
+        verts,
+        model.faces,
+        model.uv,
+        model.uv_faces,
+        scene.appearance.texture,
+        scene.camera,
+        window,
+        fragments=frags,
+    )
+    light = shade_lambert(
+        frags,
+        model.faces,
+        vertex_normals(verts, model.faces),
+        (1.0, 1.0, 1.0),
+        light_dir=scene.light_dir,
+        ambient=scene.ambient,
+    )
     shaded = Rendered(tex.rgb * light.rgb, frags.mask, window)
     img = composite(scene.background, shaded, scale=255.0).astype(np.float32)
     # A camera is never pixel-sharp, and its sensor is noisy: soften edges, add grain.
@@ -235,9 +256,13 @@ def render_frame(model: BodyModel, scene: Scene, params: BodyParams,
 OCCLUSION_TOLERANCE_M = 0.12
 
 
-def unoccluded(model: BodyModel, vertices: np.ndarray, points: np.ndarray,
-               camera: tuple[float, float, float, float], size: tuple[int, int]
-               ) -> np.ndarray:  # fmt: skip
+def unoccluded(
+    model: BodyModel,
+    vertices: np.ndarray,
+    points: np.ndarray,
+    camera: tuple[float, float, float, float],
+    size: tuple[int, int],
+) -> np.ndarray:
     """``(K,) bool``: points ``(K, 3)`` not hidden by the body (z-buffer test, heuristic
     tolerance :data:`OCCLUSION_TOLERANCE_M`); points outside the image count as unoccluded."""
     uv = project_points(points, camera)
@@ -279,16 +304,23 @@ def prepare(model: BodyModel, settings: SynthSettings, motion: Motion | None = N
     settings.check()
     scene = make_scene(model, settings, np.random.default_rng([settings.seed, 0]))
     if motion is None:
-        motion = procedural_motion(model, settings.motion, settings.frames,
-                                   np.random.default_rng([settings.seed, 1]), settings.fps)
+        motion = procedural_motion(
+            model,
+            settings.motion,
+            settings.frames,
+            np.random.default_rng([settings.seed, 1]),
+            settings.fps,
+        )
     elif motion.n_frames < settings.frames:
-        raise UsageError(f"the motion has {motion.n_frames} frames, fewer than --frames "
-                         f"{settings.frames}")  # fmt: skip
+        raise UsageError(
+            f"the motion has {motion.n_frames} frames, fewer than --frames {settings.frames}"
+        )
     return Prepared(settings, scene, motion)
 
 
-def ground_truth(model: BodyModel, prep: Prepared, model_name: str = "default"
-                 ) -> dict[str, np.ndarray]:  # fmt: skip
+def ground_truth(
+    model: BodyModel, prep: Prepared, model_name: str = "default"
+) -> dict[str, np.ndarray]:
     """The arrays of ``gt.npz`` (docs/eval.md): parameters, 3D joints and keypoints in camera
     coordinates, their projections, and the camera, light and scene choices."""
     s, scene = prep.settings, prep.scene
@@ -303,12 +335,18 @@ def ground_truth(model: BodyModel, prep: Prepared, model_name: str = "default"
         sigma.append(p.sigma)
         joints.append(posed_joints(model, p))
         kps.append(points_forward(model, p, pts))
-        seen.append(unoccluded(model, skin_mesh(model, p), kps[-1], scene.camera,
-                               (s.width, s.height)))  # fmt: skip
+        seen.append(
+            unoccluded(model, skin_mesh(model, p), kps[-1], scene.camera, (s.width, s.height))
+        )
     kp3 = np.asarray(kps)
     uv = project_points(kp3.reshape(-1, 3), scene.camera).reshape(n, -1, 2)
-    inside = (uv[..., 0] >= 0) & (uv[..., 0] <= s.width - 1) & (uv[..., 1] >= 0) \
-        & (uv[..., 1] <= s.height - 1) & (kp3[..., 2] > 0)  # fmt: skip
+    inside = (
+        (uv[..., 0] >= 0)
+        & (uv[..., 0] <= s.width - 1)
+        & (uv[..., 1] >= 0)
+        & (uv[..., 1] <= s.height - 1)
+        & (kp3[..., 2] > 0)
+    )
     return {
         "kind": np.asarray(GT_KIND),
         "schema_version": np.int64(GT_VERSION),
@@ -352,8 +390,12 @@ def render_frames(model: BodyModel, prep: Prepared) -> Iterator[np.ndarray]:
         yield render_frame(model, prep.scene, params, rng, prep.settings.noise)
 
 
-def synthesize(model: BodyModel, settings: SynthSettings, motion: Motion | None = None,
-               model_name: str = "default") -> SynthSequence:  # fmt: skip
+def synthesize(
+    model: BodyModel,
+    settings: SynthSettings,
+    motion: Motion | None = None,
+    model_name: str = "default",
+) -> SynthSequence:
     """Render a whole sequence in memory: frames and ground truth."""
     prep = prepare(model, settings, motion)
     return SynthSequence(list(render_frames(model, prep)), ground_truth(model, prep, model_name))

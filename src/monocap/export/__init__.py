@@ -24,6 +24,10 @@ from monocap.export.sequence import (
 )
 
 __all__ = [
-    "FrameRange", "StageSequence", "format_ranges", "load_sequence", "parse_frame_range",
+    "FrameRange",
+    "StageSequence",
+    "format_ranges",
+    "load_sequence",
+    "parse_frame_range",
     "pick_stage",
-]  # fmt: skip
+]

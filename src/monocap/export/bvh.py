@@ -39,20 +39,29 @@ def hierarchy_lines(motion: RigMotion) -> list[str]:
             # The root's offset is zero: its position channels are absolute, which every
             # importer reads the same way whether or not it adds the offset.
             lines.append(f"ROOT {motion.names[j]}")
-            lines.extend([
-                f"{pad}{{", f"{pad}  OFFSET 0.000000 0.000000 0.000000",
-                f"{pad}  CHANNELS 6 Xposition Yposition Zposition {_CHANNELS}",
-            ])  # fmt: skip
+            lines.extend(
+                [
+                    f"{pad}{{",
+                    f"{pad}  OFFSET 0.000000 0.000000 0.000000",
+                    f"{pad}  CHANNELS 6 Xposition Yposition Zposition {_CHANNELS}",
+                ]
+            )
         else:
             lines.append(f"{pad}JOINT {motion.names[j]}")
-            lines.extend([f"{pad}{{", f"{pad}  OFFSET {_fmt(motion.offsets[j])}",
-                          f"{pad}  CHANNELS 3 {_CHANNELS}"])  # fmt: skip
+            lines.extend(
+                [
+                    f"{pad}{{",
+                    f"{pad}  OFFSET {_fmt(motion.offsets[j])}",
+                    f"{pad}  CHANNELS 3 {_CHANNELS}",
+                ]
+            )
         for c in kids[j]:
             emit(c, depth + 1)
         if not kids[j]:
             tip = 0.5 * motion.offsets[j] if motion.parents[j] >= 0 else np.array([0, 0.1, 0])
-            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {_fmt(tip)}",
-                          f"{pad}  }}"])  # fmt: skip
+            lines.extend(
+                [f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {_fmt(tip)}", f"{pad}  }}"]
+            )
         lines.append(f"{pad}}}")
 
     emit(roots[0], 0)

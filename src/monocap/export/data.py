@@ -44,12 +44,14 @@ def project(points: np.ndarray, cam: Intrinsics) -> np.ndarray:
     """Pinhole projection ``(..., 3)`` metres -> ``(..., 2)`` pixels (nan behind the camera)."""
     z = points[..., 2]
     safe = np.where(z > 1e-9, z, np.nan)
-    return np.stack([cam.fx * points[..., 0] / safe + cam.cx,
-                     cam.fy * points[..., 1] / safe + cam.cy], axis=-1)  # fmt: skip
+    return np.stack(
+        [cam.fx * points[..., 0] / safe + cam.cx, cam.fy * points[..., 1] / safe + cam.cy], axis=-1
+    )
 
 
-def export_arrays(model: BodyModel, seq: StageSequence, cam: Intrinsics,
-                  fps: float | None = None) -> dict[str, np.ndarray]:  # fmt: skip
+def export_arrays(
+    model: BodyModel, seq: StageSequence, cam: Intrinsics, fps: float | None = None
+) -> dict[str, np.ndarray]:
     """Every field of the module's table, as arrays; ``fps`` overrides the sequence's."""
     groups = tuple(g for g in model.keypoints)
     joints = seq.field("joints")
@@ -60,19 +62,23 @@ def export_arrays(model: BodyModel, seq: StageSequence, cam: Intrinsics,
     fps = float(seq.fps if fps is None else fps)
     out: dict[str, np.ndarray] = {
         "schema_version": np.int64(EXPORT_VERSION),
-        "stage": np.asarray(seq.stage), "fps": np.float64(fps),
+        "stage": np.asarray(seq.stage),
+        "fps": np.float64(fps),
         "frames": np.asarray(seq.frames, np.int64),
         "time": seq.frames / fps if fps > 0 else seq.frames.astype(np.float64),
         "gaps": np.asarray(seq.gaps, np.int64),
         "joint_names": np.asarray(model.joint_names),
         "keypoint_names": np.asarray(keypoint_names(model, groups)),
         "expr_names": np.asarray(model.expr_names, dtype=np.str_),
-        "joints3d": joints.astype(np.float32), "keypoints3d": kp3.astype(np.float32),
+        "joints3d": joints.astype(np.float32),
+        "keypoints3d": kp3.astype(np.float32),
         "keypoints2d": project(kp3, cam).astype(np.float32),
-        "theta": seq.theta.astype(np.float32), "t": seq.t.astype(np.float32),
-        "phi": seq.shape().astype(np.float32), "sigma": seq.sigma.astype(np.float32),
+        "theta": seq.theta.astype(np.float32),
+        "t": seq.t.astype(np.float32),
+        "phi": seq.shape().astype(np.float32),
+        "sigma": seq.sigma.astype(np.float32),
         "camera": np.asarray([cam.fx, cam.fy, cam.cx, cam.cy], np.float64),
-    }  # fmt: skip
+    }
     reproj = seq.field("reproj_px")
     if reproj is not None:
         out["reproj_px"] = reproj.astype(np.float32)
@@ -90,13 +96,26 @@ def _rounded(a: np.ndarray, digits: int) -> Any:
 
 def json_document(arrays: dict[str, np.ndarray], failed: dict[int, str]) -> dict[str, Any]:
     """The JSON layout: sequence-wide fields on top, then one object per frame."""
-    per_frame_fields = ("joints3d", "keypoints3d", "keypoints2d", "theta", "t", "sigma",
-                        "reproj_px")  # fmt: skip
-    top = {k: _rounded(np.asarray(v), 6) for k, v in arrays.items()
-           if k not in per_frame_fields and k not in ("frames", "time")}  # fmt: skip
+    per_frame_fields = (
+        "joints3d",
+        "keypoints3d",
+        "keypoints2d",
+        "theta",
+        "t",
+        "sigma",
+        "reproj_px",
+    )
+    top = {
+        k: _rounded(np.asarray(v), 6)
+        for k, v in arrays.items()
+        if k not in per_frame_fields and k not in ("frames", "time")
+    }
     top["failed"] = {str(k): v for k, v in failed.items()}
-    top["units"] = {"3d": "metres, camera coordinates (x right, y down, z forward)",
-                    "2d": "pixels of the source image", "rotations": "radians, axis-angle"}
+    top["units"] = {
+        "3d": "metres, camera coordinates (x right, y down, z forward)",
+        "2d": "pixels of the source image",
+        "rotations": "radians, axis-angle",
+    }
     frames = []
     for i, index in enumerate(arrays["frames"]):
         rec: dict[str, Any] = {"frame": int(index), "time": float(arrays["time"][i])}

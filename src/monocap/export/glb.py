@@ -57,14 +57,23 @@ class _Builder:
         self.views.append(view)
         return len(self.views) - 1
 
-    def accessor(self, array: np.ndarray, kind: str, component: int,
-                 target: int | None = None, minmax: bool = False) -> int:  # fmt: skip
-        arr = np.ascontiguousarray(np.asarray(array).reshape(-1, _WIDTH[kind]),
-                                   dtype=_NP[component])  # fmt: skip
+    def accessor(
+        self,
+        array: np.ndarray,
+        kind: str,
+        component: int,
+        target: int | None = None,
+        minmax: bool = False,
+    ) -> int:
+        arr = np.ascontiguousarray(
+            np.asarray(array).reshape(-1, _WIDTH[kind]), dtype=_NP[component]
+        )
         acc: dict[str, Any] = {
-            "bufferView": self.view(arr.tobytes(), target), "componentType": component,
-            "count": int(len(arr)), "type": kind,
-        }  # fmt: skip
+            "bufferView": self.view(arr.tobytes(), target),
+            "componentType": component,
+            "count": int(len(arr)),
+            "type": kind,
+        }
         if minmax:
             acc["min"] = [float(x) for x in arr.min(axis=0)]
             acc["max"] = [float(x) for x in arr.max(axis=0)]
@@ -78,8 +87,13 @@ class _Builder:
         hi = values.max(axis=0) if len(values) else np.zeros(3, np.float32)
         if len(values) < count:  # the untouched vertices are zeros
             lo, hi = np.minimum(lo, 0.0), np.maximum(hi, 0.0)
-        acc: dict[str, Any] = {"componentType": FLOAT, "count": int(count), "type": "VEC3",
-                               "min": [float(x) for x in lo], "max": [float(x) for x in hi]}
+        acc: dict[str, Any] = {
+            "componentType": FLOAT,
+            "count": int(count),
+            "type": "VEC3",
+            "min": [float(x) for x in lo],
+            "max": [float(x) for x in hi],
+        }
         if len(values):
             itype = USHORT if count <= 65535 else UINT
             idx = np.asarray(indices, _NP[itype])
@@ -87,7 +101,7 @@ class _Builder:
                 "count": int(len(idx)),
                 "indices": {"bufferView": self.view(idx.tobytes()), "componentType": itype},
                 "values": {"bufferView": self.view(values.tobytes())},
-            }  # fmt: skip
+            }
         self.accessors.append(acc)
         return len(self.accessors) - 1
 
@@ -102,8 +116,9 @@ def base_color_png(size: int = 8) -> bytes:
     return png.tobytes()
 
 
-def skin_sets(index: np.ndarray, weight: np.ndarray, limit: int | None = None
-              ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def skin_sets(
+    index: np.ndarray, weight: np.ndarray, limit: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Influences ``(V, k)`` sorted strongest first and padded to ``(V, 4n)``, sums = 1.
 
     ``limit`` keeps only the strongest ``limit`` per vertex (renormalised), for engines
@@ -152,8 +167,10 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
     kids = motion.children
     nodes: list[dict[str, Any]] = []
     for j in range(n_j):
-        node: dict[str, Any] = {"name": motion.names[j],
-                                "translation": [float(x) for x in motion.offsets[j]]}
+        node: dict[str, Any] = {
+            "name": motion.names[j],
+            "translation": [float(x) for x in motion.offsets[j]],
+        }
         if kids[j]:
             node["children"] = kids[j]
         nodes.append(node)
@@ -165,28 +182,51 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
         # The exported axes are the capture camera's turned about x by a half turn, so the
         # camera sits at the origin looking down -Z with +Y up: glTF's own camera convention.
         yfov, aspect = content.camera
-        cameras = [{"name": "capture camera", "type": "perspective", "perspective": {
-            "yfov": float(yfov), "aspectRatio": float(aspect), "znear": 0.01}}]
+        cameras = [
+            {
+                "name": "capture camera",
+                "type": "perspective",
+                "perspective": {"yfov": float(yfov), "aspectRatio": float(aspect), "znear": 0.01},
+            }
+        ]
         nodes.append({"name": "capture camera", "camera": 0})
         scene_nodes.append(len(nodes) - 1)
     ibm = np.tile(np.eye(4), (n_j, 1, 1))
     ibm[:, :3, 3] = -motion.rest_heads
-    skin = {"name": "skeleton", "joints": list(range(n_j)), "skeleton": root,
-            "inverseBindMatrices": b.accessor(np.transpose(ibm, (0, 2, 1)), "MAT4", FLOAT)}
+    skin = {
+        "name": "skeleton",
+        "joints": list(range(n_j)),
+        "skeleton": root,
+        "inverseBindMatrices": b.accessor(np.transpose(ibm, (0, 2, 1)), "MAT4", FLOAT),
+    }
     doc: dict[str, Any] = {
-        "asset": {"version": "2.0", "generator": f"monocap {__version__}",
-                  "extras": content.extras},
+        "asset": {
+            "version": "2.0",
+            "generator": f"monocap {__version__}",
+            "extras": content.extras,
+        },
         "scene": 0,
         "scenes": [{"name": "capture", "nodes": scene_nodes}],
-        "nodes": nodes, "meshes": [mesh], "skins": [skin],
-        "materials": [{"name": "skin", "pbrMetallicRoughness": {
-            "baseColorTexture": {"index": 0, "texCoord": 0},
-            "metallicFactor": 0.0, "roughnessFactor": 0.7}}],
-        "textures": [{"sampler": 0, "source": 0}], "samplers": [{}],
-        "images": [{"name": "skin", "mimeType": "image/png",
-                    "bufferView": b.view(base_color_png())}],
+        "nodes": nodes,
+        "meshes": [mesh],
+        "skins": [skin],
+        "materials": [
+            {
+                "name": "skin",
+                "pbrMetallicRoughness": {
+                    "baseColorTexture": {"index": 0, "texCoord": 0},
+                    "metallicFactor": 0.0,
+                    "roughnessFactor": 0.7,
+                },
+            }
+        ],
+        "textures": [{"sampler": 0, "source": 0}],
+        "samplers": [{}],
+        "images": [
+            {"name": "skin", "mimeType": "image/png", "bufferView": b.view(base_color_png())}
+        ],
         "animations": [_animation(b, motion, content.morph_weights, root, n_j)],
-    }  # fmt: skip
+    }
     if cameras:
         doc["cameras"] = cameras
     doc["accessors"], doc["bufferViews"] = b.accessors, b.views
@@ -194,8 +234,13 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
     return pack_glb(doc, bytes(b.blob))
 
 
-def _primitive(b: _Builder, model: BodyModel, split: SplitMesh, phi: np.ndarray,
-               max_influences: int | None = None) -> dict[str, Any]:  # fmt: skip
+def _primitive(
+    b: _Builder,
+    model: BodyModel,
+    split: SplitMesh,
+    phi: np.ndarray,
+    max_influences: int | None = None,
+) -> dict[str, Any]:
     rest = to_y_up(rest_vertices(model, phi))
     normals = vertex_normals(rest, model.faces)
     norm = np.linalg.norm(normals, axis=1, keepdims=True)
@@ -205,9 +250,10 @@ def _primitive(b: _Builder, model: BodyModel, split: SplitMesh, phi: np.ndarray,
     attrs: dict[str, int] = {
         "POSITION": b.accessor(rest[src], "VEC3", FLOAT, ARRAY_BUFFER, minmax=True),
         "NORMAL": b.accessor(normals[src], "VEC3", FLOAT, ARRAY_BUFFER),
-        "TEXCOORD_0": b.accessor(np.stack([split.uv[:, 0], 1.0 - split.uv[:, 1]], 1),
-                                 "VEC2", FLOAT, ARRAY_BUFFER),
-    }  # fmt: skip
+        "TEXCOORD_0": b.accessor(
+            np.stack([split.uv[:, 0], 1.0 - split.uv[:, 1]], 1), "VEC2", FLOAT, ARRAY_BUFFER
+        ),
+    }
     idx, w = skin_sets(model.skin_index, model.skin_weight, max_influences)
     jtype = UBYTE if model.n_joints <= 256 else USHORT
     for s in range(idx.shape[1] // 4):
@@ -233,8 +279,9 @@ def _morph_targets(b: _Builder, model: BodyModel, split: SplitMesh) -> list[dict
     return targets
 
 
-def _animation(b: _Builder, motion: RigMotion, weights: np.ndarray, root: int, n_j: int
-               ) -> dict[str, Any]:  # fmt: skip
+def _animation(
+    b: _Builder, motion: RigMotion, weights: np.ndarray, root: int, n_j: int
+) -> dict[str, Any]:
     times = b.accessor(motion.times, "SCALAR", FLOAT, minmax=True)
     samplers: list[dict[str, Any]] = []
     channels: list[dict[str, Any]] = []
@@ -257,10 +304,15 @@ def pack_glb(doc: dict[str, Any], blob: bytes) -> bytes:
     text += b" " * (-len(text) % 4)
     blob = blob + b"\0" * (-len(blob) % 4)
     total = 12 + 8 + len(text) + 8 + len(blob)
-    return b"".join([
-        struct.pack("<III", _MAGIC, 2, total), struct.pack("<II", len(text), _JSON), text,
-        struct.pack("<II", len(blob), _BIN), blob,
-    ])  # fmt: skip
+    return b"".join(
+        [
+            struct.pack("<III", _MAGIC, 2, total),
+            struct.pack("<II", len(text), _JSON),
+            text,
+            struct.pack("<II", len(blob), _BIN),
+            blob,
+        ]
+    )
 
 
 def read_glb(data: bytes) -> tuple[dict[str, Any], bytes]:

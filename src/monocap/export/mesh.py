@@ -39,12 +39,14 @@ class SplitMesh:
 def split_at_seams(model: BodyModel) -> SplitMesh:
     """One vertex per (model vertex, uv vertex) pair used by a triangle corner."""
     vertex_of, uv_of, faces = split_uv_seams(model.faces, model.uv_faces)
-    return SplitMesh(source=vertex_of.astype(np.int64), uv=model.uv[uv_of].astype(np.float64),
-                     faces=faces.astype(np.int64))  # fmt: skip
+    return SplitMesh(
+        source=vertex_of.astype(np.int64),
+        uv=model.uv[uv_of].astype(np.float64),
+        faces=faces.astype(np.int64),
+    )
 
 
-def frame_meshes_y_up(model: BodyModel, seq: StageSequence, split: SplitMesh, i: int
-                      ) -> np.ndarray:  # fmt: skip
+def frame_meshes_y_up(model: BodyModel, seq: StageSequence, split: SplitMesh, i: int) -> np.ndarray:
     """Posed split vertices ``(V', 3)`` metres, Y-up, of the ``i``-th present frame."""
     return to_y_up(skin_mesh(model, seq.params(i)))[split.source]
 
@@ -55,8 +57,9 @@ def mesh_for_frame(vertices: np.ndarray, split: SplitMesh) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices=vertices, faces=split.faces, visual=visual, process=False)
 
 
-def write_mesh_folder(folder: Path, model: BodyModel, seq: StageSequence, suffix: str
-                      ) -> list[Path]:  # fmt: skip
+def write_mesh_folder(
+    folder: Path, model: BodyModel, seq: StageSequence, suffix: str
+) -> list[Path]:
     """Write ``folder/NNNNNN.<suffix>`` for every present frame; returns the paths.
 
     ``suffix`` is ``"obj"`` or ``"ply"``. OBJ files carry ``vt`` lines, PLY files per-vertex
@@ -71,7 +74,8 @@ def write_mesh_folder(folder: Path, model: BodyModel, seq: StageSequence, suffix
         if suffix == "obj":
             # Every frame shares one material (trimesh's plain default), written once.
             text, extra = trimesh.exchange.obj.export_obj(
-                mesh, include_texture=True, return_texture=True, mtl_name=MTL_NAME)
+                mesh, include_texture=True, return_texture=True, mtl_name=MTL_NAME
+            )
             if i == 0:
                 for name, blob in extra.items():
                     write_bytes_atomic(folder / name, blob)

@@ -97,11 +97,14 @@ def rig_motion(
     heads, offsets = rest_skeleton(model, phi)
     root = int(np.flatnonzero(model.parents < 0)[0])
     return RigMotion(
-        names=tuple(model.joint_names), parents=np.asarray(model.parents, np.int64),
-        rest_heads=heads, offsets=offsets, rotations=rotations_to_y_up(rot),
+        names=tuple(model.joint_names),
+        parents=np.asarray(model.parents, np.int64),
+        rest_heads=heads,
+        offsets=offsets,
+        rotations=rotations_to_y_up(rot),
         root_positions=heads[root] + to_y_up(np.asarray(t, np.float64)),
         times=np.asarray(times, np.float64),
-    )  # fmt: skip
+    )
 
 
 def fill_gaps(motion: RigMotion, frames: np.ndarray, fps: float) -> tuple[RigMotion, np.ndarray]:
@@ -125,10 +128,14 @@ def fill_gaps(motion: RigMotion, frames: np.ndarray, fps: float) -> tuple[RigMot
     pos = np.stack([np.interp(full, frames, motion.root_positions[:, a]) for a in range(3)], 1)
     step = 1.0 / fps
     return RigMotion(
-        names=motion.names, parents=motion.parents, rest_heads=motion.rest_heads,
-        offsets=motion.offsets, rotations=rots, root_positions=pos,
+        names=motion.names,
+        parents=motion.parents,
+        rest_heads=motion.rest_heads,
+        offsets=motion.offsets,
+        rotations=rots,
+        root_positions=pos,
         times=(full - full[0]) * step,
-    ), full  # fmt: skip
+    ), full
 
 
 def quaternions_xyzw(rot: np.ndarray) -> np.ndarray:

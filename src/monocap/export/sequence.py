@@ -138,8 +138,9 @@ class StageSequence:
         """
         phi = self.phi
         if len(phi) and np.ptp(phi, axis=0).max(initial=0.0) > 1e-6:
-            log.info("frames of %s disagree on the shape; using the per-component median",
-                     self.stage)  # fmt: skip
+            log.info(
+                "frames of %s disagree on the shape; using the per-component median", self.stage
+            )
         return np.median(phi, axis=0)
 
     def gap_text(self) -> str:
@@ -187,9 +188,11 @@ def pick_stage(work: WorkDir, requested: str | None) -> str:
 
 
 def load_sequence(
-    work: WorkDir, stage: str, frames: FrameRange | None = None,
+    work: WorkDir,
+    stage: str,
+    frames: FrameRange | None = None,
     required: tuple[str, ...] = REQUIRED_FIELDS,
-) -> StageSequence:  # fmt: skip
+) -> StageSequence:
     """Read ``stage``'s results for the selected frames in ``frames`` (see the module doc).
 
     A frame file missing a ``required`` field counts as a gap. Raises NoFrames when no frame
@@ -212,8 +215,9 @@ def load_sequence(
         records.append((i, data))
     got = {i for i, _ in records}
     gaps = tuple(i for i in wanted if i not in got)
-    failed = {i: work.read_failure(stage, i) or "" for i in gaps
-              if work.failed_path(stage, i).is_file()}  # fmt: skip
+    failed = {
+        i: work.read_failure(stage, i) or "" for i in gaps if work.failed_path(stage, i).is_file()
+    }
     if not records:
         raise NoFrames(
             f"{work.root}/{stage} has no readable results in the frames {rng} "
@@ -221,9 +225,14 @@ def load_sequence(
         )
     arrays, constants = _stack([d for _, d in records])
     return StageSequence(
-        stage=stage, frames=np.asarray(sorted(got), np.int64), gaps=gaps, failed=failed,
-        fps=meta.fps, arrays=arrays, constants=constants,
-    )  # fmt: skip
+        stage=stage,
+        frames=np.asarray(sorted(got), np.int64),
+        gaps=gaps,
+        failed=failed,
+        fps=meta.fps,
+        arrays=arrays,
+        constants=constants,
+    )
 
 
 def _stack(datas: list[dict[str, np.ndarray]]) -> tuple[dict, dict]:

@@ -33,7 +33,7 @@ from monocap.export.sequence import (
     StageSequence,
     format_ranges,
     load_sequence,
-    pick_stage,  # fmt: skip
+    pick_stage,
 )
 from monocap.io.npz import write_bytes_atomic, write_npz
 from monocap.io.workdir import WorkDir
@@ -41,9 +41,14 @@ from monocap.io.workdir import WorkDir
 log = logging.getLogger(__name__)
 
 FORMATS: dict[str, str] = {
-    ".glb": "glb", ".bvh": "bvh", ".obj": "obj", ".ply": "ply", ".csv": "csv",
-    ".json": "json", ".npz": "npz",
-}  # fmt: skip
+    ".glb": "glb",
+    ".bvh": "bvh",
+    ".obj": "obj",
+    ".ply": "ply",
+    ".csv": "csv",
+    ".json": "json",
+    ".npz": "npz",
+}
 FOLDER_FORMATS = ("obj", "ply")
 # Used when the work directory does not know its frame rate (images without --fps).
 DEFAULT_FPS = 30.0
@@ -67,8 +72,10 @@ class ExportResult:
     def summary(self) -> str:
         """One line for the user: what, how many frames, which gaps."""
         span = f"{self.frames[0]}-{self.frames[-1]}" if self.frames else "none"
-        line = (f"export: {len(self.frames)} frames ({span}) of {self.stage} -> {self.target}"
-                f" ({self.kind}, {self.fps:g} fps{' assumed' if self.fps_assumed else ''})")
+        line = (
+            f"export: {len(self.frames)} frames ({span}) of {self.stage} -> {self.target}"
+            f" ({self.kind}, {self.fps:g} fps{' assumed' if self.fps_assumed else ''})"
+        )
         if self.gaps:
             line += f"; gaps: {format_ranges(self.gaps)}"
             if self.failed:
@@ -82,8 +89,10 @@ def format_of(target: Path) -> str:
     """The export format of ``target``'s extension; UsageError for unknown ones."""
     kind = FORMATS.get(Path(target).suffix.lower())
     if kind is None:
-        raise UsageError(f"--to {target}: unknown format {Path(target).suffix or '(none)'!r}; "
-                         f"use one of {', '.join(FORMATS)}")  # fmt: skip
+        raise UsageError(
+            f"--to {target}: unknown format {Path(target).suffix or '(none)'!r}; "
+            f"use one of {', '.join(FORMATS)}"
+        )
     return kind
 
 
@@ -122,10 +131,14 @@ def check_model(model: BodyModel, seq: StageSequence) -> None:
 
 
 def export_work(
-    work_dir: Path, target: Path, model: BodyModel, stage: str | None = None,
-    frames: FrameRange | None = None, fps: float | None = None,
+    work_dir: Path,
+    target: Path,
+    model: BodyModel,
+    stage: str | None = None,
+    frames: FrameRange | None = None,
+    fps: float | None = None,
     max_influences: int | None = None,
-) -> ExportResult:  # fmt: skip
+) -> ExportResult:
     """Export ``stage`` (default: refine if present, else fit) of ``work_dir`` to ``target``.
 
     ``max_influences`` (glb only) caps the skinning influences per vertex.
@@ -143,8 +156,13 @@ def export_work(
     rate, assumed = _rate(fps, seq.fps)
     if seq.gaps:
         # INFO, not WARNING: the result (and the CLI's summary line) lists the gaps already.
-        log.info("%s: %d selected frames have no result (%s); exporting the %d that do",
-                    seq.stage, len(seq.gaps), seq.gap_text(), len(seq))  # fmt: skip
+        log.info(
+            "%s: %d selected frames have no result (%s); exporting the %d that do",
+            seq.stage,
+            len(seq.gaps),
+            seq.gap_text(),
+            len(seq),
+        )
     filled: tuple[int, ...] = ()
     files: tuple[Path, ...] = (out,)
     try:
@@ -155,16 +173,24 @@ def export_work(
             write_npz(out, data.export_arrays(model, seq, meta.camera, None if assumed else rate))
         else:
             out.parent.mkdir(parents=True, exist_ok=True)
-            blob, filled = _encode(kind, model, seq, meta.camera, rate, meta.image_size,
-                                   max_influences, assumed)  # fmt: skip
+            blob, filled = _encode(
+                kind, model, seq, meta.camera, rate, meta.image_size, max_influences, assumed
+            )
             write_bytes_atomic(out, blob)
     except PermissionError as err:
         raise PermissionDenied(f"cannot write {out}: {err.strerror or err}") from err
     return ExportResult(
-        target=out, kind=kind, stage=seq.stage, frames=tuple(int(i) for i in seq.frames),
-        gaps=seq.gaps, failed=seq.failed, filled=filled, fps=rate, fps_assumed=assumed,
+        target=out,
+        kind=kind,
+        stage=seq.stage,
+        frames=tuple(int(i) for i in seq.frames),
+        gaps=seq.gaps,
+        failed=seq.failed,
+        filled=filled,
+        fps=rate,
+        fps_assumed=assumed,
         files=files,
-    )  # fmt: skip
+    )
 
 
 def _rate(override: float | None, recorded: float) -> tuple[float, bool]:
@@ -175,8 +201,9 @@ def _rate(override: float | None, recorded: float) -> tuple[float, bool]:
     if recorded > 0:
         return recorded, False
     # INFO: the summary line says "assumed"; result.fps_assumed tells library callers.
-    log.info("the work directory does not know its frame rate; assuming %g fps "
-             "(pass --fps)", DEFAULT_FPS)  # fmt: skip
+    log.info(
+        "the work directory does not know its frame rate; assuming %g fps (pass --fps)", DEFAULT_FPS
+    )
     return DEFAULT_FPS, True
 
 
@@ -188,9 +215,16 @@ def _gltf_camera(cam, image_size: tuple[int, int]) -> tuple[float, float] | None
     return 2.0 * math.atan(h / (2.0 * cam.fy)), (w * cam.fy) / (h * cam.fx)
 
 
-def _encode(kind: str, model: BodyModel, seq: StageSequence, cam, fps: float,
-            image_size: tuple[int, int] = (0, 0), max_influences: int | None = None,
-            fps_assumed: bool = False) -> tuple[bytes, tuple[int, ...]]:  # fmt: skip
+def _encode(
+    kind: str,
+    model: BodyModel,
+    seq: StageSequence,
+    cam,
+    fps: float,
+    image_size: tuple[int, int] = (0, 0),
+    max_influences: int | None = None,
+    fps_assumed: bool = False,
+) -> tuple[bytes, tuple[int, ...]]:
     """The bytes of a single-file format, and the frames BVH had to interpolate."""
     if kind == "json":
         arrays = data.export_arrays(model, seq, cam, None if fps_assumed else fps)
@@ -204,10 +238,20 @@ def _encode(kind: str, model: BodyModel, seq: StageSequence, cam, fps: float,
         full, covered = fill_gaps(motion, seq.frames, fps)
         filled = tuple(int(i) for i in np.setdiff1d(covered, seq.frames))
         return bvh.bvh_text(full, fps).encode(), filled
-    extras = {"monocap": {"stage": seq.stage, "fps": fps,
-                          "frames": [int(i) for i in seq.frames],
-                          "gaps": [int(i) for i in seq.gaps]}}  # fmt: skip
-    content = glb.GlbContent(motion, seq.sigma, seq.shape(), extras,
-                             camera=_gltf_camera(cam, image_size),
-                             max_influences=max_influences)  # fmt: skip
+    extras = {
+        "monocap": {
+            "stage": seq.stage,
+            "fps": fps,
+            "frames": [int(i) for i in seq.frames],
+            "gaps": [int(i) for i in seq.gaps],
+        }
+    }
+    content = glb.GlbContent(
+        motion,
+        seq.sigma,
+        seq.shape(),
+        extras,
+        camera=_gltf_camera(cam, image_size),
+        max_influences=max_influences,
+    )
     return glb.glb_bytes(model, content), ()

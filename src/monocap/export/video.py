@@ -59,8 +59,10 @@ class RenderResult:
 
     def summary(self) -> str:
         missing = len(self.written) - len(self.with_mesh)
-        line = (f"render: {len(self.written)} frames ({self.size[0]}x{self.size[1]}, "
-                f"{self.fps:g} fps) of {self.stage} -> {self.target} ({self.kind})")
+        line = (
+            f"render: {len(self.written)} frames ({self.size[0]}x{self.size[1]}, "
+            f"{self.fps:g} fps) of {self.stage} -> {self.target} ({self.kind})"
+        )
         if missing:
             line += f"; {missing} without a result shown plain"
         if self.unreadable:
@@ -104,12 +106,15 @@ class FrameSink:
             fourcc = cv2.VideoWriter_fourcc(*VIDEO_CODECS[f".{self.kind}"])
             self.writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, self.size)
             if not self.writer.isOpened():
-                raise UsageError(f"OpenCV cannot write {self.path} with codec "
-                                 f"{VIDEO_CODECS[f'.{self.kind}']}; try .avi or PNG frames")
+                raise UsageError(
+                    f"OpenCV cannot write {self.path} with codec "
+                    f"{VIDEO_CODECS[f'.{self.kind}']}; try .avi or PNG frames"
+                )
         h, w = image.shape[:2]
         if (w, h) != self.size:
-            image = cv2.copyMakeBorder(image, 0, self.size[1] - h, 0, self.size[0] - w,
-                                       cv2.BORDER_REPLICATE)  # fmt: skip
+            image = cv2.copyMakeBorder(
+                image, 0, self.size[1] - h, 0, self.size[0] - w, cv2.BORDER_REPLICATE
+            )
         self.writer.write(image)
 
     def close(self) -> None:
@@ -130,22 +135,29 @@ def model_keypoints(model: BodyModel, seq: StageSequence, i: int) -> dict[str, n
     return {g: pts[starts_i[k] : starts_i[k + 1]] for k, g in enumerate(groups)}
 
 
-def detected_keypoints(work: WorkDir, index: int, min_conf: float = 0.3
-                       ) -> dict[str, np.ndarray]:  # fmt: skip
+def detected_keypoints(work: WorkDir, index: int, min_conf: float = 0.3) -> dict[str, np.ndarray]:
     """The detect stage's confident 2D keypoints of a frame (nan where not confident)."""
     rec = work.read_frame("detect", index, DETECT_FIELDS)
     if rec is None:
         return {}
     meas = from_detect(rec)
-    return {g: np.where((k.conf >= min_conf)[:, None], k.uv, np.nan)
-            for g, k in meas.keypoints.items()}  # fmt: skip
+    return {
+        g: np.where((k.conf >= min_conf)[:, None], k.uv, np.nan) for g, k in meas.keypoints.items()
+    }
 
 
 def render_work(
-    work_dir: Path, target: Path, model: BodyModel, stage: str | None = None,
-    frames: FrameRange | None = None, side_view: bool = False, keypoints: bool = False,
-    fps: float | None = None, style: overlay.OverlayStyle | None = None, progress: bool = False,
-) -> RenderResult:  # fmt: skip
+    work_dir: Path,
+    target: Path,
+    model: BodyModel,
+    stage: str | None = None,
+    frames: FrameRange | None = None,
+    side_view: bool = False,
+    keypoints: bool = False,
+    fps: float | None = None,
+    style: overlay.OverlayStyle | None = None,
+    progress: bool = False,
+) -> RenderResult:
     """Draw ``stage``'s mesh (default refine, else fit) over WORK's frames into ``target``."""
     kind, out = output_kind(Path(target))
     check_writable(out, kind == "png")
@@ -158,8 +170,9 @@ def render_work(
     except (SourceNotFound, SourceUnreadable, NoFrames) as err:
         raise type(err)(f"render draws over the work directory's source frames: {err}") from err
     if src.info.fingerprint != meta.source["fingerprint"]:
-        raise WorkDirMismatch(f"the source {meta.source['path']} changed since {work.root} "
-                              "was made")  # fmt: skip
+        raise WorkDirMismatch(
+            f"the source {meta.source['path']} changed since {work.root} was made"
+        )
     rng = FrameRange() if frames is None else frames
     wanted = sorted({i for i in meta.selected() if i in rng} | set(int(i) for i in seq.frames))
     rate = fps if fps and fps > 0 else (meta.fps if meta.fps > 0 else DEFAULT_FPS)
@@ -169,8 +182,9 @@ def render_work(
     written, meshed, unreadable = [], [], []
     try:
         items = zip(wanted, src.iter_frames(wanted), strict=True)
-        for index, item in tqdm(items, total=len(wanted), desc="render", unit="frame",
-                                disable=not progress):  # fmt: skip
+        for index, item in tqdm(
+            items, total=len(wanted), desc="render", unit="frame", disable=not progress
+        ):
             if isinstance(item, FrameError):
                 log.warning("frame %d: %s", index, item)
                 unreadable.append(index)
@@ -186,11 +200,13 @@ def render_work(
                 verts = skin_mesh(model, seq.params(k))
                 image = overlay.draw_mesh(image, verts, model.faces, cam, style)
                 if keypoints:
-                    uv = {g: project_points(p, cam) for g, p in
-                          model_keypoints(model, seq, k).items()}  # fmt: skip
+                    uv = {
+                        g: project_points(p, cam) for g, p in model_keypoints(model, seq, k).items()
+                    }
                     radius = max(2, round(image.shape[0] / 270))  # ~4 px dots on 1080p
-                    image = overlay.draw_keypoints(image, uv, detected_keypoints(work, index),
-                                                   radius)  # fmt: skip
+                    image = overlay.draw_keypoints(
+                        image, uv, detected_keypoints(work, index), radius
+                    )
                 if side_view:
                     w, h = image.shape[1], image.shape[0]
                     side = overlay.side_panel(verts, model.faces, cam, (w, h), style)
@@ -201,9 +217,16 @@ def render_work(
     finally:
         sink.close()
     if not written:
-        raise SourceUnreadable(f"none of the {len(wanted)} source frames could be read from "
-                               f"{meta.source['path']}")  # fmt: skip
+        raise SourceUnreadable(
+            f"none of the {len(wanted)} source frames could be read from {meta.source['path']}"
+        )
     return RenderResult(
-        target=out, kind=kind, stage=seq.stage, written=tuple(written), with_mesh=tuple(meshed),
-        unreadable=tuple(unreadable), size=sink.size or (0, 0), fps=rate,
-    )  # fmt: skip
+        target=out,
+        kind=kind,
+        stage=seq.stage,
+        written=tuple(written),
+        with_mesh=tuple(meshed),
+        unreadable=tuple(unreadable),
+        size=sink.size or (0, 0),
+        fps=rate,
+    )

@@ -69,8 +69,15 @@ def fit_measurements(
     ``previous_cost``: the previous frame's objective, for the lost-warm-start test.
     Returns the fit, its problem and whether the kept result is the warm one.
     """
-    problem = build_problem(meas, intrinsics, model.model.prior, image_size,
-                            settings.projection, settings.weights, settings.upper_body)  # fmt: skip
+    problem = build_problem(
+        meas,
+        intrinsics,
+        model.model.prior,
+        image_size,
+        settings.projection,
+        settings.weights,
+        settings.upper_body,
+    )
     stages = tuple(
         replace(s, max_nfev=settings.max_nfev)
         for s in default_stages(tuple(model.model.joint_groups), shape=free_shape)
@@ -81,11 +88,17 @@ def fit_measurements(
         warm = fit_frame(problem, model, init, stages, warm=True)
         err = warm.reprojection_px.get("body", np.nan) * terms.REF_BOX_PX / problem.box_px
         jump = previous_cost is not None and total(warm) > (
-            WARM_RETRY_COST_RATIO * previous_cost + WARM_RETRY_COST_SLACK)
+            WARM_RETRY_COST_RATIO * previous_cost + WARM_RETRY_COST_SLACK
+        )
         if warm.converged and not err > WARM_RETRY_REF_PX and not jump:
             return warm, problem, True
-        log.info("warm start lost (body error %.1f reference px, objective %.4g after %s); "
-                 "refitting cold", err, total(warm), previous_cost)  # fmt: skip
+        log.info(
+            "warm start lost (body error %.1f reference px, objective %.4g after %s); "
+            "refitting cold",
+            err,
+            total(warm),
+            previous_cost,
+        )
         cold = fit_frame(problem, model, initial_params(model, meas, intrinsics, phi), stages)
         return (warm, problem, True) if total(warm) <= total(cold) else (cold, problem, False)
     cold = fit_frame(problem, model, initial_params(model, meas, intrinsics, phi), stages)

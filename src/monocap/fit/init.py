@@ -26,8 +26,11 @@ def facing_away(meas: Measurements) -> bool:
     if kp is None:
         return False
     ok = meas.confident("body")
-    votes = [np.sign(kp.uv[left, 0] - kp.uv[right, 0]) for left, right in _PAIRS
-             if ok[left] and ok[right]]  # fmt: skip
+    votes = [
+        np.sign(kp.uv[left, 0] - kp.uv[right, 0])
+        for left, right in _PAIRS
+        if ok[left] and ok[right]
+    ]
     return bool(votes) and float(np.sum(votes)) < 0
 
 

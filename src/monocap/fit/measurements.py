@@ -62,15 +62,19 @@ class Measurements:
             if want is None:
                 raise ValueError(f"unknown keypoint group {name!r}")
             if kp.uv.shape != (want, 2) or kp.conf.shape != (want,):
-                raise ValueError(f"keypoint group {name}: expected ({want}, 2) and ({want},), "
-                                 f"got {kp.uv.shape} and {kp.conf.shape}")  # fmt: skip
+                raise ValueError(
+                    f"keypoint group {name}: expected ({want}, 2) and ({want},), "
+                    f"got {kp.uv.shape} and {kp.conf.shape}"
+                )
         for name, po in self.pofs.items():
             if name not in PART_GROUPS:
                 raise ValueError(f"unknown part group {name!r}")
             want = len(PART_GROUPS[name])
             if po.dirs.shape != (want, 3) or po.conf.shape != (want,):
-                raise ValueError(f"part group {name}: expected ({want}, 3) and ({want},), "
-                                 f"got {po.dirs.shape} and {po.conf.shape}")  # fmt: skip
+                raise ValueError(
+                    f"part group {name}: expected ({want}, 3) and ({want},), "
+                    f"got {po.dirs.shape} and {po.conf.shape}"
+                )
 
     def confident(self, group: str, min_conf: float = BOX_MIN_CONF) -> np.ndarray:
         """Boolean (K,) mask of the group's usable keypoints (all False when absent)."""
@@ -105,8 +109,7 @@ def box_size(meas: Measurements, fallback: float) -> float:
 
 
 # Fields of WORK/detect/NNNNNN.npz the fitter reads (docs/detect.md): prefix -> our group.
-_DETECT_KEYPOINTS = {"body": "body", "left_hand": "L_hand", "right_hand": "R_hand",
-                     "face": "face"}  # fmt: skip
+_DETECT_KEYPOINTS = {"body": "body", "left_hand": "L_hand", "right_hand": "R_hand", "face": "face"}
 _DETECT_PARTS = {"body": "body", "left_hand": "L_hand", "right_hand": "R_hand"}
 DETECT_FIELDS: tuple[str, ...] = tuple(
     [f"{p}_{s}" for p in _DETECT_KEYPOINTS for s in ("xy", "conf")]

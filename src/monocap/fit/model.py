@@ -18,13 +18,30 @@ def model_digest(model: BodyModel) -> str:
     """16 hex digits identifying what the fit depends on in ``model`` (for fingerprints):
     rig, rest shapes, keypoint definitions, joint groups, coupling and priors."""
     h = hashlib.sha256(model.name.encode())
-    arrays = [model.parents, model.template, model.joints_template, model.joints_shape_basis,
-              model.shape_basis, model.expr_vertices, model.expr_basis, model.skin_index,
-              model.skin_weight, model.coupling_dst, model.coupling_src, model.coupling_matrix]
+    arrays = [
+        model.parents,
+        model.template,
+        model.joints_template,
+        model.joints_shape_basis,
+        model.shape_basis,
+        model.expr_vertices,
+        model.expr_basis,
+        model.skin_index,
+        model.skin_weight,
+        model.coupling_dst,
+        model.coupling_src,
+        model.coupling_matrix,
+    ]
     for g in sorted(model.keypoints):
         kp = model.keypoints[g]
-        arrays += [kp.vertex_kp, kp.vertex_index, kp.vertex_weight, kp.joint_kp,
-                   kp.joint_index, kp.joint_weight]
+        arrays += [
+            kp.vertex_kp,
+            kp.vertex_index,
+            kp.vertex_weight,
+            kp.joint_kp,
+            kp.joint_index,
+            kp.joint_weight,
+        ]
     for g in sorted(model.prior):
         arrays += [model.prior[g].joints, model.prior[g].mu, model.prior[g].A]
     for a in arrays:
@@ -52,17 +69,27 @@ class KeypointModel:
             start += n
         self._plans: dict[bk.ParamLayout, bk.JacobianPlan] = {}
 
-    def layout(self, joint_groups: Sequence[str], translation: bool = True,
-               shape: bool = False, expression: bool = False,
-               with_parents: bool = False) -> bk.ParamLayout:  # fmt: skip
+    def layout(
+        self,
+        joint_groups: Sequence[str],
+        translation: bool = True,
+        shape: bool = False,
+        expression: bool = False,
+        with_parents: bool = False,
+    ) -> bk.ParamLayout:
         """Free the joints of ``joint_groups`` (and, ``with_parents``, the joint each group
         hangs from, e.g. a hand's wrist), t, all of phi and/or all of sigma."""
         lay = bk.free_layout(self.model, tuple(joint_groups), translation, shape, expression)
         if not with_parents:
             return lay
         members = set(lay.joints)
-        extra = sorted({int(self.model.parents[j]) for j in lay.joints
-                        if self.model.parents[j] >= 0 and self.model.parents[j] not in members})
+        extra = sorted(
+            {
+                int(self.model.parents[j])
+                for j in lay.joints
+                if self.model.parents[j] >= 0 and self.model.parents[j] not in members
+            }
+        )
         return dataclasses.replace(lay, joints=tuple(extra) + lay.joints)
 
     def evaluate(self, params: BodyParams, layout: bk.ParamLayout) -> ModelKeypoints:

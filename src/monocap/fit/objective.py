@@ -50,7 +50,7 @@ def _theta_selection(layout: ParamLayout, joints: tuple[int, ...]) -> np.ndarray
     out = np.zeros((3 * len(joints), layout.size))
     for row, j in enumerate(joints):
         if j in pos:
-            out[3 * row:3 * row + 3, 3 * pos[j]:3 * pos[j] + 3] = np.eye(3)
+            out[3 * row : 3 * row + 3, 3 * pos[j] : 3 * pos[j] + 3] = np.eye(3)
     out.flags.writeable = False
     return out
 
@@ -120,8 +120,7 @@ def frame_residuals(
     w = problem.weights
     d_points = mk.d_points
     d_zref = zref_row(layout)
-    proj = projection.project(mk.points, problem.projection, problem.intrinsics,
-                              float(params.t[2]))  # fmt: skip
+    proj = projection.project(mk.points, problem.projection, problem.intrinsics, float(params.t[2]))
     out: list[terms.Residual] = []
     for group, kp in problem.meas.keypoints.items():
         rows = mk.slices.get(group)
@@ -131,8 +130,18 @@ def frame_residuals(
         if keypoint_masks is not None and group in keypoint_masks:
             conf = np.where(keypoint_masks[group], conf, 0.0)
         sub = projection.Projection(proj.uv[rows], proj.d_points[rows], proj.d_zref[rows])
-        out.append(terms.keypoints_2d(f"{group}_2d", sub, d_points[rows], d_zref, kp.uv, conf,
-                                      problem.box_px, _weight_2d(group, w)))  # fmt: skip
+        out.append(
+            terms.keypoints_2d(
+                f"{group}_2d",
+                sub,
+                d_points[rows],
+                d_zref,
+                kp.uv,
+                conf,
+                problem.box_px,
+                _weight_2d(group, w),
+            )
+        )
     for group, parts in PART_GROUPS.items():
         rows = mk.slices.get(group)
         if rows is None or not want(f"{group}_pof"):
@@ -144,27 +153,35 @@ def frame_residuals(
         weight = w.pof_body if group == "body" else w.pof_hand
         if part_masks is not None and group in part_masks:
             conf = np.where(part_masks[group], conf, 0.0)
-        out.append(terms.pof(f"{group}_pof", mk.points[rows], d_points[rows], parts, dirs,
-                             conf, weight))  # fmt: skip
+        out.append(
+            terms.pof(f"{group}_pof", mk.points[rows], d_points[rows], parts, dirs, conf, weight)
+        )
     free = set(layout.joints)
     for name, prior in problem.priors.items():
         if include is not None and not free.intersection(int(j) for j in prior.joints):
             continue
         weight = w.prior_hand if "hand" in name else w.prior_body
         x = np.asarray(params.theta, float)[prior.joints].reshape(-1)
-        out.append(terms.gaussian_prior(f"{name}_prior", x, theta_selection(layout, prior.joints),
-                                        prior.mu, prior.A, weight))  # fmt: skip
+        out.append(
+            terms.gaussian_prior(
+                f"{name}_prior", x, theta_selection(layout, prior.joints), prior.mu, prior.A, weight
+            )
+        )
     phi, sigma = np.asarray(params.phi, float), np.asarray(params.sigma, float)
     if want("shape"):
         out.append(terms.l2("shape", phi, block_selection(layout, "phi", len(phi)), w.shape))
     if want("expression"):
-        out.append(terms.l2("expression", sigma, block_selection(layout, "sigma", len(sigma)),
-                            w.expression))  # fmt: skip
+        out.append(
+            terms.l2(
+                "expression", sigma, block_selection(layout, "sigma", len(sigma)), w.expression
+            )
+        )
     return out
 
 
-def reprojection_errors(problem: FrameProblem, mk: ModelKeypoints, t: np.ndarray
-                        ) -> dict[str, float]:  # fmt: skip
+def reprojection_errors(
+    problem: FrameProblem, mk: ModelKeypoints, t: np.ndarray
+) -> dict[str, float]:
     """Per keypoint group, the confidence-weighted mean 2D distance in pixels between the
     detected and the projected keypoints (NaN when the group has no detection)."""
     proj = projection.project(mk.points, problem.projection, problem.intrinsics, float(t[2]))
@@ -196,13 +213,16 @@ def build_problem(
     if upper_body not in ("auto", "on", "off"):
         raise ValueError(f"upper_body must be auto, on or off, not {upper_body!r}")
     weights = terms.Weights() if weights is None else weights
-    upper = (is_upper_body_only(meas, image_size) if upper_body == "auto"
-             else upper_body == "on")  # fmt: skip
+    upper = is_upper_body_only(meas, image_size) if upper_body == "auto" else upper_body == "on"
     if upper:
         meas = assume_vertical_legs(meas, weights.vertical_assumption, image_size)
     box = box_size(meas, float(image_size[1]))
     return FrameProblem(
-        meas=meas, intrinsics=tuple(float(v) for v in intrinsics),
-        box_px=box, projection=projection_mode, weights=weights, priors=dict(priors),
+        meas=meas,
+        intrinsics=tuple(float(v) for v in intrinsics),
+        box_px=box,
+        projection=projection_mode,
+        weights=weights,
+        priors=dict(priors),
         upper_body=upper,
-    )  # fmt: skip
+    )

@@ -69,8 +69,13 @@ def prepare_shape(
         write_shape(out, shape, model.model.name)
         return read_shape(out, n_shape)
     cam = ctx.meta.camera
-    est = estimate_shape(model, {i: meas[i] for i in chosen}, (cam.fx, cam.fy, cam.cx, cam.cy),
-                         ctx.meta.image_size, settings)  # fmt: skip
+    est = estimate_shape(
+        model,
+        {i: meas[i] for i in chosen},
+        (cam.fx, cam.fy, cam.cx, cam.cy),
+        ctx.meta.image_size,
+        settings,
+    )
     shape = SequenceShape(est.phi, f"estimated on {len(chosen)} frames", est.frames)
     write_shape(out, shape, model.model.name, est)
     # Read back: every run, fresh or resumed, then fits with the file's (float32) phi.

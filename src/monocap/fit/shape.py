@@ -46,9 +46,14 @@ def spread_frames(confidence: Mapping[int, float], n: int) -> list[int]:
     return [int(max(b, key=lambda i: (confidence[int(i)], -int(i)))) for b in blocks if len(b)]
 
 
-def _phi_step(model: KeypointModel, problems: Sequence[FrameProblem],
-              poses: Sequence[BodyParams], phi: np.ndarray, weight: float,
-              max_nfev: int) -> tuple[np.ndarray, float]:  # fmt: skip
+def _phi_step(
+    model: KeypointModel,
+    problems: Sequence[FrameProblem],
+    poses: Sequence[BodyParams],
+    phi: np.ndarray,
+    weight: float,
+    max_nfev: int,
+) -> tuple[np.ndarray, float]:
     """Solve phi alone against every frame's terms, poses held fixed."""
     layout = model.layout((), translation=False, shape=True)
     n_s = len(phi)
@@ -58,14 +63,16 @@ def _phi_step(model: KeypointModel, problems: Sequence[FrameProblem],
         for prob, pose in zip(problems, poses, strict=True):
             p = pose.replace(phi=x)
             # The frame's own copy of R^phi is dropped: the sequence counts it once.
-            r, jac = stacked(prob, model.evaluate(p, layout), layout, p, torso_only=False,
-                             exclude=("shape",))  # fmt: skip
+            r, jac = stacked(
+                prob, model.evaluate(p, layout), layout, p, torso_only=False, exclude=("shape",)
+            )
             rs.append(r)
             js.append(jac)
         return np.concatenate(rs), np.concatenate(js)
 
-    sol = least_squares(lambda x: fun_jac(x)[0], phi, jac=lambda x: fun_jac(x)[1],
-                        method="lm", max_nfev=max_nfev)  # fmt: skip
+    sol = least_squares(
+        lambda x: fun_jac(x)[0], phi, jac=lambda x: fun_jac(x)[1], method="lm", max_nfev=max_nfev
+    )
     return sol.x, float(2.0 * sol.cost)
 
 
@@ -89,15 +96,23 @@ def estimate_shape(
         problems = []
         for k, i in enumerate(order):
             # Phi is free per frame in the first round, so poses start from a fair shape.
-            fit, prob, _ = fit_measurements(model, frames[i], intrinsics, image_size, phi,
-                                            settings, previous=poses[k],
-                                            free_shape=done == 1)  # fmt: skip
+            fit, prob, _ = fit_measurements(
+                model,
+                frames[i],
+                intrinsics,
+                image_size,
+                phi,
+                settings,
+                previous=poses[k],
+                free_shape=done == 1,
+            )
             poses[k] = fit.params
             problems.append(prob)
         if done == 1:
             phi = np.mean([p.phi for p in poses], axis=0)
-        new_phi, cost = _phi_step(model, problems, poses, phi, settings.weights.shape,
-                                  settings.max_nfev)  # fmt: skip
+        new_phi, cost = _phi_step(
+            model, problems, poses, phi, settings.weights.shape, settings.max_nfev
+        )
         moved = float(np.max(np.abs(new_phi - phi)))
         phi = new_phi
         log.info("shape round %d: cost %.4g, phi moved %.3g", done, cost, moved)
@@ -112,5 +127,3 @@ def check_phi(phi: np.ndarray, n_shape: int, where: str) -> np.ndarray:
     if len(phi) != n_shape:
         raise ValueError(f"{where}: shape has {len(phi)} components, the model {n_shape}")
     return phi
-
-

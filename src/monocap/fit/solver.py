@@ -115,8 +115,16 @@ def default_stages(available: Sequence[str], shape: bool = False) -> tuple[Stage
     # Eye joints are left at rest: our face keypoints (lids, corners) do not see the gaze,
     # and without a prior those free directions only slow LM down.
     body = limbs + have("jaw")
-    limb_terms = ("body_2d", "body_pof", "L_hand_2d", "R_hand_2d", "L_hand_pof",
-                  "R_hand_pof", "face_2d", "shape")
+    limb_terms = (
+        "body_2d",
+        "body_pof",
+        "L_hand_2d",
+        "R_hand_2d",
+        "L_hand_pof",
+        "R_hand_pof",
+        "face_2d",
+        "shape",
+    )
     feet = have("feet", "toes")
     foot_terms = ("L_foot_2d", "R_foot_2d")
     stages = [
@@ -128,30 +136,50 @@ def default_stages(available: Sequence[str], shape: bool = False) -> tuple[Stage
         # apart (the body stage keeps its quick convergence); a cold start first places
         # them, so that the body stage can let the foot points turn the legs (their twist
         # decides where the toes point) without fighting feet still at rest.
-        stages.append(StageSpec("feet_init", feet, translation=False, terms=foot_terms,
-                                cold_only=True))
-    stages.append(StageSpec("body", body, shape=shape, palm_only=True,
-                            terms=limb_terms + (foot_terms if feet else ())))
+        stages.append(
+            StageSpec("feet_init", feet, translation=False, terms=foot_terms, cold_only=True)
+        )
+    stages.append(
+        StageSpec(
+            "body",
+            body,
+            shape=shape,
+            palm_only=True,
+            terms=limb_terms + (foot_terms if feet else ()),
+        )
+    )
     if feet:
         stages.append(StageSpec("feet", feet, translation=False, terms=foot_terms))
     stages += [
         # Expressions move only the face keypoints.
-        StageSpec("face", (), translation=False, expression=True,
-                  terms=("face_2d", "expression")),
+        StageSpec("face", (), translation=False, expression=True, terms=("face_2d", "expression")),
     ]
     for side in ("L", "R"):
         group = f"{side}_hand"
         if group in available:
-            stages.append(StageSpec(group, (group,), translation=False, restart=True,
-                                    with_parents=True,
-                                    terms=(f"{group}_2d", f"{group}_pof")))
-    return tuple(stages)  # fmt: skip
+            stages.append(
+                StageSpec(
+                    group,
+                    (group,),
+                    translation=False,
+                    restart=True,
+                    with_parents=True,
+                    terms=(f"{group}_2d", f"{group}_pof"),
+                )
+            )
+    return tuple(stages)
 
 
-def stacked(problem: FrameProblem, mk: ModelKeypoints, layout: ParamLayout,
-            params: BodyParams, torso_only: bool = False, palm_only: bool = False,
-            exclude: tuple[str, ...] = (), include: tuple[str, ...] | None = None,
-            ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def stacked(
+    problem: FrameProblem,
+    mk: ModelKeypoints,
+    layout: ParamLayout,
+    params: BodyParams,
+    torso_only: bool = False,
+    palm_only: bool = False,
+    exclude: tuple[str, ...] = (),
+    include: tuple[str, ...] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Residual vector (M,) and Jacobian (M, N), padded to M >= N with zero rows.
 
     ``exclude``: names of terms to leave out (the sequence shape step counts R^phi once);
@@ -178,11 +206,17 @@ def stacked(problem: FrameProblem, mk: ModelKeypoints, layout: ParamLayout,
 
 
 def solve_stage(
-    problem: FrameProblem, model: KeypointModel, params: BodyParams, layout: ParamLayout,
-    name: str = "stage", torso_only: bool = False, max_nfev: int = 100,
-    jacobian: str = "analytic", include: tuple[str, ...] | None = None,
+    problem: FrameProblem,
+    model: KeypointModel,
+    params: BodyParams,
+    layout: ParamLayout,
+    name: str = "stage",
+    torso_only: bool = False,
+    max_nfev: int = 100,
+    jacobian: str = "analytic",
+    include: tuple[str, ...] | None = None,
     palm_only: bool = False,
-) -> tuple[BodyParams, StageInfo]:  # fmt: skip
+) -> tuple[BodyParams, StageInfo]:
     """Minimise the objective over ``layout``'s free parameters, the rest held at ``params``.
 
     ``jacobian="finite"`` uses scipy's finite differences instead; only the benchmark's
@@ -195,18 +229,27 @@ def solve_stage(
         if key not in cache:
             cache.clear()
             p = layout.unpack(x, params)
-            cache[key] = stacked(problem, model.evaluate(p, layout), layout, p, torso_only,
-                                 palm_only, include=include)  # fmt: skip
+            cache[key] = stacked(
+                problem,
+                model.evaluate(p, layout),
+                layout,
+                p,
+                torso_only,
+                palm_only,
+                include=include,
+            )
         return cache[key]
 
     x0 = layout.pack(params)
     if layout.size == 0:
         return params, StageInfo(name, 0, 0.5 * float(np.sum(evaluate(x0)[0] ** 2)), 1)
     jac = (lambda x: evaluate(x)[1]) if jacobian == "analytic" else "2-point"
-    sol = least_squares(lambda x: evaluate(x)[0], x0, jac=jac, method="lm",
-                        max_nfev=max_nfev, xtol=1e-6, ftol=1e-6)  # fmt: skip
-    return layout.unpack(sol.x, params), StageInfo(name, int(sol.nfev), float(sol.cost),
-                                                   int(sol.status))  # fmt: skip
+    sol = least_squares(
+        lambda x: evaluate(x)[0], x0, jac=jac, method="lm", max_nfev=max_nfev, xtol=1e-6, ftol=1e-6
+    )
+    return layout.unpack(sol.x, params), StageInfo(
+        name, int(sol.nfev), float(sol.cost), int(sol.status)
+    )
 
 
 def fit_frame(
@@ -223,26 +266,41 @@ def fit_frame(
     for spec in stages:
         if warm and spec.cold_only:
             continue
-        layout = model.layout(spec.groups, spec.translation, spec.shape, spec.expression,
-                              spec.with_parents)  # fmt: skip
+        layout = model.layout(
+            spec.groups, spec.translation, spec.shape, spec.expression, spec.with_parents
+        )
         starts = [params]
         if warm and spec.restart:
             starts.append(prior_mean(problem, params, model.layout(spec.groups, False).joints))
         best = None
         for start in starts:
-            got = solve_stage(problem, model, start, layout, spec.name, spec.torso_only,
-                              spec.max_nfev, jacobian, spec.terms, spec.palm_only)  # fmt: skip
+            got = solve_stage(
+                problem,
+                model,
+                start,
+                layout,
+                spec.name,
+                spec.torso_only,
+                spec.max_nfev,
+                jacobian,
+                spec.terms,
+                spec.palm_only,
+            )
             if best is None or got[1].cost < best[1].cost:
                 best = got
         params, info = best
-        log.debug("stage %s: %d evaluations, cost %.4g, status %d", info.name, info.nfev,
-                  info.cost, info.status)  # fmt: skip
+        log.debug(
+            "stage %s: %d evaluations, cost %.4g, status %d",
+            info.name,
+            info.nfev,
+            info.cost,
+            info.status,
+        )
         infos.append(info)
     return summarise(problem, model, params, tuple(infos))
 
 
-def prior_mean(problem: FrameProblem, params: BodyParams, joints: Sequence[int]
-               ) -> BodyParams:  # fmt: skip
+def prior_mean(problem: FrameProblem, params: BodyParams, joints: Sequence[int]) -> BodyParams:
     """``params`` with ``joints`` set to their pose prior's mean (zero where none covers them)."""
     theta = np.array(params.theta, dtype=np.float64)
     wanted = {int(j) for j in joints}
@@ -255,15 +313,18 @@ def prior_mean(problem: FrameProblem, params: BodyParams, joints: Sequence[int]
     return params.replace(theta=theta)
 
 
-def summarise(problem: FrameProblem, model: KeypointModel, params: BodyParams,
-              infos: tuple[StageInfo, ...]) -> FrameFit:  # fmt: skip
+def summarise(
+    problem: FrameProblem, model: KeypointModel, params: BodyParams, infos: tuple[StageInfo, ...]
+) -> FrameFit:
     """Term values, 2D errors and keypoints at ``params``."""
     fixed = model.layout((), translation=False)
     mk = model.evaluate(params, fixed)
     values = {r.name: r.value for r in frame_residuals(problem, mk, fixed, params)}
     return FrameFit(
-        params=params, terms=values,
-        reprojection_px=reprojection_errors(problem, mk, params.t), keypoints=mk.points,
-        converged=bool(infos) and all(i.status > 0 for i in infos if i.name not in
-                                      COLD_ONLY_NAMES), stages=infos,
-    )  # fmt: skip
+        params=params,
+        terms=values,
+        reprojection_px=reprojection_errors(problem, mk, params.t),
+        keypoints=mk.points,
+        converged=bool(infos) and all(i.status > 0 for i in infos if i.name not in COLD_ONLY_NAMES),
+        stages=infos,
+    )

@@ -47,19 +47,23 @@ def shape_path(work_root: Path) -> Path:
     return Path(work_root) / "fit" / SHAPE_FILE
 
 
-def write_shape(path: Path, shape: SequenceShape, model_name: str,
-                estimate: ShapeEstimate | None = None) -> None:  # fmt: skip
+def write_shape(
+    path: Path, shape: SequenceShape, model_name: str, estimate: ShapeEstimate | None = None
+) -> None:
     """``shape.npz``: phi, the frames it was estimated on, origin, model (docs/fit.md)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_npz(path, {
-        "schema_version": np.int64(SCHEMA_VERSION),
-        "phi": np.asarray(shape.phi, np.float32),
-        "frames": np.asarray(shape.frames, np.int64),
-        "origin": np.asarray(shape.origin),
-        "model": np.asarray(model_name),
-        "cost": np.float64(np.nan if estimate is None else estimate.cost),
-        "rounds": np.int64(0 if estimate is None else estimate.rounds),
-    })  # fmt: skip
+    write_npz(
+        path,
+        {
+            "schema_version": np.int64(SCHEMA_VERSION),
+            "phi": np.asarray(shape.phi, np.float32),
+            "frames": np.asarray(shape.frames, np.int64),
+            "origin": np.asarray(shape.origin),
+            "model": np.asarray(model_name),
+            "cost": np.float64(np.nan if estimate is None else estimate.cost),
+            "rounds": np.int64(0 if estimate is None else estimate.rounds),
+        },
+    )
 
 
 def read_shape(path: Path, n_shape: int) -> SequenceShape:
@@ -77,8 +81,7 @@ def read_shape(path: Path, n_shape: int) -> SequenceShape:
     return SequenceShape(phi, origin, frames)
 
 
-def _params_from(previous: dict[str, np.ndarray] | None, model: KeypointModel
-                 ) -> BodyParams | None:  # fmt: skip
+def _params_from(previous: dict[str, np.ndarray] | None, model: KeypointModel) -> BodyParams | None:
     """The previous frame's parameters, when it has usable ones for this model."""
     if previous is None or "theta" not in previous:
         return None
@@ -88,8 +91,9 @@ def _params_from(previous: dict[str, np.ndarray] | None, model: KeypointModel
     sigma = np.asarray(previous["sigma"], np.float64)
     if sigma.shape != (model.model.n_expr,):
         return None
-    return BodyParams(theta, np.asarray(previous["t"], np.float64),
-                      np.asarray(previous["phi"], np.float64), sigma)  # fmt: skip
+    return BodyParams(
+        theta, np.asarray(previous["t"], np.float64), np.asarray(previous["phi"], np.float64), sigma
+    )
 
 
 class FitStage:
@@ -99,8 +103,13 @@ class FitStage:
     version = 1
     needs_frames = False
 
-    def __init__(self, model: KeypointModel, model_name: str, shape: SequenceShape,
-                 fit_settings: FitSettings | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        model: KeypointModel,
+        model_name: str,
+        shape: SequenceShape,
+        fit_settings: FitSettings | None = None,
+    ) -> None:
         self.model = model
         self.model_name = model_name
         # The model's content, not only its name, decides whether a frame is up to date.
@@ -109,8 +118,11 @@ class FitStage:
         self.fit_settings = FitSettings() if fit_settings is None else fit_settings
 
     def settings(self) -> dict[str, Any]:
-        return {"model": self.model_name, "model_digest": self.model_digest,
-                "fit": self.fit_settings.to_dict()}
+        return {
+            "model": self.model_name,
+            "model_digest": self.model_digest,
+            "fit": self.fit_settings.to_dict(),
+        }
 
     def input_fingerprint(self, ctx: StageContext, index: int) -> str:
         det = ctx.load("detect", index, ("fingerprint",))
@@ -119,8 +131,13 @@ class FitStage:
         camera = f"{cam.fx},{cam.fy},{cam.cx},{cam.cy}"
         return f"detect={det_fp}|shape={self.shape.digest}|camera={camera}"
 
-    def process(self, ctx: StageContext, index: int, image: np.ndarray | None,
-                previous: dict[str, np.ndarray] | None) -> dict[str, Any]:  # fmt: skip
+    def process(
+        self,
+        ctx: StageContext,
+        index: int,
+        image: np.ndarray | None,
+        previous: dict[str, np.ndarray] | None,
+    ) -> dict[str, Any]:
         rec = ctx.load("detect", index, DETECT_FIELDS)
         if rec is None:
             raise FrameError(f"no detect result for frame {index} (run monocap detect first)")
@@ -133,9 +150,16 @@ class FitStage:
         cost = None
         if start is not None and "term_values" in previous:
             cost = float(np.sum(previous["term_values"]))
-        fit, problem, warm = fit_measurements(self.model, meas, intr, ctx.meta.image_size,
-                                              self.shape.phi, self.fit_settings, start,
-                                              previous_cost=cost)  # fmt: skip
+        fit, problem, warm = fit_measurements(
+            self.model,
+            meas,
+            intr,
+            ctx.meta.image_size,
+            self.shape.phi,
+            self.fit_settings,
+            start,
+            previous_cost=cost,
+        )
         return frame_record(self.model, fit, problem, warm)
 
 
@@ -158,8 +182,7 @@ def frame_record(model: KeypointModel, fit, problem, warm: bool) -> dict[str, np
         "term_names": np.asarray(term_names),
         "term_values": np.asarray([fit.terms[n] for n in term_names], np.float64),
         "reproj_groups": np.asarray(groups),
-        "reproj_px": np.asarray([fit.reprojection_px.get(g, np.nan) for g in groups],
-                                np.float32),  # fmt: skip
+        "reproj_px": np.asarray([fit.reprojection_px.get(g, np.nan) for g in groups], np.float32),
         "joints": np.asarray(model.joints(p), np.float32),
         "keypoints": np.asarray(fit.keypoints, np.float32),
         "keypoint_groups": np.asarray(groups),

@@ -49,8 +49,11 @@ def synthetic_measurements(
     pts = model.keypoints(params)
     uv_all = projection.perspective(pts, *intrinsics).uv
     groups = model.groups if groups is None else tuple(groups)
-    pof_groups = tuple(g for g in PART_GROUPS if g in model.slices) if pof_groups is None \
-        else tuple(pof_groups)  # fmt: skip
+    pof_groups = (
+        tuple(g for g in PART_GROUPS if g in model.slices)
+        if pof_groups is None
+        else tuple(pof_groups)
+    )
     kps, pofs = {}, {}
     kept: dict[str, np.ndarray] = {}
     for g in model.groups:

@@ -177,5 +177,7 @@ def stack(residuals: list[Residual], n: int) -> tuple[np.ndarray, np.ndarray]:
     """Concatenate residuals into one vector (M,) and Jacobian (M, N)."""
     if not residuals:
         return np.zeros(0), np.zeros((0, n))
-    return (np.concatenate([t.r for t in residuals]),
-            np.concatenate([t.jac for t in residuals], axis=0))  # fmt: skip
+    return (
+        np.concatenate([t.r for t in residuals]),
+        np.concatenate([t.jac for t in residuals], axis=0),
+    )

@@ -43,8 +43,9 @@ def is_upper_body_only(meas: Measurements, image_size: tuple[int, int] | None = 
     return not np.any(seen(meas, "body", image_size)[list(LEG_KEYPOINTS)])
 
 
-def assume_vertical_legs(meas: Measurements, weight: float,
-                         image_size: tuple[int, int] | None = None) -> Measurements:  # fmt: skip
+def assume_vertical_legs(
+    meas: Measurements, weight: float, image_size: tuple[int, int] | None = None
+) -> Measurements:
     """``meas`` with the legs replaced by the vertical assumption (module docstring)."""
     kps = dict(meas.keypoints)
     body_seen = seen(meas, "body", image_size)

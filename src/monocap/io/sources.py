@@ -66,8 +66,10 @@ def select(count: int, start: int = 0, end: int | None = None, step: int = 1) ->
         raise UsageError("--start and --end must be >= 0")
     chosen = list(range(count))[start:end:step]
     if not chosen:
-        raise NoFrames(f"the frame selection start={start} end={end} step={step} is empty "
-                       f"(the source has {count} frames)")
+        raise NoFrames(
+            f"the frame selection start={start} end={end} step={step} is empty "
+            f"(the source has {count} frames)"
+        )
     return chosen
 
 

@@ -207,11 +207,14 @@ class WorkDir:
         self.failed_path(stage, index).unlink(missing_ok=True)
 
     def write_failure(self, stage: str, index: int, message: str) -> None:
-        write_json_atomic(self.failed_path(stage, index),
-                          {"schema_version": SCHEMA_VERSION, "frame": index, "error": message})
+        write_json_atomic(
+            self.failed_path(stage, index),
+            {"schema_version": SCHEMA_VERSION, "frame": index, "error": message},
+        )
 
-    def read_frame(self, stage: str, index: int, fields: tuple[str, ...] | None = None
-                   ) -> dict[str, np.ndarray] | None:
+    def read_frame(
+        self, stage: str, index: int, fields: tuple[str, ...] | None = None
+    ) -> dict[str, np.ndarray] | None:
         """Load one frame's result, or None when absent or unreadable (corrupt, truncated)."""
         path = self.frame_path(stage, index)
         try:

@@ -64,9 +64,17 @@ def _grey(image: np.ndarray) -> np.ndarray:
 def farneback(src: np.ndarray, dst: np.ndarray, s: FlowSettings) -> np.ndarray:
     """Dense flow ``(H, W, 2) float32`` from grey ``src`` to grey ``dst`` (same size)."""
     return cv2.calcOpticalFlowFarneback(
-        src, dst, None, s.pyr_scale, s.levels, s.winsize, s.iterations, s.poly_n,
-        s.poly_sigma, 0,
-    )  # fmt: skip
+        src,
+        dst,
+        None,
+        s.pyr_scale,
+        s.levels,
+        s.winsize,
+        s.iterations,
+        s.poly_n,
+        s.poly_sigma,
+        0,
+    )
 
 
 def sample(field: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -129,8 +137,9 @@ def flow_targets(
     targets = np.asarray(points, float) + f
     # Warp the frame back onto the synthetic image's pixels and compare where the mesh is.
     gy, gx = np.mgrid[0:hw, 0:ww].astype(np.float32)
-    warped = cv2.remap(b, gx + fwd[..., 0], gy + fwd[..., 1], cv2.INTER_LINEAR,
-                       borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+    warped = cv2.remap(
+        b, gx + fwd[..., 0], gy + fwd[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
     diff = np.abs(warped.astype(np.float32) - a.astype(np.float32))
     photometric, ratio = float("inf"), float("inf")
     if mask.any():

@@ -74,8 +74,10 @@ def params_of(rec: dict[str, np.ndarray], prefix: str = "") -> BodyParams:
 
 def blend(a: BodyParams, b: BodyParams, w: float) -> BodyParams:
     """(1 - w) a + w b, per parameter (small angles apart: a linear blend suffices)."""
-    mix = [(1 - w) * np.asarray(x) + w * np.asarray(y)
-           for x, y in zip((a.theta, a.t), (b.theta, b.t), strict=True)]  # fmt: skip
+    mix = [
+        (1 - w) * np.asarray(x) + w * np.asarray(y)
+        for x, y in zip((a.theta, a.t), (b.theta, b.t), strict=True)
+    ]
     return BodyParams(mix[0], mix[1], a.phi, a.sigma)
 
 
@@ -86,9 +88,14 @@ class RefineStage:
     version = 1
     needs_frames = True
 
-    def __init__(self, kmodel: KeypointModel, model_name: str,
-                 settings: RefineSettings | None = None, chunking: Chunking | None = None,
-                 selected: list[int] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        kmodel: KeypointModel,
+        model_name: str,
+        settings: RefineSettings | None = None,
+        chunking: Chunking | None = None,
+        selected: list[int] | None = None,
+    ) -> None:
         self.kmodel = kmodel
         self.model_name = model_name
         self.refine_settings = settings or RefineSettings()
@@ -105,8 +112,12 @@ class RefineStage:
         return self._tracker
 
     def settings(self) -> dict[str, Any]:
-        return {"model": self.model_name, "refine": self.refine_settings.to_dict(),
-                "chunk": self.chunking.size, "overlap": self.chunking.overlap}  # fmt: skip
+        return {
+            "model": self.model_name,
+            "refine": self.refine_settings.to_dict(),
+            "chunk": self.chunking.size,
+            "overlap": self.chunking.overlap,
+        }
 
     def input_fingerprint(self, ctx: StageContext, index: int) -> str:
         fit = ctx.load("fit", index, ("fingerprint",))
@@ -137,20 +148,37 @@ class RefineStage:
             raise FrameError(f"frame {index} has no {'fit' if fit is None else 'detect'} result")
         cam = ctx.meta.camera
         upper = "on" if bool(fit.get("upper_body_only", False)) else "off"
-        problem = build_problem(from_detect(det), (cam.fx, cam.fy, cam.cx, cam.cy),
-                                self.kmodel.model.prior, ctx.meta.image_size,
-                                upper_body=upper)  # fmt: skip
+        problem = build_problem(
+            from_detect(det),
+            (cam.fx, cam.fy, cam.cx, cam.cy),
+            self.kmodel.model.prior,
+            ctx.meta.image_size,
+            upper_body=upper,
+        )
         return params_of(fit), problem
 
     def _z(self, params: BodyParams) -> np.ndarray:
         return self.kmodel.keypoints(params)[self.kmodel.slices["body"], 2]
 
-    def _advance(self, ctx, index_prev: int, params_prev: BodyParams, index: int,
-                 image: np.ndarray, inputs=None) -> StepResult:  # fmt: skip
+    def _advance(
+        self,
+        ctx,
+        index_prev: int,
+        params_prev: BodyParams,
+        index: int,
+        image: np.ndarray,
+        inputs=None,
+    ) -> StepResult:
         """One tracking step into frame ``index``; ``inputs`` its (fit params, problem)."""
         fit_params, problem = inputs if inputs is not None else self._inputs(ctx, index)
-        return self.tracker.step(self._image(ctx, index_prev), params_prev, image, fit_params,
-                                 problem, self._z(params_prev))  # fmt: skip
+        return self.tracker.step(
+            self._image(ctx, index_prev),
+            params_prev,
+            image,
+            fit_params,
+            problem,
+            self._z(params_prev),
+        )
 
     def _chain_b(self, ctx: StageContext, start: int, upto: int) -> BodyParams:
         """Chain B at selected position ``upto``, recomputed from its cold ``start``."""
@@ -164,8 +192,13 @@ class RefineStage:
 
     # -- the frame ---------------------------------------------------------------------------
 
-    def process(self, ctx: StageContext, index: int, image: np.ndarray | None,
-                previous: dict[str, np.ndarray] | None) -> dict[str, Any]:  # fmt: skip
+    def process(
+        self,
+        ctx: StageContext,
+        index: int,
+        image: np.ndarray | None,
+        previous: dict[str, np.ndarray] | None,
+    ) -> dict[str, Any]:
         self._remember(index, image)
         pos = self.position[index]
         ch = self.chunking
@@ -177,13 +210,14 @@ class RefineStage:
         status, reason, step = "start", "", None
         if ch.is_chunk_start(pos) and ch.overlap > 0:
             # Continue chain B, which the previous chunk blended into over its last frames.
-            prev_b = (params_of(previous, "chain_b_") if previous is not None
-                      and "chain_b_theta" in previous else self._chain_b(ctx, pos - ch.overlap,
-                                                                         pos - 1))
+            prev_b = (
+                params_of(previous, "chain_b_")
+                if previous is not None and "chain_b_theta" in previous
+                else self._chain_b(ctx, pos - ch.overlap, pos - 1)
+            )
             step = self._advance(ctx, self.selected[pos - 1], prev_b, index, image, inputs)
         elif previous is not None and not ch.is_chunk_start(pos):
-            step = self._advance(ctx, prev_idx, params_of(previous, "chain_"), index, image,
-                                 inputs)
+            step = self._advance(ctx, prev_idx, params_of(previous, "chain_"), index, image, inputs)
         chain = fit_params if step is None else step.params
         if step is not None:
             status = "fallback" if step.fallback else "tracked"
@@ -198,25 +232,30 @@ class RefineStage:
             elif previous is None or "chain_b_theta" not in previous:
                 chain_b = self._chain_b(ctx, b_start, pos)
             else:
-                chain_b = self._advance(ctx, prev_idx, params_of(previous, "chain_b_"), index,
-                                        image, inputs).params  # fmt: skip
+                chain_b = self._advance(
+                    ctx, prev_idx, params_of(previous, "chain_b_"), index, image, inputs
+                ).params
             out_params = blend(chain, chain_b, w)
-            record.update({f"chain_b_{f}": getattr(chain_b, f).astype(np.float64)
-                           for f in PARAM_FIELDS})  # fmt: skip
+            record.update(
+                {f"chain_b_{f}": getattr(chain_b, f).astype(np.float64) for f in PARAM_FIELDS}
+            )
         fit = summarise(problem, self.kmodel, out_params, ())
         record.update(frame_record(self.kmodel, fit, problem, warm=step is not None))
-        record.update({f"chain_{f}": np.asarray(getattr(chain, f), np.float64)
-                       for f in PARAM_FIELDS})  # fmt: skip
+        record.update(
+            {f"chain_{f}": np.asarray(getattr(chain, f), np.float64) for f in PARAM_FIELDS}
+        )
         flow = None if step is None else step.flow
-        record.update({
-            "refine_status": np.asarray(status),
-            "refine_reason": np.asarray(reason),
-            "blend_weight": np.float64(np.nan if w is None else w),
-            "n_tracked": np.int64(0 if step is None else step.n_tracked),
-            "flow_median_px": np.float64(np.nan if flow is None else flow.median_flow),
-            "flow_photometric": np.float64(np.nan if flow is None else flow.photometric_ratio),
-            "refine_cost": np.float64(np.nan if step is None else step.cost),
-            "refine_nfev": np.int64(0 if step is None else step.nfev),
-            "converged": np.asarray(step is None or not step.fallback),
-        })  # fmt: skip
+        record.update(
+            {
+                "refine_status": np.asarray(status),
+                "refine_reason": np.asarray(reason),
+                "blend_weight": np.float64(np.nan if w is None else w),
+                "n_tracked": np.int64(0 if step is None else step.n_tracked),
+                "flow_median_px": np.float64(np.nan if flow is None else flow.median_flow),
+                "flow_photometric": np.float64(np.nan if flow is None else flow.photometric_ratio),
+                "refine_cost": np.float64(np.nan if step is None else step.cost),
+                "refine_nfev": np.int64(0 if step is None else step.nfev),
+                "converged": np.asarray(step is None or not step.fallback),
+            }
+        )
         return record

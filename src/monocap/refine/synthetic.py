@@ -49,14 +49,22 @@ def detect_record(meas) -> dict[str, np.ndarray]:
             rec[f"{prefix}_dir"] = meas.pofs[group].dirs.astype(np.float32)
             rec[f"{prefix}_dir_conf"] = meas.pofs[group].conf.astype(np.float32)
     rec["feet_xy"] = np.stack([meas.keypoints[g].uv for g in ("L_foot", "R_foot")]).astype(
-        np.float32)
+        np.float32
+    )
     rec["feet_conf"] = np.stack([meas.keypoints[g].conf for g in ("L_foot", "R_foot")]).astype(
-        np.float32)
+        np.float32
+    )
     return rec
 
 
-def make_work(root: Path, n: int = 10, seed: int = 0, cut_at: int | None = None,
-              size: tuple[int, int] = (W, H), focal: float = 620.0):
+def make_work(
+    root: Path,
+    n: int = 10,
+    seed: int = 0,
+    cut_at: int | None = None,
+    size: tuple[int, int] = (W, H),
+    focal: float = 620.0,
+):
     """Write frames + meta + detect + fit into ``root``; return (work, truths, fits, km).
 
     ``size`` (W, H) pixels and ``focal`` pixels set the camera (the person is 3.2 m away);
@@ -82,8 +90,9 @@ def make_work(root: Path, n: int = 10, seed: int = 0, cut_at: int | None = None,
         v = skin_mesh(model, p)
         win = crop_window(project_points(v, cam), (w_img, h_img), 4)
         frags = rasterize(v, model.faces, cam, win, cull_backfaces=True)
-        r = render_textured(v, model.faces, model.uv, model.uv_faces, texture, cam, win,
-                            fragments=frags)
+        r = render_textured(
+            v, model.faces, model.uv, model.uv_faces, texture, cam, win, fragments=frags
+        )
         img = background.copy()
         crop = img[win.slices]
         crop[r.mask] = np.clip(r.rgb[r.mask], 0, 255).astype(np.uint8)
@@ -95,16 +104,17 @@ def make_work(root: Path, n: int = 10, seed: int = 0, cut_at: int | None = None,
         fits.append(BodyParams(theta, p.t + rng.normal(0, 0.01, 3), p.phi, p.sigma))
     work = WorkDir(root / "work")
     src = open_source(frames_dir, fps=25.0)
-    work.init(src.info, Intrinsics(*cam, origin="synthetic"),
-              {"start": 0, "end": None, "step": 1})
+    work.init(src.info, Intrinsics(*cam, origin="synthetic"), {"start": 0, "end": None, "step": 1})
     for f in range(n):
-        meas = synthetic_measurements(km, truths[f], cam, np.random.default_rng(100 + f),
-                                      noise_deg=5.0)
+        meas = synthetic_measurements(
+            km, truths[f], cam, np.random.default_rng(100 + f), noise_deg=5.0
+        )
         det = detect_record(meas)
         problem = build_problem(meas, cam, model.prior, (w_img, h_img))
         fit = frame_record(km, summarise(problem, km, fits[f], ()), problem, warm=False)
         head = {"schema_version": SCHEMA_VERSION, "frame_index": f}
-        work.write_frame("detect", f, {**det, **head, "stage": "detect",
-                                       "fingerprint": f"det{seed}-{f}"})
+        work.write_frame(
+            "detect", f, {**det, **head, "stage": "detect", "fingerprint": f"det{seed}-{f}"}
+        )
         work.write_frame("fit", f, {**fit, **head, "stage": "fit", "fingerprint": f"fit{seed}-{f}"})
     return work, truths, fits, km

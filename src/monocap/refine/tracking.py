@@ -131,10 +131,12 @@ class Tracker:
         ts = self.settings.texture_size
         self.uv_fragments = rasterize_uv(m.uv, m.uv_faces, (ts, ts))
         self.weights = terms.Weights(
-            pof_body=self.settings.pof_body, pof_hand=self.settings.pof_hand,
-            keypoints_face=self.settings.face, prior_body=self.settings.prior_body,
+            pof_body=self.settings.pof_body,
+            pof_hand=self.settings.pof_hand,
+            keypoints_face=self.settings.face,
+            prior_body=self.settings.prior_body,
             prior_hand=self.settings.prior_hand,
-        )  # fmt: skip
+        )
 
     # -- rendering -----------------------------------------------------------------------
 
@@ -146,8 +148,9 @@ class Tracker:
         """Texture T_i of ``image`` over the visible surface of ``params``' mesh."""
         verts = skin_mesh(self.kmodel.model, params)
         frags = self._raster(verts, camera, (image.shape[1], image.shape[0]))
-        tex = extract_texture(image, verts, self.kmodel.model.faces, camera, self.uv_fragments,
-                              fragments=frags)  # fmt: skip
+        tex = extract_texture(
+            image, verts, self.kmodel.model.faces, camera, self.uv_fragments, fragments=frags
+        )
         return fill_texture_holes(tex)
 
     def synthetic(self, image: np.ndarray, params: BodyParams, texture: Texture, camera):
@@ -160,8 +163,9 @@ class Tracker:
         m = self.kmodel.model
         verts = skin_mesh(m, params)
         frags = self._raster(verts, camera, (image.shape[1], image.shape[0]))
-        rend = render_textured(verts, m.faces, m.uv, m.uv_faces, texture, camera,
-                               frags.window, fragments=frags)  # fmt: skip
+        rend = render_textured(
+            verts, m.faces, m.uv, m.uv_faces, texture, camera, frags.window, fragments=frags
+        )
         synth = image.copy()
         crop = synth[frags.window.slices]
         crop[rend.mask] = np.clip(np.rint(rend.rgb[rend.mask]), 0, 255).astype(np.uint8)
@@ -207,8 +211,14 @@ class Tracker:
         points = vertex_point_set(self.kmodel.model, self.vertex_ids[tracked])
         return JacobianPlan.build(self.kmodel.model, points, self.layout)
 
-    def residuals(self, params: BodyParams, problem: FrameProblem, plan: JacobianPlan,
-                  targets: np.ndarray, z_prev: np.ndarray) -> list[terms.Residual]:  # fmt: skip
+    def residuals(
+        self,
+        params: BodyParams,
+        problem: FrameProblem,
+        plan: JacobianPlan,
+        targets: np.ndarray,
+        z_prev: np.ndarray,
+    ) -> list[terms.Residual]:
         """The named terms of F+ at ``params``: ``tex``, ``dz``, POF and face terms.
 
         ``plan`` covers the tracked vertices, ``targets`` ``(N, 2)`` their flow targets.
@@ -225,22 +235,40 @@ class Tracker:
         mk = self.kmodel.evaluate(params, self.layout)
         body = mk.slices["body"]
         wz = np.sqrt(s.w_dz) * CM
-        out.append(terms.Residual("dz", wz * (mk.points[body, 2] - z_prev),
-                                  wz * mk.d_points[body, 2, :]))  # fmt: skip
+        out.append(
+            terms.Residual("dz", wz * (mk.points[body, 2] - z_prev), wz * mk.d_points[body, 2, :])
+        )
         # POF, face and prior terms with the refinement's weights.
-        refine_problem = FrameProblem(problem.meas, problem.intrinsics, problem.box_px,
-                                      problem.projection, self.weights, problem.priors,
-                                      problem.upper_body)  # fmt: skip
-        out += frame_residuals(refine_problem, mk, self.layout, params,
-                               include={"body_pof", "L_hand_pof", "R_hand_pof"})
+        refine_problem = FrameProblem(
+            problem.meas,
+            problem.intrinsics,
+            problem.box_px,
+            problem.projection,
+            self.weights,
+            problem.priors,
+            problem.upper_body,
+        )
+        out += frame_residuals(
+            refine_problem,
+            mk,
+            self.layout,
+            params,
+            include={"body_pof", "L_hand_pof", "R_hand_pof"},
+        )
         face_only = dataclasses.replace(refine_problem, priors={})  # priors are in already
         for f in frame_residuals(face_only, mk, self.layout, params, include={"face_2d"}):
             n_face = max(len(f.r) // 2, 1)  # averaged, like F_tex
             out.append(terms.Residual(f.name, f.r / np.sqrt(n_face), f.jac / np.sqrt(n_face)))
         return out
 
-    def _solve(self, init: BodyParams, problem: FrameProblem, tracked: np.ndarray,
-               targets: np.ndarray, z_prev: np.ndarray) -> tuple[BodyParams, float, int]:
+    def _solve(
+        self,
+        init: BodyParams,
+        problem: FrameProblem,
+        tracked: np.ndarray,
+        targets: np.ndarray,
+        z_prev: np.ndarray,
+    ) -> tuple[BodyParams, float, int]:
         layout = self.layout
         plan = self.plan(tracked)
         cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
@@ -259,7 +287,13 @@ class Tracker:
             return cache[key]
 
         x0 = layout.pack(init)
-        sol = least_squares(lambda x: evaluate(x)[0], x0, jac=lambda x: evaluate(x)[1],
-                            method="lm", max_nfev=self.settings.max_nfev, xtol=1e-5,
-                            ftol=1e-5)  # fmt: skip
+        sol = least_squares(
+            lambda x: evaluate(x)[0],
+            x0,
+            jac=lambda x: evaluate(x)[1],
+            method="lm",
+            max_nfev=self.settings.max_nfev,
+            xtol=1e-5,
+            ftol=1e-5,
+        )
         return layout.unpack(sol.x, init), float(sol.cost), int(sol.nfev)

@@ -110,9 +110,7 @@ def project_points(points: np.ndarray, camera: Any) -> np.ndarray:
     return np.stack([fx * p[:, 0] * inv_z + cx, fy * p[:, 1] * inv_z + cy], axis=1)
 
 
-def crop_window(
-    points: np.ndarray, image_size: tuple[int, int], margin: int = 4
-) -> Window:
+def crop_window(points: np.ndarray, image_size: tuple[int, int], margin: int = 4) -> Window:
     """Bounding box of ``(N, 2)`` pixel points plus ``margin``, clipped to ``(W, H)``.
 
     The crop to rasterise a person into: only its pixels cost time. An empty or fully
@@ -151,8 +149,13 @@ class _Setup:
 
 
 def _setup(
-    px: np.ndarray, py: np.ndarray, inv_z: np.ndarray, faces: np.ndarray, keep: np.ndarray,
-    shape: tuple[int, int], cull: bool,
+    px: np.ndarray,
+    py: np.ndarray,
+    inv_z: np.ndarray,
+    faces: np.ndarray,
+    keep: np.ndarray,
+    shape: tuple[int, int],
+    cull: bool,
 ) -> _Setup:
     """Edge functions of the kept triangles that can touch an ``(H, W)`` window.
 
@@ -249,7 +252,11 @@ def _fragments_of_spans(
 
 
 def _resolve(
-    s: _Setup, pix: np.ndarray, slot: np.ndarray, inv_depth: np.ndarray, window: Window,
+    s: _Setup,
+    pix: np.ndarray,
+    slot: np.ndarray,
+    inv_depth: np.ndarray,
+    window: Window,
     perspective: bool,
 ) -> Fragments:
     """Nearest fragment per pixel, then its barycentrics and depth."""
@@ -266,9 +273,11 @@ def _resolve(
     # perspective-correct), gathered as rows: one np.take of (N, 9) beats nine gathers.
     scale = [1.0 / s.area2 * (s.inv_z[i] if perspective else 1.0) for i in range(3)]
     coef = np.stack(
-        [s.a[i] * scale[i] for i in range(3)] + [s.b[i] * scale[i] for i in range(3)]
-        + [s.c[i] * scale[i] for i in range(3)], axis=1,
-    )  # fmt: skip
+        [s.a[i] * scale[i] for i in range(3)]
+        + [s.b[i] * scale[i] for i in range(3)]
+        + [s.c[i] * scale[i] for i in range(3)],
+        axis=1,
+    )
     m = np.take(coef, win, axis=0)
     lw = [m[:, i] * x + m[:, 3 + i] * y + m[:, 6 + i] for i in range(3)]
     total = lw[0] + lw[1] + lw[2]
@@ -284,8 +293,14 @@ def _resolve(
 
 
 def _raster(
-    px: np.ndarray, py: np.ndarray, inv_z: np.ndarray, faces: np.ndarray, keep: np.ndarray,
-    window: Window, cull: bool, perspective: bool,
+    px: np.ndarray,
+    py: np.ndarray,
+    inv_z: np.ndarray,
+    faces: np.ndarray,
+    keep: np.ndarray,
+    window: Window,
+    cull: bool,
+    perspective: bool,
 ) -> Fragments:
     s = _setup(px, py, inv_z, faces, keep, window.shape, cull)
     k, row, lo, hi = _spans(s, window.width)

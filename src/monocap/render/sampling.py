@@ -65,9 +65,12 @@ def sample_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarr
         maps[0, :n], maps[1, :n] = x, y
         shape = (rows, _REMAP_ROW)
         out = cv2.remap(
-            img, maps[0].reshape(shape), maps[1].reshape(shape), cv2.INTER_LINEAR,
+            img,
+            maps[0].reshape(shape),
+            maps[1].reshape(shape),
+            cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
-        )  # fmt: skip
+        )
         return out.reshape((rows * _REMAP_ROW,) + img.shape[2:])[:n]
     h, w = img.shape[:2]
     xs = np.clip(np.asarray(x, dtype=np.float64), 0.0, w - 1.0)

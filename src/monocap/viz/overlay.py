@@ -26,9 +26,13 @@ from monocap.render import (
 # are 0-255 (OpenCV drawing), one per group, left green and right red as in OpenPose.
 MESH_BGR = (0.95, 0.78, 0.55)
 GROUP_BGR: dict[str, tuple[int, int, int]] = {
-    "body": (0, 215, 255), "L_hand": (80, 220, 80), "R_hand": (60, 60, 235),
-    "L_foot": (80, 220, 80), "R_foot": (60, 60, 235), "face": (255, 140, 200),
-}  # fmt: skip
+    "body": (0, 215, 255),
+    "L_hand": (80, 220, 80),
+    "R_hand": (60, 60, 235),
+    "L_foot": (80, 220, 80),
+    "R_foot": (60, 60, 235),
+    "face": (255, 140, 200),
+}
 # Light travelling forward and a little down: lit from above-front, like a studio key light.
 LIGHT_DIR = (0.0, 0.35, 1.0)
 SIDE_BACKGROUND = 48  # grey level of the side-view panel
@@ -43,8 +47,13 @@ class OverlayStyle:
     keypoint_radius: int = 2
 
 
-def draw_mesh(frame: np.ndarray, vertices: np.ndarray, faces: np.ndarray, camera,
-              style: OverlayStyle | None = None) -> np.ndarray:  # fmt: skip
+def draw_mesh(
+    frame: np.ndarray,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    camera,
+    style: OverlayStyle | None = None,
+) -> np.ndarray:
     """A copy of ``frame`` with the mesh (V, 3) camera metres shaded and blended over it.
 
     Only the mesh's bounding box in the image is rasterised; a mesh behind the camera or
@@ -60,8 +69,7 @@ def draw_mesh(frame: np.ndarray, vertices: np.ndarray, faces: np.ndarray, camera
     frags = rasterize(v, faces, camera, window, cull_backfaces=True)
     if not frags.mask.any():
         return frame.copy()
-    shaded = shade_lambert(frags, faces, vertex_normals(v, faces), style.color,
-                           light_dir=LIGHT_DIR)  # fmt: skip
+    shaded = shade_lambert(frags, faces, vertex_normals(v, faces), style.color, light_dir=LIGHT_DIR)
     return composite(frame, shaded, opacity=style.opacity, scale=255.0)
 
 
@@ -79,8 +87,13 @@ def side_view_vertices(vertices: np.ndarray, angle: float = np.pi / 2) -> np.nda
     return (v - centre) @ rot.T + centre
 
 
-def side_panel(vertices: np.ndarray, faces: np.ndarray, camera, size: tuple[int, int],
-               style: OverlayStyle | None = None) -> np.ndarray:  # fmt: skip
+def side_panel(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    camera,
+    size: tuple[int, int],
+    style: OverlayStyle | None = None,
+) -> np.ndarray:
     """A ``(H, W, 3) uint8`` panel of the side view, the whole body centred in it.
 
     The turned mesh keeps its depth, so it has the size it has in the frame, unless it
@@ -96,15 +109,23 @@ def side_panel(vertices: np.ndarray, faces: np.ndarray, camera, size: tuple[int,
     fits = max(fy * ext[1] / (0.9 * h), fx * ext[0] / (0.9 * w)) + ext[2] / 2
     depth = max(float(centre[2]), fits)
     # Put the box centre on the ray through the panel's centre at that depth.
-    shift = np.array([-centre[0] + (w / 2 - cx) * depth / fx,
-                      -centre[1] + (h / 2 - cy) * depth / fy, depth - centre[2]])  # fmt: skip
+    shift = np.array(
+        [
+            -centre[0] + (w / 2 - cx) * depth / fx,
+            -centre[1] + (h / 2 - cy) * depth / fy,
+            depth - centre[2],
+        ]
+    )
     panel = np.full((h, w, 3), SIDE_BACKGROUND, np.uint8)
     return draw_mesh(panel, turned + shift, faces, (fx, fy, cx, cy), style)
 
 
-def draw_keypoints(frame: np.ndarray, groups: Mapping[str, np.ndarray],
-                   rings: Mapping[str, np.ndarray] | None = None,
-                   radius: int = 2) -> np.ndarray:  # fmt: skip
+def draw_keypoints(
+    frame: np.ndarray,
+    groups: Mapping[str, np.ndarray],
+    rings: Mapping[str, np.ndarray] | None = None,
+    radius: int = 2,
+) -> np.ndarray:
     """A copy of ``frame`` with dots at ``groups[name]`` (K, 2) pixels (the model's points)
     and, when given, rings at ``rings[name]`` (K, 2) (the detections); nan points skipped."""
     out = frame.copy()
@@ -128,8 +149,7 @@ def label(frame: np.ndarray, text: str) -> np.ndarray:
     scale = max(0.35, frame.shape[0] / 900.0)
     org = (6, int(8 + 18 * scale))
     cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1,
-                cv2.LINE_AA)  # fmt: skip
+    cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
     return out
 
 

@@ -77,8 +77,9 @@ def frame_rows(work: WorkDir, stage: str | None) -> list[FrameRow]:
             msg = work.read_failure(s, row.index)
             if msg is not None:
                 row.failed[s] = msg
-        det = work.read_frame("detect", row.index, ("presence", "left_hand_conf",
-                                                    "right_hand_conf", "face_conf"))
+        det = work.read_frame(
+            "detect", row.index, ("presence", "left_hand_conf", "right_hand_conf", "face_conf")
+        )
         if det is not None:
             row.detected = True
             row.presence = float(det.get("presence", np.nan))
@@ -87,8 +88,11 @@ def frame_rows(work: WorkDir, stage: str | None) -> list[FrameRow]:
             row.face = _mean_conf(det, "face_conf") >= FOUND
         if stage is None:
             continue
-        rec = work.read_frame(stage, row.index, ("reproj_px", "box_px", "keypoints",
-                                                 "keypoint_starts", "refine_status"))
+        rec = work.read_frame(
+            stage,
+            row.index,
+            ("reproj_px", "box_px", "keypoints", "keypoint_starts", "refine_status"),
+        )
         if rec is None:
             continue
         row.reproj_px = float(rec["reproj_px"][0]) if "reproj_px" in rec else np.nan
@@ -157,23 +161,40 @@ th{background:#eee} tr.bad{background:#fde2e2} td.l{text-align:left}
 """
 
 
-def render_html(title: str, summary: list[tuple[str, str]], stage_counts: list[tuple],
-                plots: list[Path], thumbs: list[tuple[int, str]], rows: list[FrameRow]
-                ) -> str:  # fmt: skip
+def render_html(
+    title: str,
+    summary: list[tuple[str, str]],
+    stage_counts: list[tuple],
+    plots: list[Path],
+    thumbs: list[tuple[int, str]],
+    rows: list[FrameRow],
+) -> str:
     """The report page (every image inline)."""
     esc = html.escape
     bad = [r for r in rows if r.problems]
-    verdict = ("<p class='ok'>No frame shows a problem.</p>" if not bad else
-               f"<p class='warn'>{len(bad)} of {len(rows)} frames show a problem "
-               "(highlighted below).</p>")  # fmt: skip
-    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{esc(title)}</title>",
-             f"<style>{_CSS}</style></head><body><h1>{esc(title)}</h1>", verdict, "<table>"]
-    parts += [f"<tr><td class='l'>{esc(k)}</td><td class='l'>{esc(v)}</td></tr>"
-              for k, v in summary]  # fmt: skip
-    parts.append("</table><h2>Stages</h2><table><tr><th>stage</th><th>done</th>"
-                 "<th>failed</th><th>missing</th></tr>")
-    parts += [f"<tr><td class='l'>{esc(s)}</td><td>{d}</td><td>{f}</td><td>{m}</td></tr>"
-              for s, d, f, m in stage_counts]  # fmt: skip
+    verdict = (
+        "<p class='ok'>No frame shows a problem.</p>"
+        if not bad
+        else f"<p class='warn'>{len(bad)} of {len(rows)} frames show a problem "
+        "(highlighted below).</p>"
+    )
+    parts = [
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{esc(title)}</title>",
+        f"<style>{_CSS}</style></head><body><h1>{esc(title)}</h1>",
+        verdict,
+        "<table>",
+    ]
+    parts += [
+        f"<tr><td class='l'>{esc(k)}</td><td class='l'>{esc(v)}</td></tr>" for k, v in summary
+    ]
+    parts.append(
+        "</table><h2>Stages</h2><table><tr><th>stage</th><th>done</th>"
+        "<th>failed</th><th>missing</th></tr>"
+    )
+    parts += [
+        f"<tr><td class='l'>{esc(s)}</td><td>{d}</td><td>{f}</td><td>{m}</td></tr>"
+        for s, d, f, m in stage_counts
+    ]
     parts.append("</table>")
     if thumbs:
         parts.append("<h2>Overlays</h2><div class='thumbs'>")
@@ -183,9 +204,11 @@ def render_html(title: str, summary: list[tuple[str, str]], stage_counts: list[t
         parts.append("<h2>Plots</h2><div class='plots'>")
         parts += [f"<img src='{file_uri(p)}' alt='{esc(p.name)}'>" for p in plots]
         parts.append("</div>")
-    parts.append("<h2>Frames</h2><table><tr><th>frame</th><th>person</th><th>left hand</th>"
-                 "<th>right hand</th><th>face</th><th>body error (px)</th>"
-                 "<th>jitter (mm/frame²)</th><th>refine</th><th class='l'>problems</th></tr>")
+    parts.append(
+        "<h2>Frames</h2><table><tr><th>frame</th><th>person</th><th>left hand</th>"
+        "<th>right hand</th><th>face</th><th>body error (px)</th>"
+        "<th>jitter (mm/frame²)</th><th>refine</th><th class='l'>problems</th></tr>"
+    )
     for r in rows:
         cls = " class='bad'" if r.problems else ""
         parts.append(

@@ -27,8 +27,10 @@ def keypoint_index(name: str) -> int:
     qualified = name if "/" in name else f"body/{name}"
     if qualified not in INDEX:
         examples = ", ".join(n.split("/")[1] for n in NAMES[:18])
-        raise UsageError(f"unknown keypoint {name!r}: use a body name ({examples}) or "
-                         "group/name such as L_hand/L_index4 or face/nose_tip")  # fmt: skip
+        raise UsageError(
+            f"unknown keypoint {name!r}: use a body name ({examples}) or "
+            "group/name such as L_hand/L_index4 or face/nose_tip"
+        )
     return INDEX[qualified]
 
 
@@ -48,8 +50,9 @@ def trajectories(work: WorkDir, keypoint: str, gt: Path | None = None) -> Trajec
         if not work.frame_indices(stage):
             continue
         seq = load_sequence(work, stage, required=("keypoints",))
-        std, _ = standard_from_groups(seq.arrays["keypoints"], seq.names("keypoint_groups"),
-                                      seq.arrays["keypoint_starts"][0])  # fmt: skip
+        std, _ = standard_from_groups(
+            seq.arrays["keypoints"], seq.names("keypoint_groups"), seq.arrays["keypoint_starts"][0]
+        )
         frames[stage], points[stage] = seq.frames, std[:, k]
     if gt is not None:
         truth = load_ground_truth(gt)
