@@ -34,7 +34,8 @@ def subject_stats(path: Path) -> dict[str, int]:
         feet = np.minimum(pos[a:b, 16, 1], pos[a:b, 20, 1]) + r[:, 1]
         chest = pos[a:b, 2]
         hand = np.maximum(
-            np.linalg.norm(pos[a:b, 8] - chest, axis=1), np.linalg.norm(pos[a:b, 12] - chest, axis=1)
+            np.linalg.norm(pos[a:b, 8] - chest, axis=1),
+            np.linalg.norm(pos[a:b, 12] - chest, axis=1),
         )
         out["walk"] += int(0.8 < speed < 1.9)
         out["run"] += int(speed > 2.3)

@@ -22,7 +22,9 @@ CMU_JOINTS: tuple[str, ...] = (
     "lButtock", "lThigh", "lShin", "lFoot",
     "rButtock", "rThigh", "rShin", "rFoot",
 )  # fmt: skip
-CMU_PARENTS: tuple[int, ...] = (-1, 0, 1, 2, 3, 2, 5, 6, 7, 2, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19)
+CMU_PARENTS: tuple[int, ...] = (
+    -1, 0, 1, 2, 3, 2, 5, 6, 7, 2, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19,
+)  # fmt: skip
 
 _CLIP_NAME = re.compile(r"^(\d{1,3})_(\d{1,3})$")
 
@@ -77,7 +79,7 @@ def load_clip(data_dir: Path, name: str) -> CmuClip:
         with np.load(path, allow_pickle=False) as d:
             names = [str(n) for n in d["clip_names"]]
             if stored not in names:
-                raise BadGroundTruth(f"subject {subject} has no take {name!r} (it has {len(names)})")
+                raise BadGroundTruth(f"subject {subject} has no take {name!r}")
             c = names.index(stored)
             a, b = (int(x) for x in d["clip_starts"][c : c + 2])
             root = d["root"][a:b].astype(np.float64)
