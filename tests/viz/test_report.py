@@ -23,6 +23,10 @@ def test_report_is_one_self_contained_page(tmp_path):
     assert "fit failed: no person detected" in page
     assert "refine fell back to fit" in page  # the cut at frame 2
     assert "show a problem" in page
+    # the figures of `monocap eval WORK` without ground truth, per stage
+    assert "Consistency (no ground truth)" in page
+    assert "<td class='l'>fit</td><td>3/4</td><td>1</td>" in page
+    assert "<td class='l'>refine</td>" in page
 
 
 def test_report_needs_results(tmp_path, image_dir):

@@ -1,4 +1,5 @@
-"""``monocap eval WORK --gt GT``: score a capture against ground truth (docs/eval.md)."""
+"""``monocap eval WORK [--gt GT]``: score a capture against ground truth, or without it by
+its own consistency (docs/eval.md)."""
 
 from __future__ import annotations
 
@@ -25,22 +26,23 @@ def eval_command(
         ),
     ],
     gt: Annotated[
-        Path,
+        Path | None,
         typer.Option(
             "--gt",
             show_default=False,
             help="Ground truth: a `monocap synth` folder or gt.npz, a joints npz, or "
-            "a COCO-WholeBody .json.",
+            "a COCO-WholeBody .json. Without it, every stage is scored by the figures "
+            "that need no truth (WORK/eval-self.json).",
         ),
-    ],
+    ] = None,
     stage: Annotated[StageChoice, typer.Option(help="Which stage's results to score.")] = (
         StageChoice.fit
     ),
     out: Annotated[
         Path | None,
         typer.Option(
-            help="Where to write the scores (default WORK/eval.json, or "
-            "WORK/eval-refine.json for --stage refine).",
+            help="Where to write the scores (default WORK/eval.json, "
+            "WORK/eval-refine.json for --stage refine, WORK/eval-self.json without --gt).",
             show_default=False,
         ),
     ] = None,
@@ -55,7 +57,9 @@ def eval_command(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Do not print the table.")] = False,
 ) -> None:
     """MPJPE and PA-MPJPE per body, hands, feet and face; 2D error and PCK; acceleration
-    error and jitter; detection rates. Writes eval.json and prints a table."""
+    error and jitter; detection rates. Writes eval.json and prints a table. Without --gt:
+    2D distance to the detections, acceleration, bone-length spread, foot skating, ground
+    penetration and frame counts per stage (fit, refine, fit filtered)."""
     from monocap.evaluate.groundtruth import load_ground_truth
     from monocap.evaluate.predictions import load_predictions
     from monocap.evaluate.score import evaluate, markdown_table
@@ -63,6 +67,9 @@ def eval_command(
     from monocap.io.workdir import WorkDir
 
     WorkDir(work_dir).read_meta()  # a clear error when WORK is not a work directory
+    if gt is None:
+        _self_check(work_dir, out, quiet)
+        return
     truth = load_ground_truth(gt)
     pred = load_predictions(work_dir, stage.value, truth.frames)
     result = evaluate(truth, pred, in_image_only=in_image)
@@ -72,6 +79,25 @@ def eval_command(
     if not quiet:
         typer.echo("\n".join(markdown_table(result)))
         typer.echo(f"scores -> {path}", err=True)
+
+
+def _self_check(work_dir: Path, out: Path | None, quiet: bool) -> None:
+    from monocap.evaluate.selfcheck_work import check_work, markdown_table
+    from monocap.io.npz import write_json_atomic
+
+    checks = check_work(work_dir)
+    path = out if out is not None else work_dir / "eval-self.json"
+    write_json_atomic(
+        path,
+        {
+            "schema_version": 1,
+            "kind": "monocap-eval-self",
+            "stages": {k: c.to_json() for k, c in checks.items()},
+        },
+    )
+    if not quiet:
+        typer.echo("\n".join(markdown_table(checks)))
+        typer.echo(f"figures -> {path}", err=True)
 
 
 def register(app: typer.Typer) -> None:

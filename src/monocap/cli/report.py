@@ -72,7 +72,15 @@ def report(
             ("results from", stage or "detect only"),
             ("versions", ", ".join(f"{k} {v}" for k, v in sorted(meta.versions.items()))),
         ]
-        page = render_html(f"monocap report: {work_dir}", summary, counts, plots, pics, rows)
+        sections = ()
+        if stage is not None:
+            from monocap.evaluate.selfcheck_work import check_work
+            from monocap.viz.report import eval_section
+
+            sections = (eval_section(check_work(work_dir)),)
+        page = render_html(
+            f"monocap report: {work_dir}", summary, counts, plots, pics, rows, sections
+        )
     target = to or work.root / "report.html"
     write_bytes_atomic(target, page.encode())
     typer.echo(str(target))

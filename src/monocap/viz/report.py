@@ -168,8 +168,10 @@ def render_html(
     plots: list[Path],
     thumbs: list[tuple[int, str]],
     rows: list[FrameRow],
+    sections: tuple[str, ...] = (),
 ) -> str:
-    """The report page (every image inline)."""
+    """The report page (every image inline); ``sections`` are HTML blocks put before the
+    per-frame table (e.g. :func:`eval_section`)."""
     esc = html.escape
     bad = [r for r in rows if r.problems]
     verdict = (
@@ -204,6 +206,7 @@ def render_html(
         parts.append("<h2>Plots</h2><div class='plots'>")
         parts += [f"<img src='{file_uri(p)}' alt='{esc(p.name)}'>" for p in plots]
         parts.append("</div>")
+    parts += list(sections)
     parts.append(
         "<h2>Frames</h2><table><tr><th>frame</th><th>person</th><th>left hand</th>"
         "<th>right hand</th><th>face</th><th>body error (px)</th>"
@@ -218,4 +221,52 @@ def render_html(
             f"<td class='l'>{esc('; '.join(r.problems))}</td></tr>"
         )
     parts.append("</table></body></html>")
+    return "\n".join(parts)
+
+
+def eval_section(checks: dict) -> str:
+    """The figures of ``monocap eval WORK`` without ground truth (a ``StageCheck`` per stage
+    name, :mod:`monocap.evaluate.selfcheck_work`) as an HTML table, one row per stage."""
+    esc = html.escape
+    head = (
+        "stage",
+        "fitted",
+        "failed",
+        "fallback",
+        "body 2D px median (p90)",
+        "hands 2D px",
+        "feet 2D px",
+        "face 2D px",
+        "body accel mm/frame²",
+        "bone length std mm (median)",
+        "foot skate mm/frame",
+        "ground penetration mm",
+    )
+    parts = [
+        "<h2>Consistency (no ground truth)</h2>",
+        "<p>As <code>monocap eval WORK</code> writes them to eval-self.json (docs/eval.md): "
+        "distance of the model's projection to the detections, acceleration of "
+        "root-relative keypoints, spread of bone lengths, foot skating and ground "
+        "penetration.</p><table><tr>",
+        "".join(f"<th>{esc(h)}</th>" for h in head),
+        "</tr>",
+    ]
+    for name, c in checks.items():
+        r = c.reprojection_px
+        cells = [
+            f"{c.fitted}/{c.frames}",
+            str(c.failed),
+            str(c.fallback),
+            *(f"{_fmt(r[g].median)} ({_fmt(r[g].p90)})" for g in ("body", "hands", "feet", "face")),
+            _fmt(c.accel_mm["body"], 2),
+            _fmt(c.bone_std_median_mm),
+            _fmt(c.feet.skate_mm_per_frame),
+            _fmt(c.feet.penetration_mm),
+        ]
+        parts.append(
+            f"<tr><td class='l'>{esc(name)}</td>"
+            + "".join(f"<td>{x}</td>" for x in cells)
+            + "</tr>"
+        )
+    parts.append("</table>")
     return "\n".join(parts)
