@@ -27,16 +27,17 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from body_model_keypoints import pick_keypoints, segment_tips  # noqa: E402
 
-from monocap.body import lbs, prior  # noqa: E402
-from monocap.body.model import (  # noqa: E402
+from monocap.body import (  # noqa: E402  # noqa: E402
     BodyModel,
     BodyParams,
-    pose_from_effective,
+    lbs,
+    prior,
     rest_joints,
     rest_vertices,
     save_body_model,
     skin_mesh,
 )
+from monocap.body.forward import pose_from_effective  # noqa: E402
 
 log = logging.getLogger("build_body_model")
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from monocap.body import lbs
+from monocap.body import BodyParams, effective_pose, lbs, posed_joints, rest_vertices, skin_mesh
 from monocap.body.keypoints import (
     JacobianPlan,
     free_layout,
@@ -9,13 +9,6 @@ from monocap.body.keypoints import (
     points_and_jacobian,
     points_forward,
     vertex_point_set,
-)
-from monocap.body.model import (
-    BodyParams,
-    effective_pose,
-    posed_joints,
-    rest_vertices,
-    skin_mesh,
 )
 
 

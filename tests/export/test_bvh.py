@@ -10,7 +10,7 @@ from bvh import Bvh
 from export_workdata import known_params
 from scipy.spatial.transform import Rotation
 
-from monocap.body.model import posed_joints
+from monocap.body import posed_joints
 from monocap.export.rig import to_y_up
 from monocap.export.target import export_work
 
@@ -61,7 +61,7 @@ def test_bvh_offsets_come_from_the_fitted_shape(work, model, tmp_path: Path) -> 
     out = tmp_path / "capture.bvh"
     export_work(work.root, out, model)
     mocap = Bvh(out.read_text())
-    from monocap.body.model import rest_joints
+    from monocap.body import rest_joints
 
     heads = to_y_up(rest_joints(model, known_params(model, 0).phi))
     j = model.joint("lowerleg01.L")

@@ -14,7 +14,7 @@ import trimesh
 from export_workdata import known_params
 from scipy.spatial.transform import Rotation
 
-from monocap.body.model import skin_mesh
+from monocap.body import skin_mesh
 from monocap.export.glb import read_glb
 from monocap.export.livelink import LIVE_LINK_SHAPES
 from monocap.export.mesh import split_at_seams

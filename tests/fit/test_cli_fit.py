@@ -10,7 +10,7 @@ import pytest
 from human import detect_record, make_human, random_pose
 from typer.testing import CliRunner
 
-from monocap.body.model import save_body_model
+from monocap.body import save_body_model
 from monocap.camera import Intrinsics
 from monocap.cli.app import app
 from monocap.fit import synthetic

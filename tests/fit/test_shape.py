@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from human import INTR, SIZE, random_pose
 
-from monocap.body.model import rest_joints
+from monocap.body import rest_joints
 from monocap.fit import synthetic
 from monocap.fit.frame import FitSettings
 from monocap.fit.shape import estimate_shape, spread_frames

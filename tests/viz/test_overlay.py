@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "export"))
 from export_workdata import CAMERA, SIZE, default_model, known_params, make_work
 
-from monocap.body.model import skin_mesh
+from monocap.body import skin_mesh
 from monocap.cli.app import app
 from monocap.errors import StageInputMissing, UsageError
 from monocap.export.sequence import parse_frame_range

@@ -1,6 +1,10 @@
 """The body model: a skinned total-body mesh (body, hands, feet, face) in pure numpy.
 
-Public API (docs/body_model.md has the details and the file format):
+Public API (docs/body_model.md has the details and the file format). Import it from this
+package; the modules are split along their seams: ``model`` (the dataclasses), ``forward``
+(blend shapes, coupling, kinematics, skinning), ``lbs`` (the array math under them),
+``keypoints`` (points and their Jacobians), ``modelfile`` (the ``.npz`` format), ``load``
+(name -> model: default, Adam via ``adam``, a file) and ``prior``.
 
 - ``load_body_model(name="default", model_dir=None) -> BodyModel``: ``"default"`` is the
   embedded model generated from Anny; ``"adam"`` reads the Monocular Total Capture release
@@ -25,6 +29,7 @@ Public API (docs/body_model.md has the details and the file format):
   soft anatomical limits).
 """
 
+from monocap.body.forward import effective_pose, posed_joints, rest_joints, rest_vertices, skin_mesh
 from monocap.body.keypoints import (
     JacobianPlan,
     ParamLayout,
@@ -35,20 +40,9 @@ from monocap.body.keypoints import (
     points_forward,
     vertex_point_set,
 )
-from monocap.body.model import (
-    BodyModel,
-    BodyParams,
-    KeypointGroup,
-    PriorBlock,
-    effective_pose,
-    load_body_model,
-    posed_joints,
-    read_body_model,
-    rest_joints,
-    rest_vertices,
-    save_body_model,
-    skin_mesh,
-)
+from monocap.body.load import load_body_model
+from monocap.body.model import BodyModel, BodyParams, KeypointGroup, PriorBlock
+from monocap.body.modelfile import read_body_model, save_body_model
 
 __all__ = [
     "BodyModel",

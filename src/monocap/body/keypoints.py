@@ -19,7 +19,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from monocap.body import lbs
-from monocap.body.model import BodyModel, BodyParams, effective_pose, rest_joints
+from monocap.body.forward import effective_pose, rest_joints
+from monocap.body.model import BodyModel, BodyParams
 from monocap.errors import UsageError
 
 

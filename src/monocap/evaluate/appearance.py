@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from monocap.body.model import BodyModel, rest_vertices
+from monocap.body import BodyModel, rest_vertices
 from monocap.errors import NoFrames, SourceUnreadable
 from monocap.render.texture import rasterize_uv
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from monocap.body.model import BodyModel, rest_joints
+from monocap.body import BodyModel, rest_joints
 from monocap.errors import BadGroundTruth, UsageError
 from monocap.evaluate.motion import Motion, posable_joints
 

@@ -19,17 +19,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from monocap.body import lbs
-from monocap.body.keypoints import point_set, points_forward
-from monocap.body.model import (
-    KEYPOINT_GROUPS,
+from monocap.body import (
     BodyModel,
     BodyParams,
+    lbs,
     posed_joints,
     rest_joints,
     rest_vertices,
     skin_mesh,
 )
+from monocap.body.keypoints import point_set, points_forward
+from monocap.body.model import KEYPOINT_GROUPS
 from monocap.camera import default_intrinsics
 from monocap.errors import UsageError
 from monocap.evaluate.appearance import (

@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from monocap.body import BodyModel, posed_joints
 from monocap.body.keypoints import point_set, points_forward
-from monocap.body.model import BodyModel, posed_joints
 from monocap.camera import Intrinsics
 from monocap.export.sequence import StageSequence
 

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from monocap import __version__
-from monocap.body.model import BodyModel, rest_vertices
+from monocap.body import BodyModel, rest_vertices
 from monocap.export.mesh import SplitMesh, split_at_seams
 from monocap.export.rig import RigMotion, quaternions_xyzw, to_y_up
 from monocap.render import vertex_normals

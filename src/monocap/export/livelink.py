@@ -14,8 +14,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from monocap.body import lbs
-from monocap.body.model import BodyModel, effective_pose
+from monocap.body import BodyModel, effective_pose, lbs
 from monocap.errors import UsageError
 from monocap.export.rig import rotations_to_y_up
 

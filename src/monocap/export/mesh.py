@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from monocap.body import BodyModel, skin_mesh
 from monocap.body.mesh import split_uv_seams
-from monocap.body.model import BodyModel, skin_mesh
 from monocap.export.rig import to_y_up
 from monocap.export.sequence import StageSequence
 from monocap.io.npz import write_bytes_atomic

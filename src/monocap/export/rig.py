@@ -15,8 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from monocap.body import lbs
-from monocap.body.model import BodyModel, effective_pose, rest_joints
+from monocap.body import BodyModel, effective_pose, lbs, rest_joints
 
 # Camera/model coordinates -> Y-up exchange coordinates (a proper rotation: det = +1).
 Y_UP = np.diag([1.0, -1.0, -1.0])

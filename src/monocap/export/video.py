@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from monocap.body import BodyModel, skin_mesh
 from monocap.body.keypoints import point_set, points_forward
-from monocap.body.model import BodyModel, skin_mesh
 from monocap.errors import (
     FrameError,
     NoFrames,

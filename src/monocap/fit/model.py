@@ -8,8 +8,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from monocap.body import BodyModel, BodyParams, posed_joints
 from monocap.body import keypoints as bk
-from monocap.body.model import BodyModel, BodyParams, posed_joints
 from monocap.fit.measurements import KEYPOINT_GROUPS
 from monocap.fit.objective import ModelKeypoints
 

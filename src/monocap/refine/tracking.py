@@ -32,8 +32,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from monocap.body import BodyParams, rest_vertices, skin_mesh
 from monocap.body.keypoints import JacobianPlan, points_and_jacobian, vertex_point_set
-from monocap.body.model import BodyParams, rest_vertices, skin_mesh
 from monocap.fit import projection, terms
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem, frame_residuals
