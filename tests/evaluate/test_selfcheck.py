@@ -162,6 +162,37 @@ def test_eval_without_ground_truth_writes_every_stage(tmp_path, sequence):
     assert (refine["fitted"], refine["fallback"]) == (4, 1)
     # the stages predict the ground truth, detect found its projections: no 2D distance
     assert refine["reprojection_px"]["body"]["median"] == pytest.approx(0.0, abs=1e-3)
+    # fit through the Butterworth baseline, scored like the stages
+    filt = out["stages"]["fit+butterworth"]
+    assert filt["fitted"] == 3 and filt["accel_mm"]["body"] is not None
+
+
+def test_the_filtered_column_is_fit_through_the_baseline():
+    from monocap.evaluate.predictions import Predictions
+    from monocap.evaluate.selfcheck_work import filtered
+    from monocap.refine.baseline import butterworth
+
+    rng = np.random.default_rng(1)
+    pts = figure(30) + rng.normal(0, 0.01, (30, K_STANDARD, 3))
+    n = pts.shape[:2]
+    pred = Predictions(
+        "fit",
+        pts,
+        np.zeros(n + (2,)),
+        np.ones(n, bool),
+        np.ones(30, bool),
+        np.zeros(n + (2,)),
+        np.ones(n),
+        np.ones(30, bool),
+        np.ones(30),
+    )
+    out = filtered(pred, np.array([500.0, 500.0, 320.0, 180.0]), 30.0)
+    assert np.allclose(out.points_3d, butterworth(pts, 30.0))
+    assert out.points_2d[0, 0] == pytest.approx(
+        500.0 * out.points_3d[0, 0, :2] / out.points_3d[0, 0, 2] + [320.0, 180.0]
+    )
+    before = sc.root_relative_acceleration(pts, pred.valid_3d)["body"]
+    assert sc.root_relative_acceleration(out.points_3d, out.valid_3d)["body"] < before / 3
 
 
 def test_eval_without_ground_truth_needs_results(tmp_path, sequence):

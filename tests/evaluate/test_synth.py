@@ -113,7 +113,14 @@ def test_upper_body_framing_leaves_the_legs_out(model):
 
 @pytest.mark.parametrize(
     "change",
-    [{"frames": 0}, {"framing": "feet"}, {"view": "above"}, {"motion": "dance"}, {"width": 10}],
+    [
+        {"frames": 0},
+        {"framing": "feet"},
+        {"view": "above"},
+        {"motion": "dance"},
+        {"width": 10},
+        {"travel": "fly"},
+    ],
 )
 def test_bad_settings_are_user_errors(model, change):
     with pytest.raises(UsageError):
@@ -142,3 +149,37 @@ def test_visibility_hides_the_face_from_behind(model):
 
     assert seen("front") > 0.9
     assert seen("back") < 0.2
+
+
+@pytest.mark.parametrize("travel", ["keep", "remove", "pan"])
+def test_a_travelling_bvh_leaves_the_image_or_is_followed(tmp_path, model, travel):
+    import json
+
+    from typer.testing import CliRunner
+
+    from monocap.cli.app import app
+
+    from .test_bvh import bvh_text
+
+    # the root walks 6 m sideways (BVH x, centimetres) in 4 frames
+    rows = [[150.0 * f, 90.0, 0.0] + [0.0] * 12 for f in range(4)]
+    bvh = tmp_path / "walk.bvh"
+    bvh.write_text(bvh_text(model, rows))
+    names = {"Hips": "root", "LeftUpLeg": "upperleg01.L", "LeftLeg": "lowerleg01.L"}
+    mapping = tmp_path / "map.json"
+    mapping.write_text(json.dumps(names))
+    out = tmp_path / "clip"
+    args = ["synth", str(out), "--frames", "4", "--size", "96x80", "--motion", str(bvh)]
+    res = CliRunner().invoke(app, [*args, "--joint-map", str(mapping), "--travel", travel])
+    assert res.exit_code == 0, res.output
+    assert len(list((out / "frames").iterdir())) == 4
+    with np.load(out / "gt.npz", allow_pickle=False) as gt:
+        in_image = gt["in_image"].any(axis=1)
+        pan = gt["camera_pan"]
+        assert str(gt["travel"]) == travel
+    if travel == "keep":
+        assert in_image[0] and not in_image[-1]  # written, flagged, no traceback
+        assert not pan.any()
+    else:
+        assert in_image.all()
+        assert (np.abs(pan) > 0.5).any() == (travel == "pan")

@@ -75,6 +75,13 @@ def synth(
             "small); mp4: OUT/video.mp4.",
         ),
     ] = FrameFormat.png,
+    travel: Annotated[
+        str,
+        typer.Option(
+            help="A travelling motion's root travel: keep (the person may leave the image), "
+            "remove (on the spot), or pan (the camera turns to follow)."
+        ),
+    ] = "keep",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")] = False,
 ) -> None:
     """Render the body model in a motion over a background and write exact ground truth.
@@ -100,6 +107,7 @@ def synth(
         framing=framing,
         backgrounds=backgrounds,
         noise=noise,
+        travel=travel,
     )
     settings.check()
     if (out / "gt.npz").exists() and not force:

@@ -8,7 +8,6 @@ must beat). Frames are the work directory's selected frames.
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -116,11 +115,6 @@ def filtered(pred: Predictions, camera: np.ndarray, fps: float) -> Predictions:
     )
 
 
-def _have_baseline() -> bool:
-    # The baseline lands with the refine issue (#14); until then the column is left out.
-    return importlib.util.find_spec("monocap.refine.baseline") is not None
-
-
 def check_work(work_dir: Path, with_filter: bool = True) -> dict[str, StageCheck]:
     """Every stage of the work directory that has results, by name."""
     work = WorkDir(work_dir)
@@ -133,7 +127,7 @@ def check_work(work_dir: Path, with_filter: bool = True) -> dict[str, StageCheck
         pred = load_predictions(work_dir, stage, np.asarray(frames))
         counts = status_counts(work, stage, frames)
         out[stage] = check_arrays(stage, pred, meta.fps, counts)
-        if stage == "fit" and with_filter and _have_baseline() and meta.fps > 0 and len(frames) > 1:
+        if stage == "fit" and with_filter and meta.fps > 0 and len(frames) > 1:
             cam = np.array([meta.camera.fx, meta.camera.fy, meta.camera.cx, meta.camera.cy])
             out[FILTERED] = check_arrays(FILTERED, filtered(pred, cam, meta.fps), meta.fps, counts)
     if not out:

@@ -56,6 +56,10 @@ GT_KIND = "monocap-synth-gt"
 GT_VERSION = 1
 VIEWS: dict[str, float] = {"front": 0.0, "three-quarter": 40.0, "side": 90.0, "back": 180.0}
 FRAMINGS: tuple[str, ...] = ("full", "upper")
+# What a motion's horizontal root travel does (docs/eval.md): ``keep`` it (the person may
+# leave the image; those frames say so in ``in_image``), ``remove`` it (walking on the spot,
+# the vertical bob kept), or ``pan`` the camera about its vertical axis to follow the root.
+TRAVELS: tuple[str, ...] = ("keep", "remove", "pan")
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,7 @@ class SynthSettings:
     phi_scale: float = 0.5
     backgrounds: Path | None = None
     noise: float = 2.0  # sensor noise, standard deviation in grey levels
+    travel: str = "keep"  # one of TRAVELS
 
     def view_degrees(self) -> float:
         if self.view in VIEWS:
@@ -96,6 +101,8 @@ class SynthSettings:
             raise UsageError(f"--fps must be positive, not {self.fps}")
         if not 0 <= self.noise <= 50:
             raise UsageError(f"--noise must be between 0 and 50 grey levels, not {self.noise}")
+        if self.travel not in TRAVELS:
+            raise UsageError(f"--travel must be one of {', '.join(TRAVELS)}, not {self.travel!r}")
         self.view_degrees()
 
 
@@ -198,14 +205,42 @@ def make_scene(model: BodyModel, settings: SynthSettings, rng: np.random.Generat
     return Scene(camera, phi, float(yaw), anchor, light, ambient, appearance, background, kind)
 
 
-def frame_params(model: BodyModel, scene: Scene, motion: Motion, f: int) -> BodyParams:
-    """The body parameters of frame ``f``: the motion, turned by the view and placed."""
+def without_travel(motion: Motion) -> Motion:
+    """``motion`` with the root's horizontal offset (model x and z) held at frame 0's."""
+    off = np.array(motion.root_offset, dtype=np.float64, copy=True)
+    off[:, [0, 2]] = off[:1, [0, 2]]
+    return Motion(motion.name, motion.theta, motion.root_yaw, off, motion.sigma)
+
+
+def root_position(scene: Scene, motion: Motion, f: int) -> np.ndarray:
+    """The root joint of frame ``f`` before any pan, camera coordinates ``(3,)`` metres."""
+    turn = lbs.rodrigues(yaw_rotation(scene.yaw + float(motion.root_yaw[f]))[None])[0]
+    return scene.anchor + turn @ motion.root_offset[f]
+
+
+def pan_angles(scene: Scene, motion: Motion, n_frames: int) -> np.ndarray:
+    """Camera yaw ``(F,)`` radians that keeps the root at frame 0's bearing (``travel=pan``):
+    the camera turns about its own vertical (y) axis as the root moves sideways."""
+    roots = np.array([root_position(scene, motion, f) for f in range(n_frames)])
+    bearing = np.arctan2(roots[:, 0], roots[:, 2])
+    return np.unwrap(bearing - bearing[0])
+
+
+def frame_params(
+    model: BodyModel, scene: Scene, motion: Motion, f: int, pan: float = 0.0
+) -> BodyParams:
+    """The body parameters of frame ``f``: the motion, turned by the view and placed, seen
+    by the camera turned ``pan`` radians about its vertical axis (positive: towards +x)."""
     theta = np.array(motion.theta[f], dtype=np.float64, copy=True)
     turn = lbs.rodrigues(yaw_rotation(scene.yaw + float(motion.root_yaw[f]))[None])[0]
     own = lbs.rodrigues(theta[:1])[0]
-    theta[0] = _log_rotation(turn @ own)
     head = rest_joints(model, scene.phi)[0]
-    t = scene.anchor - head + turn @ motion.root_offset[f]
+    root = scene.anchor + turn @ motion.root_offset[f]
+    # The camera turning by +pan about y moves the world by -pan in camera coordinates.
+    c, s = np.cos(pan), np.sin(pan)
+    view = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+    theta[0] = _log_rotation(view @ turn @ own)
+    t = view @ root - head
     return BodyParams(theta=theta, t=t, phi=scene.phi.copy(), sigma=motion.sigma[f].copy())
 
 
@@ -223,6 +258,8 @@ def render_frame(
     verts = skin_mesh(model, params)
     window = crop_window(project_points(verts, scene.camera), (w, h), margin=2)
     frags = rasterize(verts, model.faces, scene.camera, window, cull_backfaces=True)
+    if not frags.mask.any():  # the person is wholly outside the image (or behind the camera)
+        return _finish(scene.background.astype(np.float32), rng, noise)
     tex = render_textured(
         verts,
         model.faces,
@@ -242,8 +279,12 @@ def render_frame(
         ambient=scene.ambient,
     )
     shaded = Rendered(tex.rgb * light.rgb, frags.mask, window)
-    img = composite(scene.background, shaded, scale=255.0).astype(np.float32)
-    # A camera is never pixel-sharp, and its sensor is noisy: soften edges, add grain.
+    return _finish(composite(scene.background, shaded, scale=255.0).astype(np.float32), rng, noise)
+
+
+def _finish(img: np.ndarray, rng: np.random.Generator, noise: float) -> np.ndarray:
+    """A camera is never pixel-sharp, and its sensor is noisy: soften edges, add grain.
+    ``(H, W, 3) float32`` 0..255 -> ``uint8``."""
     img = cv2.GaussianBlur(img, (0, 0), 0.7)
     if noise > 0:
         img += rng.normal(0.0, noise, size=img.shape).astype(np.float32)
@@ -293,6 +334,10 @@ class Prepared:
     settings: SynthSettings
     scene: Scene
     motion: Motion
+    pan: np.ndarray  # (F,) camera yaw, radians (zero unless travel is pan)
+
+    def params(self, model: BodyModel, f: int) -> BodyParams:
+        return frame_params(model, self.scene, self.motion, f, float(self.pan[f]))
 
 
 def prepare(model: BodyModel, settings: SynthSettings, motion: Motion | None = None) -> Prepared:
@@ -315,7 +360,14 @@ def prepare(model: BodyModel, settings: SynthSettings, motion: Motion | None = N
         raise UsageError(
             f"the motion has {motion.n_frames} frames, fewer than --frames {settings.frames}"
         )
-    return Prepared(settings, scene, motion)
+    if settings.travel == "remove":
+        motion = without_travel(motion)
+    pan = (
+        pan_angles(scene, motion, settings.frames)
+        if settings.travel == "pan"
+        else np.zeros(settings.frames)
+    )
+    return Prepared(settings, scene, motion, pan)
 
 
 def ground_truth(
@@ -329,7 +381,7 @@ def ground_truth(
     n = s.frames
     theta, t, sigma, joints, kps, seen = [], [], [], [], [], []
     for f in range(n):
-        p = frame_params(model, scene, prep.motion, f)
+        p = prep.params(model, f)
         theta.append(p.theta)
         t.append(p.t)
         sigma.append(p.sigma)
@@ -378,6 +430,8 @@ def ground_truth(
         "view_yaw": np.float64(scene.yaw),
         "framing": np.asarray(s.framing),
         "noise": np.float64(s.noise),
+        "travel": np.asarray(s.travel),
+        "camera_pan": np.asarray(prep.pan, np.float64),
         "background": np.asarray(scene.background_kind),
     }
 
@@ -386,7 +440,7 @@ def render_frames(model: BodyModel, prep: Prepared) -> Iterator[np.ndarray]:
     """The ``(H, W, 3) uint8`` RGB frames, one by one."""
     rng = np.random.default_rng([prep.settings.seed, 2])
     for f in range(prep.settings.frames):
-        params = frame_params(model, prep.scene, prep.motion, f)
+        params = prep.params(model, f)
         yield render_frame(model, prep.scene, params, rng, prep.settings.noise)
 
 
