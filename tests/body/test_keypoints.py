@@ -151,3 +151,18 @@ def test_jacobian_without_free_joints(model):
     assert layout.joints == ()
     _, jac = points_and_jacobian(model, params, JacobianPlan.build(model, pset, layout))
     assert np.allclose(jac, numeric_jacobian(model, params, pset, layout), atol=1e-6)
+
+
+def test_joint_point_set_with_offsets_moves_rigidly_and_has_exact_jacobian(model):
+    from monocap.body import joint_point_set
+
+    params = random_params(model, seed=3)
+    offsets = np.random.default_rng(4).normal(size=(4, 3)) * 0.1
+    pset = joint_point_set(model, [2, 2, 5, 7], offsets)
+    layout = free_layout(model, ("body", "hand"), translation=True, shape=True)
+    _, jac = points_and_jacobian(model, params, JacobianPlan.build(model, pset, layout))
+    assert np.allclose(jac, numeric_jacobian(model, params, pset, layout), atol=1e-6)
+    # A point at its joint's head plus a rest offset: the offset turns with the bone.
+    pts = points_forward(model, params, pset)
+    bare = points_forward(model, params, joint_point_set(model, [2, 2, 5, 7]))
+    assert np.allclose(np.linalg.norm(pts - bare, axis=1), np.linalg.norm(offsets, axis=1))

@@ -367,3 +367,22 @@ def points_and_jacobian(
         d_sig = pts.expr_gather @ dm.reshape(len(q), -1)
         out[:, :, lay.sigma_slice] = np.asarray(d_sig).reshape(n_k, 3, e)
     return p, out
+
+
+def joint_point_set(
+    model: BodyModel, joints: Sequence[int], offsets: np.ndarray | None = None
+) -> PointSet:
+    """One point per listed joint: its head plus a rest-pose ``offsets (K, 3)`` metres (model
+    axes, default zero), carried rigidly by that joint's bone (e.g. to measure a bone's
+    orientation by points along its axes)."""
+    jidx = np.asarray(joints, dtype=np.int64)
+    n = len(jidx)
+    empty_i, empty_f = np.zeros(0, np.int64), np.zeros(0)
+    pts = _build(
+        model, [model.joint_names[j] for j in jidx], empty_i, empty_i, empty_f,
+        np.arange(n), jidx, np.ones(n),
+    )  # fmt: skip
+    if offsets is None:
+        return pts
+    # One pair per point (weight 1 on its own bone), so the offset adds to that pair's m0.
+    return dataclasses.replace(pts, m0=pts.m0 + np.asarray(offsets, float)[pts.pair_kp])

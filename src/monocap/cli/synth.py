@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 from enum import Enum
 from pathlib import Path
@@ -36,7 +37,11 @@ def synth(
     ],
     frames: Annotated[int, typer.Option(help="Number of frames.")] = 24,
     motion: Annotated[
-        str, typer.Option(help="gesture, walk, turn, face, or a BVH file (see --joint-map).")
+        str,
+        typer.Option(
+            help="gesture, walk, turn, face, a BVH file (see --joint-map), or a "
+            "retargeted CMU clip (.npz from tools/retarget_cmu.py)."
+        ),
     ] = "gesture",
     joint_map: Annotated[
         Path | None,
@@ -95,14 +100,15 @@ def synth(
     from monocap.evaluate.synth import SynthSettings, ground_truth, prepare, render_frames
 
     w, h = _size(size)
-    procedural = not motion.lower().endswith(".bvh")
+    suffix = Path(motion).suffix.lower()
+    procedural = suffix not in (".bvh", ".npz")
     settings = SynthSettings(
         frames=frames,
         width=w,
         height=h,
         fps=fps,
         seed=seed,
-        motion=motion if procedural else "bvh",
+        motion=motion if procedural else suffix[1:],
         view=view,
         framing=framing,
         backgrounds=backgrounds,
@@ -113,10 +119,16 @@ def synth(
     if (out / "gt.npz").exists() and not force:
         raise UsageError(f"{out} already holds a sequence (gt.npz); use --force to overwrite")
     model = load_body_model()
-    bvh_motion = (
-        None if procedural else load_bvh_motion(model, Path(motion), joint_map, frames, fps)
-    )
-    prep = prepare(model, settings, bvh_motion)
+    if suffix == ".npz":
+        from monocap.mocap.clipfile import load_retargeted
+        from monocap.mocap.motion import retargeted_motion
+
+        clip = load_retargeted(Path(motion))
+        # The clip's root path is scaled to the shape the scene draws (monocap.mocap.motion).
+        given = functools.partial(retargeted_motion, model, clip, n_frames=frames, fps=fps)
+    else:
+        given = None if procedural else load_bvh_motion(model, Path(motion), joint_map, frames, fps)
+    prep = prepare(model, settings, given)
     out.mkdir(parents=True, exist_ok=True)
     gt = ground_truth(model, prep)
     written = write_frames(out, render_frames(model, prep), fmt.value, fps, frames)

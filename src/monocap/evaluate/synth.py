@@ -12,7 +12,7 @@ a seed and the settings fix every pixel and every number of ``gt.npz``
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -340,14 +340,21 @@ class Prepared:
         return frame_params(model, self.scene, self.motion, f, float(self.pan[f]))
 
 
-def prepare(model: BodyModel, settings: SynthSettings, motion: Motion | None = None) -> Prepared:
-    """Draw the scene and (unless given, e.g. from BVH) the procedural motion.
+def prepare(
+    model: BodyModel,
+    settings: SynthSettings,
+    motion: Motion | Callable[[np.ndarray], Motion] | None = None,
+) -> Prepared:
+    """Draw the scene and (unless given, e.g. from BVH) the procedural motion; ``motion`` may
+    also be a function of the drawn shape ``phi (S,)`` returning the motion.
 
     The scene, the motion and the sensor noise use separate streams seeded by
     ``(seed, stream)``, so a longer sequence of the same seed shows the same person.
     """
     settings.check()
     scene = make_scene(model, settings, np.random.default_rng([settings.seed, 0]))
+    if callable(motion):  # made for the drawn shape (a retargeted clip: monocap.mocap.motion)
+        motion = motion(scene.phi)
     if motion is None:
         motion = procedural_motion(
             model,
