@@ -387,9 +387,11 @@ def retarget_clip(
     error = np.full((len(frames), len(CMU_JOINTS)), np.nan)
     prev: BodyParams | None = None
     for i, tg in enumerate(targets):
-        init = _place(model, prob, initial_theta(model, prob, tg), phi, tg)
         # Warm start from the previous frame unless the clip jumped (a glitch, a cut).
-        start = init if prev is None or _far(prev, init) else prev
+        if prev is None or _far(targets[i - 1], tg):
+            start = _place(model, prob, initial_theta(model, prob, tg), phi, tg)
+        else:
+            start = prev
         params = solve_frame(model, prob, start, tg)
         prev = params
         theta[i], trans[i] = params.theta, params.t
@@ -412,5 +414,7 @@ def retarget_clip(
     )
 
 
-def _far(a: BodyParams, b: BodyParams, metres: float = 0.3) -> bool:
-    return bool(np.linalg.norm(np.asarray(a.t) - np.asarray(b.t)) > metres)
+def _far(a: _Targets, b: _Targets, metres: float = 0.3) -> bool:
+    """Whether the matched joints moved so far between two frames that the previous pose is
+    no better a start than the clip's own rotations."""
+    return bool(np.abs(a.positions - b.positions).max() > metres)
