@@ -193,3 +193,28 @@ def test_eval_against_coco_wholebody_2d(tmp_path, sequence):
     hands = scores["groups"]["hands"]
     assert hands["mpjpe_mm"] is None and hands["detect_error_px"] < 1e-3
     assert scores["groups"]["body"]["detected"] == 1.0
+
+
+def test_coco_scores_the_captured_person_not_the_most_labelled(tmp_path, sequence):
+    from .test_groundtruth import _coco_annotation
+
+    xy = sequence.gt["keypoints_2d"].astype(np.float64)
+    images = [{"id": f, "file_name": f"{f:06d}.png"} for f in range(4)]
+    anns = []
+    for f in range(4):
+        captured = _coco_annotation(xy[f], f)
+        captured["id"] = 10 + f
+        captured["lefthand_kpts"] = [0.0] * 63  # fewer labelled points than the other
+        other = _coco_annotation(xy[f] + [400.0, 0.0], f)  # someone else, further right
+        other["id"] = 20 + f
+        anns += [other, captured]
+    gt = tmp_path / "two.json"
+    gt.write_text(json.dumps({"images": images, "annotations": anns}))
+    work = make_work(tmp_path / "work", sequence.gt)
+    res = runner.invoke(app, ["eval", str(work), "--gt", str(gt)])
+    assert res.exit_code == 0, res.output
+    assert "frame 0: annotation 10 of 2 people" in res.output
+    scores = json.loads((work / "eval.json").read_text())
+    assert [m["annotation_id"] for m in scores["person_match"]] == [10, 11, 12, 13]
+    assert scores["person_match"][0]["iou"] > 0.9
+    assert scores["groups"]["body"]["error_2d_px"] < 0.01  # the other is 400 px away

@@ -137,3 +137,16 @@ def test_coco_flag_one_is_labelled_but_hidden(tmp_path, sequence):
     nose = INDEX["body/nose"]
     assert gt.valid_2d[0, nose] and not gt.visible[0, nose]
     assert gt.visible[0, INDEX["body/neck"]]
+
+
+def test_box_overlap_picks_the_annotation():
+    from monocap.evaluate.matching import iou, points_box
+
+    a = np.array([0.0, 0.0, 10.0, 10.0])
+    assert iou(a, a) == 1.0
+    assert iou(a, np.array([5.0, 0.0, 15.0, 10.0])) == pytest.approx(50 / 150)
+    assert iou(a, np.array([20.0, 20.0, 30.0, 30.0])) == 0.0
+    assert iou(a, np.full(4, np.nan)) == 0.0
+    pts = np.array([[1.0, 2.0], [5.0, -1.0], [np.nan, 0.0]])
+    assert points_box(pts, np.array([True, True, True])).tolist() == [1.0, -1.0, 5.0, 2.0]
+    assert np.isnan(points_box(pts, np.zeros(3, bool))).all()

@@ -72,7 +72,12 @@ def eval_command(
         return
     truth = load_ground_truth(gt)
     pred = load_predictions(work_dir, stage.value, truth.frames)
-    result = evaluate(truth, pred, in_image_only=in_image)
+    people = None
+    if truth.source == "coco-wholebody":
+        from monocap.evaluate.groundtruth import read_coco_people
+
+        people = read_coco_people(gt)
+    result = evaluate(truth, pred, in_image_only=in_image, people=people)
     name = "eval.json" if stage is StageChoice.fit else f"eval-{stage.value}.json"
     path = out if out is not None else work_dir / name
     write_json_atomic(path, {"schema_version": 1, **result.to_json(), "gt_path": str(gt)})

@@ -279,24 +279,16 @@ def coco_annotation_to_standard(ann: dict) -> tuple[np.ndarray, np.ndarray]:
 
 def read_coco_wholebody(path: Path) -> GroundTruth:
     """COCO-WholeBody JSON: frame ``i`` is the i-th image in natural order of ``file_name``;
-    of several people in an image, the one with the most labelled points is kept."""
-    try:
-        d = json.loads(Path(path).read_text())
-        images = sorted(d["images"], key=lambda im: natural_key(str(im["file_name"])))
-        anns = d["annotations"]
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise BadGroundTruth(f"{path}: not a COCO-WholeBody JSON file ({err})") from err
-    position = {im["id"]: i for i, im in enumerate(images)}
-    n_f = len(images)
+    of several people in an image, the one with the most labelled points is kept (``eval``
+    then picks the captured person by box overlap: :func:`read_coco_people`)."""
+    people = read_coco_people(path)
+    n_f = len(people)
     p2 = np.full((n_f, K_STANDARD, 2), np.nan)
     flags = np.zeros((n_f, K_STANDARD))
-    for ann in anns:
-        f = position.get(ann.get("image_id"))
-        if f is None:
-            continue
-        xy, flag = coco_annotation_to_standard(ann)
-        if (flag > 0).sum() > (flags[f] > 0).sum():
-            p2[f], flags[f] = xy, flag
+    for f, ppl in enumerate(people):
+        if len(ppl.ids):
+            most = int(np.argmax((ppl.flags > 0).sum(axis=1)))
+            p2[f], flags[f] = ppl.points[most], ppl.flags[most]
     ok = flags > 0
     return GroundTruth(
         np.arange(n_f, dtype=np.int64),
@@ -307,6 +299,44 @@ def read_coco_wholebody(path: Path) -> GroundTruth:
         "coco-wholebody",
         visible=flags >= 2,
     )
+
+
+def read_coco_people(path: Path) -> list:
+    """Every annotated person of each image of a COCO-WholeBody JSON, images in natural
+    order of ``file_name``: one :class:`monocap.evaluate.matching.People` per image (an
+    annotation's box is its ``bbox`` [x, y, w, h] when given, else its labelled points')."""
+    from monocap.evaluate.matching import People, points_box
+
+    try:
+        d = json.loads(Path(path).read_text())
+        images = sorted(d["images"], key=lambda im: natural_key(str(im["file_name"])))
+        anns = d["annotations"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise BadGroundTruth(f"{path}: not a COCO-WholeBody JSON file ({err})") from err
+    position = {im["id"]: i for i, im in enumerate(images)}
+    per_image: list[list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in images]
+    for n, ann in enumerate(anns):
+        f = position.get(ann.get("image_id"))
+        if f is None:
+            continue
+        xy, flag = coco_annotation_to_standard(ann)
+        try:
+            x, y, w, h = (float(v) for v in ann["bbox"])
+            box = np.array([x, y, x + w, y + h])
+        except (KeyError, TypeError, ValueError):
+            box = points_box(xy, flag > 0)
+        per_image[f].append((int(ann.get("id", n)), xy, flag, box))
+    out = []
+    for rows in per_image:
+        if rows:
+            ids, xy, flag, box = (np.asarray(v) for v in zip(*rows, strict=True))
+        else:
+            ids, xy = np.zeros(0, np.int64), np.zeros((0, K_STANDARD, 2))
+            flag, box = np.zeros((0, K_STANDARD)), np.zeros((0, 4))
+        out.append(
+            People(ids, xy.astype(np.float64), flag.astype(np.float64), box.astype(np.float64))
+        )
+    return out
 
 
 def load_ground_truth(path: Path) -> GroundTruth:

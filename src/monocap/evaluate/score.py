@@ -104,6 +104,8 @@ class EvalResult:
     in_image_only: bool = False
     frame_indices: tuple[int, ...] = ()
     per_frame_mpjpe_mm: dict[str, tuple[float, ...]] | None = None  # per group, NaN: none
+    # COCO with several people per image: which annotation was scored in each frame
+    person_match: tuple[dict, ...] | None = None
 
     def to_json(self) -> dict:
         out = asdict(self)
@@ -252,12 +254,26 @@ def score_group(names: tuple[str, ...], gt: GroundTruth, pred: Predictions) -> G
     )
 
 
-def evaluate(gt: GroundTruth, pred: Predictions, in_image_only: bool = False) -> EvalResult:
+def evaluate(
+    gt: GroundTruth,
+    pred: Predictions,
+    in_image_only: bool = False,
+    people: list | None = None,
+) -> EvalResult:
     """Score ``pred`` (read for ``gt.frames``) against ``gt``.
 
     ``in_image_only``: score 3D points only where the ground truth's 2D point lies in the
     image (for upper-body framings, whose legs no camera saw); needs 2D ground truth.
+    ``people``: every annotated person per frame (``matching.People``, COCO-WholeBody): the
+    one whose box overlaps the captured person's most is scored (:mod:`.matching`).
     """
+    matches = None
+    if people is not None:
+        from monocap.evaluate.matching import captured_boxes, match_people
+
+        boxes = captured_boxes(pred.points_2d, pred.valid_3d, pred.detect_2d, pred.detect_conf)
+        gt, found = match_people(gt, people, boxes)
+        matches = tuple(asdict(m) for m in found)
     if in_image_only and gt.has_2d:
         gt = dataclasses.replace(gt, valid_3d=gt.valid_3d & gt.valid_2d)
     seen = gt.valid_2d.any(axis=1) if gt.has_2d else gt.valid_3d.any(axis=1)
@@ -279,6 +295,7 @@ def evaluate(gt: GroundTruth, pred: Predictions, in_image_only: bool = False) ->
         }
         if gt.has_3d
         else None,
+        person_match=matches,
     )
 
 
@@ -335,4 +352,10 @@ def markdown_table(result: EvalResult) -> list[str]:
         f"{_fmt(result.person_detected, 0, True)} (ground truth: {result.gt_source}"
         + ("; 3D: in-image points only)" if result.in_image_only else ")")
     )
+    for m in result.person_match or ():
+        if m["people"] > 1:
+            lines.append(
+                f"frame {m['frame']}: annotation {m['annotation_id']} of {m['people']} people "
+                f"(box overlap {_fmt(m['iou'], 2)})"
+            )
     return lines
