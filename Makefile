@@ -19,8 +19,8 @@ $(BIN)/monocap: pyproject.toml
 	@touch $@
 
 lint:
-	$(BIN)/ruff check src tests tools bench
-	$(BIN)/ruff format --check src tests tools bench
+	$(BIN)/ruff check src tests tools bench examples
+	$(BIN)/ruff format --check src tests tools bench examples
 
 test: lint
 	$(BIN)/python -m pytest -q

@@ -1,10 +1,10 @@
 """The whole pipeline (`monocap run`: detect, fit, refine) against its networks alone.
 
 A synthetic 720p clip from `monocap synth` (gesture motion, front view, MP4) goes through
-the three stages in this process, as `monocap run` does; every network call
-(``OnnxModel.infer``) is timed on the way. The ratio says how much the pipeline costs on
-top of the networks it cannot do without. Needs the default networks (`monocap models
-fetch`).
+the three stages in this process (`monocap.pipeline`, what `monocap run` calls); every
+network call (``OnnxModel.infer``) is timed on the way. The ratio says how much the
+pipeline costs on top of the networks it cannot do without. Needs the default networks
+(`monocap models fetch`).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ N_FRAMES = 24
 def run() -> list[str]:
     from typer.testing import CliRunner
 
+    from monocap import pipeline
     from monocap.cli.app import app
     from monocap.nets.onnx_model import OnnxModel
 
@@ -57,27 +58,19 @@ def run() -> list[str]:
         video = next(clip.glob("*.mp4"))
         OnnxModel.infer = timed
         try:
-            steps = [
-                (
-                    "detect",
-                    [
-                        "detect",
-                        str(video),
-                        "--out",
-                        str(work),
-                        "--intrinsics",
-                        str(clip / "camera.json"),
-                    ],
+            steps = {
+                "detect": lambda: pipeline.detect(
+                    video, work, pipeline.DetectOptions(intrinsics=clip / "camera.json")
                 ),
-                ("fit", ["fit", str(work)]),
-                ("refine", ["refine", str(work)]),
-            ]
-            for name, args in steps:
+                "fit": lambda: pipeline.fit(work),
+                "refine": lambda: pipeline.refine(work),
+            }
+            for name, step in steps.items():
                 t0 = time.perf_counter()
-                res = runner.invoke(app, [*args, "--quiet"])
+                summary = step()
                 seconds[name] = time.perf_counter() - t0
-                if res.exit_code != 0:
-                    raise RuntimeError(f"monocap {name} failed: {res.output}")
+                if summary.failed:
+                    raise RuntimeError(f"{name}: frames failed: {summary.failed}")
         finally:
             OnnxModel.infer = original
     total = sum(seconds.values())

@@ -1,21 +1,26 @@
-"""Options shared by the stage commands, and the set-up every stage command does.
+"""Options shared by the stage commands, and how a command takes a stage's options.
 
-A stage command parses its options, calls :func:`context_for_source` (detect, run) or
-:func:`context_for_work` (fit, refine), then :func:`run_and_summarise`.
+A stage command is a function ``cmd(arguments, run controls, *, options)`` decorated with
+:func:`with_options`: its options are the parameters of an options builder (one parameter
+per field of the stage's options dataclass in :mod:`monocap.pipeline`); it calls the
+pipeline function and :func:`finish`. ``monocap run`` takes the builders of all three.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from monocap.camera import Intrinsics, default_intrinsics, focal_intrinsics, load_intrinsics
-from monocap.errors import SourceUnreadable, WorkDirMismatch
-from monocap.io.sources import open_source
-from monocap.io.workdir import WorkDir
-from monocap.stage import Shard, Stage, StageContext, StageReport, run_stage
+from monocap.pipeline.context import context_for_source, context_for_work, frames_to_run
+from monocap.pipeline.summary import StageSummary
+from monocap.stage import Stage, StageContext, StageReport, run_stage
+
+__all__ = ["context_for_source", "context_for_work", "finish", "run_and_summarise", "with_options"]
 
 SourceArg = Annotated[
     str, typer.Argument(help="Video file, directory of images, or a quoted glob of images.")
@@ -78,68 +83,6 @@ FpsOpt = Annotated[
 ]
 
 
-def camera_from_options(
-    focal: float | None, intrinsics: Path | None, size: tuple[int, int]
-) -> Intrinsics | None:
-    """The camera the user asked for, or None when they gave neither option."""
-    if intrinsics is not None:
-        return load_intrinsics(intrinsics)
-    if focal is not None:
-        return focal_intrinsics(focal, *size)
-    return None
-
-
-def model_label(model: str) -> str:
-    """How results record the ``--model`` they were made with: its name, or the file's."""
-    return model if model in ("default", "adam") else Path(model).name
-
-
-def selection(start: int, end: int | None, step: int) -> dict:
-    return {"start": start, "end": end, "step": step}
-
-
-def context_for_source(
-    source: str,
-    out: Path,
-    start: int = 0,
-    end: int | None = None,
-    step: int = 1,
-    focal: float | None = None,
-    intrinsics: Path | None = None,
-    fps: float | None = None,
-    force: bool = False,
-) -> StageContext:
-    """Open SOURCE and create or check the work directory ``out`` for it."""
-    src = open_source(source, fps=fps)
-    work = WorkDir(out)
-    camera = camera_from_options(focal, intrinsics, src.info.image_size)
-    if camera is None and not work.has_meta():
-        camera = default_intrinsics(*src.info.image_size)
-    meta = work.init(src.info, camera, selection(start, end, step), force=force)
-    return StageContext(work=work, meta=meta, source=src)
-
-
-def context_for_work(work_dir: Path, needs_frames: bool = False) -> StageContext:
-    """Open an existing work directory (and its source again when a stage needs frames)."""
-    work = WorkDir(work_dir)
-    meta = work.read_meta()
-    src = None
-    if needs_frames:
-        path = meta.source["path"]
-        try:
-            src = open_source(path, fps=meta.fps or None)
-        except SourceUnreadable as err:
-            raise SourceUnreadable(f"the work directory's source cannot be opened: {err}") from err
-        if src.info.fingerprint != meta.source["fingerprint"]:
-            raise WorkDirMismatch(f"the source {path} changed since {work_dir} was made")
-    return StageContext(work=work, meta=meta, source=src)
-
-
-def frames_to_run(ctx: StageContext, shard: str | None) -> list[int]:
-    """The work directory's selected frames, cut to this process's shard."""
-    return Shard.parse(shard).take(ctx.meta.selected())
-
-
 def run_and_summarise(
     stage: Stage, ctx: StageContext, shard: str | None, force: bool, quiet: bool
 ) -> StageReport:
@@ -150,9 +93,57 @@ def run_and_summarise(
     return report
 
 
-def summary_line(report: StageReport, where: Path) -> str:
+def summary_line(report: StageReport | StageSummary, where: Path) -> str:
     failed = f", {len(report.failed)} failed" if report.failed else ""
     return (
         f"{report.stage}: {report.computed} computed, {report.skipped} already done{failed} "
         f"of {report.selected} frames in {report.seconds:.1f} s -> {where}"
     )
+
+
+def finish(summary: StageSummary, quiet: bool) -> None:
+    """The one-line summary on stderr; exit code 13 when every frame failed."""
+    if not quiet:
+        typer.echo(summary_line(summary, summary.directory), err=True)
+    if summary.all_failed:
+        raise typer.Exit(code=13)
+
+
+def with_options(**builders: Callable[..., Any]) -> Callable[[Callable], Callable]:
+    """Give a command the parameters of options builders, and call it with what they built.
+
+    ``@with_options(options=fit_options)`` on ``fit(work_dir, ..., *, options)`` makes every
+    parameter of ``fit_options`` (typer-annotated, one per options field) an option of the
+    command and passes ``options=fit_options(**those values)``. A parameter that two builders
+    share (``--model`` for fit and refine) must be declared the same way in both (the same
+    ``Annotated`` alias and default); anything else is a TypeError at import time.
+    """
+
+    def decorate(command: Callable) -> Callable:
+        own = [
+            p
+            for p in inspect.signature(command, eval_str=True).parameters.values()
+            if p.name not in builders
+        ]
+        merged = {p.name: p for p in own}
+        takes: dict[str, tuple[str, ...]] = {}
+        for key, builder in builders.items():
+            params = inspect.signature(builder, eval_str=True).parameters.values()
+            takes[key] = tuple(p.name for p in params)
+            for p in params:
+                have = merged.setdefault(p.name, p.replace(kind=p.KEYWORD_ONLY))
+                if (have.annotation, have.default) != (p.annotation, p.default):
+                    raise TypeError(f"{command.__name__}: option {p.name!r} declared twice")
+        own_names = {p.name for p in own}
+
+        @functools.wraps(command)
+        def wrapper(**values: Any) -> Any:
+            built = {k: builders[k](**{n: values[n] for n in takes[k]}) for k in builders}
+            return command(**{n: v for n, v in values.items() if n in own_names}, **built)
+
+        params = list(merged.values())
+        wrapper.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
+        wrapper.__annotations__ = {p.name: p.annotation for p in params}
+        return wrapper
+
+    return decorate

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Annotated
 
@@ -21,11 +20,12 @@ from monocap.cli.common import (
     SourceArg,
     StartOpt,
     StepOpt,
-    context_for_source,
-    run_and_summarise,
+    finish,
+    with_options,
 )
 from monocap.cli.errors import handle_errors
-from monocap.errors import UsageError
+from monocap.pipeline import DetectOptions
+from monocap.pipeline import detect as run_detect
 
 NetOpt = Annotated[
     Path | None,
@@ -45,32 +45,15 @@ CardOpt = Annotated[
         help="JSON card of the plug-in network (docs/detect.md).",
     ),
 ]
+DebugVisOpt = Annotated[
+    bool, typer.Option("--debug-vis", help="Also write WORK/detect/vis/NNNNNN.png overlays.")
+]
 
 
-def _plugin(net: Path | None, card: Path | None, what: str, keypoints: int, parts: int):
-    from monocap.detect.card import NetworkCard
-    from monocap.detect.networks import open_plugin_model
-    from monocap.detect.stage import PlugIn
-
-    if net is None and card is None:
-        return None
-    if net is None or card is None:
-        raise UsageError(f"--{what}-net and --{what}-card go together")
-    parsed = NetworkCard.load(card, keypoints, parts)
-    digest = hashlib.sha256(net.read_bytes()).hexdigest()[:16]
-    return PlugIn(open_plugin_model(net, parsed.layout), parsed, f"{net.name}:{digest}")
-
-
-@handle_errors
-def detect(
-    source: SourceArg,
-    out: OutOpt = Path("monocap-out"),
+def detect_options(
     start: StartOpt = 0,
     end: EndOpt = None,
     step: StepOpt = 1,
-    shard: ShardOpt = None,
-    force: ForceOpt = False,
-    quiet: QuietOpt = False,
     focal: FocalOpt = None,
     intrinsics: IntrinsicsOpt = None,
     fps: FpsOpt = None,
@@ -79,35 +62,39 @@ def detect(
     body_card: CardOpt = None,
     hand_net: NetOpt = None,
     hand_card: CardOpt = None,
-    debug_vis: Annotated[
-        bool, typer.Option("--debug-vis", help="Also write WORK/detect/vis/NNNNNN.png overlays.")
-    ] = False,
+    debug_vis: DebugVisOpt = False,
+) -> DetectOptions:
+    """The options of detect (and run): one parameter per field of DetectOptions."""
+    return DetectOptions(
+        start=start,
+        end=end,
+        step=step,
+        focal=focal,
+        intrinsics=intrinsics,
+        fps=fps,
+        models_dir=models_dir,
+        body_net=body_net,
+        body_card=body_card,
+        hand_net=hand_net,
+        hand_card=hand_card,
+        debug_vis=debug_vis,
+    )
+
+
+@handle_errors
+@with_options(options=detect_options)
+def detect(
+    source: SourceArg,
+    out: OutOpt = Path("monocap-out"),
+    shard: ShardOpt = None,
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+    *,
+    options: DetectOptions,
 ) -> None:
     """Find the person, hands and face in every frame; write S, L maps and keypoints."""
-    from monocap import skeleton
-    from monocap.detect.networks import DefaultNetworks, default_model_ids
-    from monocap.detect.stage import DetectStage
-
-    if step < 1:
-        raise UsageError(f"--step must be at least 1, not {step}")
-    body = _plugin(
-        body_net, body_card, "body", len(skeleton.BODY_KEYPOINTS), len(skeleton.BODY_PARTS)
-    )
-    hand = _plugin(
-        hand_net, hand_card, "hand", len(skeleton.HAND_KEYPOINTS), len(skeleton.HAND_PARTS)
-    )
-    nets = DefaultNetworks.open(models_dir)
-    ctx = context_for_source(source, out, start, end, step, focal, intrinsics, fps, force)
-    stage = DetectStage(
-        nets,
-        body_plugin=body,
-        hand_plugin=hand,
-        debug_vis=debug_vis,
-        model_ids=default_model_ids(models_dir),
-    )
-    report = run_and_summarise(stage, ctx, shard, force, quiet)
-    if report.failed and report.computed == 0 and report.skipped == 0:
-        raise typer.Exit(code=13)
+    summary = run_detect(source, out, options, shard=shard, force=force, progress=not quiet)
+    finish(summary, quiet)
 
 
 def register(app: typer.Typer) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
@@ -15,97 +14,87 @@ from monocap.cli.common import (
     QuietOpt,
     ShardOpt,
     WorkArg,
-    context_for_work,
-    model_label,
-    run_and_summarise,
+    finish,
+    with_options,
 )
 from monocap.cli.errors import handle_errors
-from monocap.errors import UsageError
+from monocap.pipeline import FitOptions, Projection, UpperBody
+from monocap.pipeline import fit as run_fit
+
+ShapeOpt = Annotated[
+    Path | None,
+    typer.Option(
+        exists=True,
+        dir_okay=False,
+        show_default=False,
+        help="Reuse this shape (a shape.npz) instead of estimating one.",
+    ),
+]
+ProjectionOpt = Annotated[
+    Projection,
+    typer.Option(
+        help="Camera model: full perspective with meta.json's intrinsics, or the "
+        "paper's weak perspective."
+    ),
+]
+UpperBodyOpt = Annotated[
+    UpperBody,
+    typer.Option(
+        help="Assume torso and legs point straight down (upper-body-only "
+        "video): auto = in frames where no knee or ankle is seen."
+    ),
+]
+ShapeFramesOpt = Annotated[
+    int, typer.Option(help="Frames, spread over the video, to estimate the shape on.")
+]
+ShapeWeightOpt = Annotated[
+    float,
+    typer.Option(
+        help="Weight of the shape prior R^phi when estimating the "
+        "sequence's shape. The default suits the default detector; "
+        "lower it (e.g. 1) for a network whose POFs are accurate."
+    ),
+]
 
 
-class ProjectionChoice(str, Enum):
-    perspective = "perspective"
-    weak = "weak"
-
-
-class UpperBodyChoice(str, Enum):
-    auto = "auto"
-    on = "on"
-    off = "off"
+def fit_options(
+    shape: ShapeOpt = None,
+    projection: ProjectionOpt = Projection.perspective,
+    upper_body: UpperBodyOpt = UpperBody.auto,
+    shape_frames: ShapeFramesOpt = 8,
+    shape_weight: ShapeWeightOpt = 1000.0,
+    model: ModelOpt = "default",
+    model_dir: ModelDirOpt = None,
+) -> FitOptions:
+    """The options of fit (and run): one parameter per field of FitOptions."""
+    return FitOptions(
+        shape=shape,
+        projection=projection,
+        upper_body=upper_body,
+        shape_frames=shape_frames,
+        shape_weight=shape_weight,
+        model=model,
+        model_dir=model_dir,
+    )
 
 
 @handle_errors
+@with_options(options=fit_options)
 def fit(
     work_dir: WorkArg,
     shard: ShardOpt = None,
     force: ForceOpt = False,
     quiet: QuietOpt = False,
-    shape: Annotated[
-        Path | None,
-        typer.Option(
-            exists=True,
-            dir_okay=False,
-            show_default=False,
-            help="Reuse this shape (a shape.npz) instead of estimating one.",
-        ),
-    ] = None,
-    projection: Annotated[
-        ProjectionChoice,
-        typer.Option(
-            help="Camera model: full perspective with meta.json's intrinsics, or the "
-            "paper's weak perspective."
-        ),
-    ] = ProjectionChoice.perspective,
-    upper_body: Annotated[
-        UpperBodyChoice,
-        typer.Option(
-            help="Assume torso and legs point straight down (upper-body-only "
-            "video): auto = in frames where no knee or ankle is seen."
-        ),
-    ] = UpperBodyChoice.auto,
-    shape_frames: Annotated[
-        int, typer.Option(help="Frames, spread over the video, to estimate the shape on.")
-    ] = 8,
-    shape_weight: Annotated[
-        float,
-        typer.Option(
-            help="Weight of the shape prior R^phi when estimating the "
-            "sequence's shape. The default suits the default detector; "
-            "lower it (e.g. 1) for a network whose POFs are accurate."
-        ),
-    ] = 1000.0,
-    model: ModelOpt = "default",
-    model_dir: ModelDirOpt = None,
+    *,
+    options: FitOptions,
 ) -> None:
     """Fit body, hands, feet and face to each frame of WORK/detect; write WORK/fit.
 
     The shape is estimated first on a spread of confident frames (WORK/fit/shape.npz) and
     then held fixed; each frame starts from the previous frame's fit when there is one.
     """
-    from monocap.body import load_body_model
-    from monocap.fit.frame import FitSettings
-    from monocap.fit.model import KeypointModel
-    from monocap.fit.sequence import detected_frames, prepare_shape
-    from monocap.fit.stage import FitStage
-    from monocap.fit.terms import Weights
-
-    if shape_frames < 1:
-        raise UsageError(f"--shape-frames must be at least 1, not {shape_frames}")
-    ctx = context_for_work(work_dir)
-    detected_frames(ctx)  # fail early, and clearly, without detections
-    body = KeypointModel(load_body_model(model, model_dir))
-    if not shape_weight >= 0:
-        raise UsageError(f"--shape-weight must be >= 0, not {shape_weight}")
-    settings = FitSettings(
-        projection=projection.value,
-        upper_body=upper_body.value,
-        weights=Weights(shape=shape_weight),
-    )
-    seq_shape = prepare_shape(ctx, body, settings, shape, shape_frames, force)
-    stage = FitStage(body, model_label(model), seq_shape, settings)
-    report = run_and_summarise(stage, ctx, shard, force, quiet)
-    if report.failed and report.computed == 0 and report.skipped == 0:
-        raise typer.Exit(code=13)
+    summary = run_fit(work_dir, options, shard=shard, force=force, progress=not quiet)
+    finish(summary, quiet)
 
 
 def register(app: typer.Typer) -> None:

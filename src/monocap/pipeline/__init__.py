@@ -1,0 +1,38 @@
+"""The library API: the pipeline's stages as functions on a source and a work directory.
+
+    from monocap import pipeline
+
+    summary = pipeline.run("clip.mp4", "work", pipeline.DetectOptions(focal=1400.0))
+    print(summary["fit"].computed, summary.results)   # work/refine
+
+- ``detect(source, work, DetectOptions(...)) -> StageSummary`` writes ``work/detect``;
+- ``fit(work, FitOptions(...)) -> StageSummary`` writes ``work/fit`` (and ``fit/shape.npz``);
+- ``refine(work, RefineOptions(...)) -> StageSummary`` writes ``work/refine``;
+- ``run(source, work, detect_options, fit_options, refine_options) -> RunSummary``.
+
+Each takes the keyword run controls ``shard="K/N"`` (not run), ``force`` and ``progress``
+(a tqdm bar on stderr). The options dataclasses hold one field per option of the matching
+``monocap`` command, with the same name, validated on construction
+(:class:`monocap.errors.UsageError`); the CLI commands only parse them and call these
+functions, so a call here writes byte-identical files to the command's. docs/api.md has more.
+"""
+
+from monocap.pipeline.detect import DetectOptions, detect
+from monocap.pipeline.fit import FitOptions, Projection, UpperBody, fit
+from monocap.pipeline.refine import RefineOptions, refine
+from monocap.pipeline.run import run
+from monocap.pipeline.summary import RunSummary, StageSummary
+
+__all__ = [
+    "DetectOptions",
+    "FitOptions",
+    "Projection",
+    "RefineOptions",
+    "RunSummary",
+    "StageSummary",
+    "UpperBody",
+    "detect",
+    "fit",
+    "refine",
+    "run",
+]

@@ -1,0 +1,95 @@
+"""``fit(work, FitOptions(...))``: the body model fitted to every frame's detections."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+
+from monocap.errors import UsageError
+from monocap.pipeline.context import context_for_work, frames_to_run, model_label
+from monocap.pipeline.summary import StageSummary
+from monocap.stage import run_stage
+
+
+class Projection(str, Enum):
+    """Camera model: full perspective with meta.json's intrinsics, or the paper's weak one."""
+
+    perspective = "perspective"
+    weak = "weak"
+
+
+class UpperBody(str, Enum):
+    """Assume torso and legs point straight down: auto = where no knee or ankle is seen."""
+
+    auto = "auto"
+    on = "on"
+    off = "off"
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Every option of ``monocap fit`` but the run controls (shard, force, quiet).
+
+    One field per CLI option, same name (``--shape-frames`` is ``shape_frames``); docs/fit.md
+    says what each does. ``model`` is ``"default"``, ``"adam"`` (with ``model_dir``) or a
+    model ``.npz``; ``shape`` a ``shape.npz`` to reuse instead of estimating one.
+    """
+
+    shape: Path | None = None
+    projection: Projection = Projection.perspective
+    upper_body: UpperBody = UpperBody.auto
+    shape_frames: int = 8
+    shape_weight: float = 1000.0
+    model: str = "default"
+    model_dir: Path | None = None
+
+    def __post_init__(self) -> None:
+        # Plain strings are accepted and checked against the enums.
+        for name, kind in (("projection", Projection), ("upper_body", UpperBody)):
+            try:
+                object.__setattr__(self, name, kind(getattr(self, name)))
+            except ValueError as err:
+                choices = ", ".join(m.value for m in kind)
+                raise UsageError(f"{name} must be one of {choices}") from err
+        if self.shape_frames < 1:
+            raise UsageError(f"--shape-frames must be at least 1, not {self.shape_frames}")
+        if not self.shape_weight >= 0:
+            raise UsageError(f"--shape-weight must be >= 0, not {self.shape_weight}")
+
+
+def fit(
+    work: str | Path,
+    options: FitOptions | None = None,
+    *,
+    shard: str | None = None,
+    force: bool = False,
+    progress: bool = False,
+) -> StageSummary:
+    """Fit every detected frame of ``work`` into ``work/fit`` (resumes; docs/fit.md).
+
+    The shape is estimated first on a spread of confident frames (``work/fit/shape.npz``)
+    and then held fixed; each frame starts from the previous frame's fit when there is one.
+    """
+    from monocap.body import load_body_model
+    from monocap.fit.frame import FitSettings
+    from monocap.fit.model import KeypointModel
+    from monocap.fit.sequence import detected_frames, prepare_shape
+    from monocap.fit.stage import FitStage
+    from monocap.fit.terms import Weights
+
+    t0 = time.perf_counter()
+    o = options or FitOptions()
+    ctx = context_for_work(Path(work))
+    detected_frames(ctx)  # fail early, and clearly, without detections
+    body = KeypointModel(load_body_model(o.model, o.model_dir))
+    settings = FitSettings(
+        projection=o.projection.value,
+        upper_body=o.upper_body.value,
+        weights=Weights(shape=o.shape_weight),
+    )
+    seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
+    stage = FitStage(body, model_label(o.model), seq_shape, settings)
+    report = run_stage(stage, ctx, frames_to_run(ctx, shard), force=force, progress=progress)
+    return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)

@@ -1,0 +1,41 @@
+"""``run(source, work, ...)``: detect, fit and refine in one resumable call."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from monocap.pipeline.detect import DetectOptions, detect
+from monocap.pipeline.fit import FitOptions, fit
+from monocap.pipeline.refine import RefineOptions, refine
+from monocap.pipeline.summary import RunSummary
+
+
+def run(
+    source: str | Path,
+    work: str | Path,
+    detect_options: DetectOptions | None = None,
+    fit_options: FitOptions | None = None,
+    refine_options: RefineOptions | None = None,
+    *,
+    with_refine: bool = True,
+    force: bool = False,
+    progress: bool = False,
+) -> RunSummary:
+    """Run detect, fit and (``with_refine``) refine on ``source`` into ``work``; a second
+    call continues where the first stopped. Same files as the three stage functions, or
+    ``monocap run``, with the same options. For clusters run the stages one by one with
+    ``shard`` (fit estimates one shape from all detections, so it waits for every shard).
+    Stops after a stage in which every frame failed.
+    """
+    steps = [
+        lambda: detect(source, work, detect_options, force=force, progress=progress),
+        lambda: fit(work, fit_options, force=force, progress=progress),
+    ]
+    if with_refine:
+        steps.append(lambda: refine(work, refine_options, force=force, progress=progress))
+    stages = []
+    for step in steps:
+        stages.append(step())
+        if stages[-1].all_failed:  # nothing for the next stage to read
+            break
+    return RunSummary(tuple(stages))
