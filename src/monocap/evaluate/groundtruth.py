@@ -68,6 +68,26 @@ class GroundTruth:
         return bool(self.valid_2d.any())
 
 
+@dataclass(frozen=True)
+class People:
+    """Every annotated person of one image: ``ids (P,)`` annotation ids, ``points (P, K, 2)``
+    pixels (standard layout, NaN unlabelled), ``flags (P, K)`` COCO visibility (0, 1, 2),
+    ``boxes (P, 4)`` pixels x0, y0, x1, y1."""
+
+    ids: np.ndarray
+    points: np.ndarray
+    flags: np.ndarray
+    boxes: np.ndarray
+
+
+def points_box(points: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Box ``(4,)`` of the valid points ``(n, 2)``; NaN when none is valid."""
+    p = points[valid & np.isfinite(points).all(axis=-1)]
+    if len(p) == 0:
+        return np.full(4, np.nan)
+    return np.concatenate([p.min(axis=0), p.max(axis=0)])
+
+
 def standard_from_groups(
     points: np.ndarray, groups: Iterable[str], starts: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -303,10 +323,8 @@ def read_coco_wholebody(path: Path) -> GroundTruth:
 
 def read_coco_people(path: Path) -> list:
     """Every annotated person of each image of a COCO-WholeBody JSON, images in natural
-    order of ``file_name``: one :class:`monocap.evaluate.matching.People` per image (an
+    order of ``file_name``: one :class:`People` per image (an
     annotation's box is its ``bbox`` [x, y, w, h] when given, else its labelled points')."""
-    from monocap.evaluate.matching import People, points_box
-
     try:
         d = json.loads(Path(path).read_text())
         images = sorted(d["images"], key=lambda im: natural_key(str(im["file_name"])))

@@ -14,21 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from monocap.evaluate.groundtruth import GroundTruth
+# People and points_box live with the annotations they describe (groundtruth reads them).
+from monocap.evaluate.groundtruth import GroundTruth, People, points_box
+
+__all__ = ["Match", "People", "captured_boxes", "iou", "match_people", "points_box"]
 
 MIN_CONF = 0.2
-
-
-@dataclass(frozen=True)
-class People:
-    """Every annotated person of one image: ``ids (P,)`` annotation ids, ``points (P, K, 2)``
-    pixels (standard layout, NaN unlabelled), ``flags (P, K)`` COCO visibility (0, 1, 2),
-    ``boxes (P, 4)`` pixels x0, y0, x1, y1."""
-
-    ids: np.ndarray
-    points: np.ndarray
-    flags: np.ndarray
-    boxes: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -41,14 +32,6 @@ class Match:
     annotation_id: int | None
     iou: float
     people: int
-
-
-def points_box(points: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Box ``(4,)`` of the valid points ``(n, 2)``; NaN when none is valid."""
-    p = points[valid & np.isfinite(points).all(axis=-1)]
-    if len(p) == 0:
-        return np.full(4, np.nan)
-    return np.concatenate([p.min(axis=0), p.max(axis=0)])
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
