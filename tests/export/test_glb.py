@@ -16,9 +16,10 @@ from scipy.spatial.transform import Rotation
 
 from monocap.body import skin_mesh
 from monocap.export.glb import read_glb
+from monocap.export.influences import skin_with, truncated_influences
 from monocap.export.livelink import LIVE_LINK_SHAPES
 from monocap.export.mesh import split_at_seams
-from monocap.export.rig import to_y_up
+from monocap.export.rig import export_names, to_y_up
 from monocap.export.target import export_work
 
 REPO = Path(__file__).resolve().parents[2]
@@ -138,7 +139,35 @@ def test_glb_layout_morph_names_and_times(glb_file, model) -> None:
     assert doc["asset"]["extras"]["monocap"]["gaps"] == [2, 3, 6]
     node_names = {n["name"] for n in doc["nodes"]}
     hands = model.joint_groups["L_hand"] + model.joint_groups["R_hand"]
-    assert len(hands) >= 30 and {model.joint_names[j] for j in hands} <= node_names
+    safe = export_names(model.joint_names)
+    assert len(hands) >= 30 and {safe[j] for j in hands} <= node_names
+    # three.js strips [ ] . : / from names and turns spaces into _: none may be there.
+    assert "wrist_L" in node_names and not any(set(n) & set("[].:/ ") for n in node_names)
+    # The mesh node is the skeleton's parent (Blender makes it the armature, no empty).
+    mesh_node = next(n for n in doc["nodes"] if "mesh" in n)
+    root = int(np.flatnonzero(model.parents < 0)[0])
+    assert mesh_node["name"] == "capture" and mesh_node["children"] == [root]
+    assert doc["scenes"][0]["nodes"][0] == doc["nodes"].index(mesh_node)
+    # The frame rate where Blender's importer shows it (scene custom properties).
+    assert doc["scenes"][0]["extras"] == {"monocap_fps": 25.0}
+
+
+def test_documented_retarget_map_names_are_in_the_file(glb_file) -> None:
+    """docs/export.md's retarget table is keyed on the exported names: all must exist."""
+    import re
+
+    out, _ = glb_file
+    doc, _ = read_glb(out.read_bytes())
+    nodes = {n["name"] for n in doc["nodes"]}
+    text = (REPO / "docs" / "export.md").read_text()
+    table = text.split("| Unity Humanoid | Mixamo | monocap (exported) |")[1].split("\n\n")[0]
+    names = set()
+    for line in table.splitlines()[2:]:
+        for name in re.findall(r"`([^`]+)`", line.split("|")[3]):
+            names.add(name)
+            if name.endswith("_L"):
+                names.add(name[:-2] + "_R")
+    assert len(names) >= 25 and names <= nodes, sorted(names - nodes)
 
 
 def test_glb_has_the_capture_camera(glb_file) -> None:
@@ -212,11 +241,18 @@ def test_glb_with_four_influences(work, model, tmp_path: Path) -> None:
     assert "JOINTS_0" in attrs and "JOINTS_1" not in attrs
     w = accessor(doc, blob, attrs["WEIGHTS_0"])
     assert np.allclose(w.sum(axis=1), 1.0, atol=1e-6)
-    # Dropping the weakest influences moves vertices, but only by millimetres.
+    # Four fitted influences move vertices by millimetres, less than the four strongest do.
     split = split_at_seams(model)
-    ours = to_y_up(skin_mesh(model, known_params(model, 0)))[split.source]
-    err = np.linalg.norm(skinned_vertices(doc, blob, 0) - ours, axis=1)
-    assert 1e-5 < err.max() < 0.03 and np.median(err) < 1e-3
+    fitted, truncated = [], []
+    for key in range(6):
+        ours = to_y_up(skin_mesh(model, known_params(model, key)))[split.source]
+        fitted.append(np.linalg.norm(skinned_vertices(doc, blob, key) - ours, axis=1))
+        p = known_params(model, key)
+        trunc = to_y_up(skin_with(model, p, truncated_influences(model, 4)))[split.source]
+        truncated.append(np.linalg.norm(trunc - ours, axis=1))
+    fitted, truncated = np.array(fitted), np.array(truncated)
+    assert 1e-5 < fitted.max() < 0.75 * truncated.max() and np.median(fitted) < 1e-4
+    assert np.percentile(fitted, 99) < np.percentile(truncated, 99)
     if shutil.which("node") is not None:
         issues = validate(out)["issues"]
         assert issues["numErrors"] == 0 and issues["numWarnings"] == 0

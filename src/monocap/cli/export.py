@@ -26,6 +26,11 @@ class StageChoice(str, Enum):
     fit = "fit"
 
 
+class UpChoice(str, Enum):
+    y = "y"
+    z = "z"
+
+
 StageOpt = Annotated[
     StageChoice | None,
     typer.Option(
@@ -57,8 +62,24 @@ def export(
     max_influences: Annotated[
         int | None,
         typer.Option(
-            help=".glb: keep the N strongest skinning influences per vertex (4 for "
-            "engines that read one JOINTS set); default all.",
+            help=".glb: the best N skinning influences per vertex, fitted to reproduce the "
+            "full skinning (4 for three.js and engines that read one JOINTS set); default all.",
+            show_default=False,
+        ),
+    ] = None,
+    up: Annotated[
+        UpChoice | None,
+        typer.Option(
+            help=".obj/.ply: the meshes' up axis (default: y for .obj, z for .ply, what "
+            "Blender's importers assume).",
+            show_default=False,
+        ),
+    ] = None,
+    timecode_start: Annotated[
+        str | None,
+        typer.Option(
+            help=".csv: time of day of the first frame, HH:MM:SS[.sss] (default 00:00:00); "
+            "Live Link Face timecodes count from it at 60 frames per second.",
             show_default=False,
         ),
     ] = None,
@@ -79,7 +100,15 @@ def export(
     rng = parse_frame_range(frames)
     body = load_body_model(model, model_dir)
     result = export_work(
-        work_dir, to, body, None if stage is None else stage.value, rng, fps, max_influences
+        work_dir,
+        to,
+        body,
+        None if stage is None else stage.value,
+        rng,
+        fps,
+        max_influences,
+        None if up is None else up.value,
+        timecode_start,
     )
     if not quiet:
         typer.echo(result.summary(), err=True)

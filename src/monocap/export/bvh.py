@@ -6,6 +6,13 @@ has six channels (absolute position in metres, then rotation), every other joint
 rotations are Euler angles in degrees in ``Zrotation Xrotation Yrotation`` order, i.e. the
 local rotation is ``Rz @ Rx @ Ry``, the order most importers (Blender, MotionBuilder) read.
 Fingers, toes and eyes are included; leaves get an ``End Site`` half their bone long.
+
+The model's root shares its head with its three children (pelvis.L, pelvis.R, spine05), and
+importers that draw a bone from a joint to its children's heads (Blender) would make it a
+zero-length bone and warn. So the file's root joint sits ``ROOT_STUB`` below the model's
+root in the rest pose, its children are offset by ``-ROOT_STUB`` and its position channels
+carry the stub's posed place: the root bone then runs from there up to the model's root
+(its tail), and forward kinematics of every other joint are unchanged.
 """
 
 from __future__ import annotations
@@ -17,6 +24,8 @@ from scipy.spatial.transform import Rotation
 
 from monocap.export.rig import RigMotion
 
+# The root bone's rest vector from its head to the model's root: 10 cm up (Y-up metres).
+ROOT_STUB = np.array([0.0, 0.1, 0.0])
 EULER_ORDER = "ZXY"  # intrinsic: R = Rz(a) Rx(b) Ry(c), written in this order
 _CHANNELS = " ".join(f"{a}rotation" for a in EULER_ORDER)
 
@@ -47,11 +56,14 @@ def hierarchy_lines(motion: RigMotion) -> list[str]:
                 ]
             )
         else:
+            offset = motion.offsets[j]
+            if motion.parents[int(motion.parents[j])] < 0:
+                offset = offset + ROOT_STUB  # a child of the root: from the stub's head
             lines.append(f"{pad}JOINT {motion.names[j]}")
             lines.extend(
                 [
                     f"{pad}{{",
-                    f"{pad}  OFFSET {_fmt(motion.offsets[j])}",
+                    f"{pad}  OFFSET {_fmt(offset)}",
                     f"{pad}  CHANNELS 3 {_CHANNELS}",
                 ]
             )
@@ -81,9 +93,14 @@ def channel_order(motion: RigMotion) -> list[int]:
 
 
 def motion_table(motion: RigMotion) -> np.ndarray:
-    """Channel values ``(F, 3 + 3J)``: root position (m), then Euler angles (degrees)."""
+    """Channel values ``(F, 3 + 3J)``: root position (m), then Euler angles (degrees).
+
+    The position is the root stub's head: the model's root minus its rotated ``ROOT_STUB``.
+    """
     order = channel_order(motion)
     n_f = motion.rotations.shape[0]
+    root = order[0]
+    stub_head = motion.root_positions - motion.rotations[:, root] @ ROOT_STUB
     rot = motion.rotations[:, order].reshape(-1, 3, 3)
     with warnings.catch_warnings():
         # Near gimbal lock scipy warns and picks one of the equivalent angle sets; any of
@@ -91,7 +108,7 @@ def motion_table(motion: RigMotion) -> np.ndarray:
         warnings.simplefilter("ignore", UserWarning)
         euler = Rotation.from_matrix(rot).as_euler(EULER_ORDER, degrees=True)
     euler = euler.reshape(n_f, -1)
-    return np.concatenate([motion.root_positions, euler], axis=1)
+    return np.concatenate([stub_head, euler], axis=1)
 
 
 def bvh_text(motion: RigMotion, fps: float) -> str:

@@ -3,9 +3,11 @@
 What the file holds (Y-up metres, subject facing +Z, see :mod:`monocap.export.rig`):
 
 - nodes 0..J-1: the model's joints (rest offsets from the fitted shape, identity rest
-  rotations), node J: the mesh, bound to them by a skin whose inverse bind matrices undo the
-  rest heads; all skinning influences are kept, largest first, so JOINTS_0/WEIGHTS_0 alone
-  hold the four strongest for engines that read one set;
+  rotations, names made safe for three.js: ``wrist_L``), node J (``capture``): the mesh,
+  parent of the root joint (so that Blender makes it the armature and the mesh its child,
+  with no empty left behind), bound to the joints by a skin whose inverse bind matrices undo
+  the rest heads; all skinning influences are kept, largest first, or with
+  ``max_influences`` the best that many per vertex (:mod:`monocap.export.influences`);
 - the mesh split at UV seams (TEXCOORD_0, v down as glTF wants), normals, and one morph
   target per expression channel (the 52 ARKit names in ``mesh.extras.targetNames``), stored
   as sparse accessors since each moves only face vertices;
@@ -28,6 +30,7 @@ import numpy as np
 
 from monocap import __version__
 from monocap.body import BodyModel, rest_vertices
+from monocap.export.influences import fit_influences, training_poses
 from monocap.export.mesh import SplitMesh, split_at_seams
 from monocap.export.rig import RigMotion, quaternions_xyzw, to_y_up
 from monocap.render import vertex_normals
@@ -38,6 +41,9 @@ _NP = {FLOAT: np.float32, UBYTE: np.uint8, USHORT: np.uint16, UINT: np.uint32}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 _MAGIC, _JSON, _BIN = 0x46546C67, 0x4E4F534A, 0x004E4942
 SKIN_COLOR = [0.80, 0.62, 0.52, 1.0]
+MESH_NODE, MESH_NAME, CAMERA_NAME = "capture", "body", "capture_camera"
+# Capture frames the fitted influences are fitted on besides the generic poses (evenly spaced).
+FIT_FRAMES = 64
 
 
 @dataclass
@@ -116,19 +122,11 @@ def base_color_png(size: int = 8) -> bytes:
     return png.tobytes()
 
 
-def skin_sets(
-    index: np.ndarray, weight: np.ndarray, limit: int | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Influences ``(V, k)`` sorted strongest first and padded to ``(V, 4n)``, sums = 1.
-
-    ``limit`` keeps only the strongest ``limit`` per vertex (renormalised), for engines
-    that take four (one JOINTS set) or eight.
-    """
+def skin_sets(index: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Influences ``(V, k)`` sorted strongest first and padded to ``(V, 4n)``, sums = 1."""
     order = np.argsort(-weight, axis=1, kind="stable")
     idx = np.take_along_axis(index, order, axis=1)
     w = np.take_along_axis(weight, order, axis=1).astype(np.float64)
-    if limit is not None:
-        idx, w = idx[:, :limit], w[:, :limit]
     pad = -idx.shape[1] % 4
     idx = np.pad(idx, ((0, 0), (0, pad)))
     w = np.pad(w, ((0, 0), (0, pad)))
@@ -149,16 +147,19 @@ class GlbContent:
     camera: tuple[float, float] | None = None
     # Skinning influences kept per vertex (None: all the model has).
     max_influences: int | None = None
+    # The capture's poses theta (F, J, 3), used with max_influences: the fitted weights are
+    # fitted on (up to FIT_FRAMES of) them as well as on the generic pose set.
+    theta: np.ndarray | None = None
 
 
 def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
     """The complete ``.glb`` file for ``content`` (see the module docstring)."""
     b = _Builder()
     split = split_at_seams(model)
-    prim = _primitive(b, model, split, content.phi, content.max_influences)
+    prim = _primitive(b, model, split, content.phi, _influences(model, content))
     n_j = model.n_joints
     names = list(model.expr_names)
-    mesh: dict[str, Any] = {"name": "body", "primitives": [prim]}
+    mesh: dict[str, Any] = {"name": MESH_NAME, "primitives": [prim]}
     if names:
         prim["targets"] = _morph_targets(b, model, split)
         mesh["weights"] = [0.0] * len(names)
@@ -174,9 +175,9 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
         if kids[j]:
             node["children"] = kids[j]
         nodes.append(node)
-    nodes.append({"name": "body", "mesh": 0, "skin": 0})
     root = int(np.flatnonzero(motion.parents < 0)[0])
-    scene_nodes = [root, n_j]
+    nodes.append({"name": MESH_NODE, "mesh": 0, "skin": 0, "children": [root]})
+    scene_nodes = [n_j]
     cameras = []
     if content.camera is not None:
         # The exported axes are the capture camera's turned about x by a half turn, so the
@@ -184,12 +185,12 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
         yfov, aspect = content.camera
         cameras = [
             {
-                "name": "capture camera",
+                "name": CAMERA_NAME,
                 "type": "perspective",
                 "perspective": {"yfov": float(yfov), "aspectRatio": float(aspect), "znear": 0.01},
             }
         ]
-        nodes.append({"name": "capture camera", "camera": 0})
+        nodes.append({"name": CAMERA_NAME, "camera": 0})
         scene_nodes.append(len(nodes) - 1)
     ibm = np.tile(np.eye(4), (n_j, 1, 1))
     ibm[:, :3, 3] = -motion.rest_heads
@@ -206,7 +207,10 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
             "extras": content.extras,
         },
         "scene": 0,
-        "scenes": [{"name": "capture", "nodes": scene_nodes}],
+        # Blender's importer makes scene extras custom properties of its scene: the rate
+        # to set (Output Properties > Frame Rate) before importing, since it keys glTF
+        # seconds at the scene's own rate.
+        "scenes": [{"name": "capture", "nodes": scene_nodes, "extras": _scene_extras(content)}],
         "nodes": nodes,
         "meshes": [mesh],
         "skins": [skin],
@@ -234,12 +238,33 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
     return pack_glb(doc, bytes(b.blob))
 
 
+def _scene_extras(content: GlbContent) -> dict[str, Any]:
+    info = content.extras.get("monocap", {})
+    out: dict[str, Any] = {}
+    if "fps" in info:
+        out["monocap_fps"] = info["fps"]
+    return out
+
+
+def _influences(model: BodyModel, content: GlbContent) -> tuple[np.ndarray, np.ndarray]:
+    """Skinning influences ``(V, 4n)`` index and weight: all the model's, or fitted ones."""
+    limit = content.max_influences
+    if limit is None or limit >= int((model.skin_weight > 0).sum(axis=1).max()):
+        return skin_sets(model.skin_index, model.skin_weight)
+    poses = None
+    if content.theta is not None and len(content.theta):
+        pick = np.unique(np.linspace(0, len(content.theta) - 1, FIT_FRAMES).round().astype(int))
+        poses = np.concatenate([np.asarray(content.theta, float)[pick], training_poses(model)])
+    inf = fit_influences(model, content.phi, limit, poses)
+    return skin_sets(inf.index, inf.weight)
+
+
 def _primitive(
     b: _Builder,
     model: BodyModel,
     split: SplitMesh,
     phi: np.ndarray,
-    max_influences: int | None = None,
+    influences: tuple[np.ndarray, np.ndarray],
 ) -> dict[str, Any]:
     rest = to_y_up(rest_vertices(model, phi))
     normals = vertex_normals(rest, model.faces)
@@ -254,7 +279,7 @@ def _primitive(
             np.stack([split.uv[:, 0], 1.0 - split.uv[:, 1]], 1), "VEC2", FLOAT, ARRAY_BUFFER
         ),
     }
-    idx, w = skin_sets(model.skin_index, model.skin_weight, max_influences)
+    idx, w = influences
     jtype = UBYTE if model.n_joints <= 256 else USHORT
     for s in range(idx.shape[1] // 4):
         cols = slice(4 * s, 4 * s + 4)

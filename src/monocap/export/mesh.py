@@ -3,13 +3,16 @@
 The model indexes positions and UVs separately (``faces`` into V vertices, ``uv_faces`` into
 U texture vertices, seams duplicating texture vertices). OBJ can say that, but glTF and PLY
 keep one attribute set per vertex, so :func:`split_at_seams` makes one vertex per distinct
-(position, uv) pair. Per-frame meshes are written by trimesh in the Y-up exchange axes.
+(position, uv) pair. Per-frame meshes are written by trimesh, Y-up or Z-up (:class:`UpAxis`):
+Blender's OBJ importer assumes Y up (forward -Z), its PLY importer Z up (forward Y), so each
+format's default is the axis its importer expects.
 """
 
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
@@ -17,13 +20,24 @@ import trimesh
 
 from monocap.body import BodyModel, skin_mesh
 from monocap.body.mesh import split_uv_seams
-from monocap.export.rig import to_y_up
+from monocap.export.rig import to_y_up, to_z_up
 from monocap.export.sequence import StageSequence
 from monocap.io.npz import write_bytes_atomic
 
 log = logging.getLogger(__name__)
 
 MTL_NAME = "body.mtl"
+
+
+class UpAxis(str, Enum):
+    """The vertical axis of per-frame meshes: ``y`` (subject facing +Z) or ``z`` (facing -Y)."""
+
+    y = "y"
+    z = "z"
+
+
+# The axis each format's importers assume (Blender: OBJ Y up, PLY Z up; MeshLab either).
+DEFAULT_UP: dict[str, UpAxis] = {"obj": UpAxis.y, "ply": UpAxis.z}
 
 
 @dataclass(frozen=True)
@@ -46,9 +60,12 @@ def split_at_seams(model: BodyModel) -> SplitMesh:
     )
 
 
-def frame_meshes_y_up(model: BodyModel, seq: StageSequence, split: SplitMesh, i: int) -> np.ndarray:
-    """Posed split vertices ``(V', 3)`` metres, Y-up, of the ``i``-th present frame."""
-    return to_y_up(skin_mesh(model, seq.params(i)))[split.source]
+def frame_vertices(
+    model: BodyModel, seq: StageSequence, split: SplitMesh, i: int, up: UpAxis = UpAxis.y
+) -> np.ndarray:
+    """Posed split vertices ``(V', 3)`` metres of the ``i``-th present frame, ``up`` axes."""
+    verts = skin_mesh(model, seq.params(i))
+    return (to_z_up(verts) if up is UpAxis.z else to_y_up(verts))[split.source]
 
 
 def mesh_for_frame(vertices: np.ndarray, split: SplitMesh) -> trimesh.Trimesh:
@@ -58,18 +75,20 @@ def mesh_for_frame(vertices: np.ndarray, split: SplitMesh) -> trimesh.Trimesh:
 
 
 def write_mesh_folder(
-    folder: Path, model: BodyModel, seq: StageSequence, suffix: str
+    folder: Path, model: BodyModel, seq: StageSequence, suffix: str, up: UpAxis | None = None
 ) -> list[Path]:
     """Write ``folder/NNNNNN.<suffix>`` for every present frame; returns the paths.
 
     ``suffix`` is ``"obj"`` or ``"ply"``. OBJ files carry ``vt`` lines, PLY files per-vertex
-    ``s``/``t`` texture coordinates (trimesh's exporters).
+    ``s``/``t`` texture coordinates (trimesh's exporters). ``up`` defaults to the format's
+    :data:`DEFAULT_UP`.
     """
+    up = DEFAULT_UP[suffix] if up is None else UpAxis(up)
     split = split_at_seams(model)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for i, index in enumerate(seq.frames):
-        mesh = mesh_for_frame(frame_meshes_y_up(model, seq, split, i), split)
+        mesh = mesh_for_frame(frame_vertices(model, seq, split, i, up), split)
         path = folder / f"{int(index):06d}.{suffix}"
         if suffix == "obj":
             # Every frame shares one material (trimesh's plain default), written once.

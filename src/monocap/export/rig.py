@@ -19,11 +19,42 @@ from monocap.body import BodyModel, effective_pose, lbs, rest_joints
 
 # Camera/model coordinates -> Y-up exchange coordinates (a proper rotation: det = +1).
 Y_UP = np.diag([1.0, -1.0, -1.0])
+# Camera/model coordinates -> Z-up (Blender's own axes, what its PLY importer assumes):
+# x right, z up, subject facing -Y (Blender's front view looks along +Y at them).
+Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+# Characters three.js strips from node names (PropertyBinding.sanitizeNodeName), so a name
+# with one of them no longer matches after loading: "wrist.L" becomes "wristL".
+_RESERVED = "[].:/"
+
+
+def export_name(name: str) -> str:
+    """A joint name every exchange format keeps as it is: ``wrist.L`` -> ``wrist_L``.
+
+    Dots and the other characters three.js removes become ``_``, spaces too (three.js
+    turns them into ``_``). Blender reads ``_L`` / ``_R`` as left / right like ``.L``.
+    """
+    out = name.replace(" ", "_")
+    for c in _RESERVED:
+        out = out.replace(c, "_")
+    return out
+
+
+def export_names(names: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """:func:`export_name` of each; ValueError if two would become one."""
+    out = tuple(export_name(n) for n in names)
+    if len(set(out)) != len(out):
+        raise ValueError("joint names collide once made safe for exchange formats")
+    return out
 
 
 def to_y_up(points: np.ndarray) -> np.ndarray:
     """Points ``(..., 3)`` metres from camera coordinates to the Y-up exchange axes."""
     return np.asarray(points, np.float64) * np.diag(Y_UP)
+
+
+def to_z_up(points: np.ndarray) -> np.ndarray:
+    """Points ``(..., 3)`` metres from camera coordinates to Z-up axes (subject facing -Y)."""
+    return np.asarray(points, np.float64) @ Z_UP.T
 
 
 def rotations_to_y_up(rot: np.ndarray) -> np.ndarray:
@@ -35,9 +66,11 @@ def rotations_to_y_up(rot: np.ndarray) -> np.ndarray:
 class RigMotion:
     """A skeleton with constant bone offsets and per-frame local rotations, Y-up metres.
 
-    ``rest_heads`` (J, 3) rest joint heads; ``offsets`` (J, 3) head minus parent head (the
-    root's is its rest head); ``rotations`` (F, J, 3, 3) local rotations relative to the
-    parent; ``root_positions`` (F, 3) the posed root head; ``times`` (F,) seconds.
+    ``names`` are the exchange names (:func:`export_name`: ``wrist_L`` for the model's
+    ``wrist.L``); ``rest_heads`` (J, 3) rest joint heads; ``offsets`` (J, 3) head minus
+    parent head (the root's is its rest head); ``rotations`` (F, J, 3, 3) local rotations
+    relative to the parent; ``root_positions`` (F, 3) the posed root head; ``times`` (F,)
+    seconds.
     """
 
     names: tuple[str, ...]
@@ -96,7 +129,7 @@ def rig_motion(
     heads, offsets = rest_skeleton(model, phi)
     root = int(np.flatnonzero(model.parents < 0)[0])
     return RigMotion(
-        names=tuple(model.joint_names),
+        names=export_names(model.joint_names),
         parents=np.asarray(model.parents, np.int64),
         rest_heads=heads,
         offsets=offsets,

@@ -50,6 +50,7 @@ FORMATS: dict[str, str] = {
     ".npz": "npz",
 }
 FOLDER_FORMATS = ("obj", "ply")
+INFLUENCE_FORMATS = ("glb",)
 # Used when the work directory does not know its frame rate (images without --fps).
 DEFAULT_FPS = 30.0
 
@@ -138,15 +139,28 @@ def export_work(
     frames: FrameRange | None = None,
     fps: float | None = None,
     max_influences: int | None = None,
+    up: str | None = None,
+    timecode_start: str | None = None,
 ) -> ExportResult:
     """Export ``stage`` (default: refine if present, else fit) of ``work_dir`` to ``target``.
 
-    ``max_influences`` (glb only) caps the skinning influences per vertex.
+    ``max_influences`` (glb, fbx) fits that many skinning influences per vertex; ``up``
+    (``"y"`` / ``"z"``, obj and ply only) the meshes' vertical axis, default the format's;
+    ``timecode_start`` (csv only, ``HH:MM:SS[.sss]``) the time of day of the first frame.
     """
     target = Path(target)
     kind = format_of(target)
     if max_influences is not None and not 1 <= max_influences <= 64:
         raise UsageError(f"--max-influences must be between 1 and 64, not {max_influences}")
+    if max_influences is not None and kind not in INFLUENCE_FORMATS:
+        raise UsageError(f"--max-influences applies to {', '.join(INFLUENCE_FORMATS)}, not .{kind}")
+    if up is not None and kind not in FOLDER_FORMATS:
+        raise UsageError(f"--up applies to .obj and .ply meshes, not .{kind} (fixed axes)")
+    if up is not None and up not in {a.value for a in mesh.UpAxis}:
+        raise UsageError(f"--up must be y or z, not {up!r}")
+    if timecode_start is not None and kind != "csv":
+        raise UsageError(f"--timecode-start applies to .csv (Live Link Face), not .{kind}")
+    start = 0.0 if timecode_start is None else livelink.parse_time_of_day(timecode_start)
     out = output_path(target, kind)
     check_writable(out, kind in FOLDER_FORMATS)
     work = WorkDir(work_dir)
@@ -167,14 +181,14 @@ def export_work(
     files: tuple[Path, ...] = (out,)
     try:
         if kind in FOLDER_FORMATS:
-            files = tuple(mesh.write_mesh_folder(out, model, seq, kind))
+            files = tuple(mesh.write_mesh_folder(out, model, seq, kind, up and mesh.UpAxis(up)))
         elif kind == "npz":
             # An assumed rate would invent times: keep frame indices then (fps 0).
             write_npz(out, data.export_arrays(model, seq, meta.camera, None if assumed else rate))
         else:
             out.parent.mkdir(parents=True, exist_ok=True)
             blob, filled = _encode(
-                kind, model, seq, meta.camera, rate, meta.image_size, max_influences, assumed
+                kind, model, seq, meta.camera, rate, meta.image_size, max_influences, assumed, start
             )
             write_bytes_atomic(out, blob)
     except PermissionError as err:
@@ -224,13 +238,14 @@ def _encode(
     image_size: tuple[int, int] = (0, 0),
     max_influences: int | None = None,
     fps_assumed: bool = False,
+    start: float = 0.0,
 ) -> tuple[bytes, tuple[int, ...]]:
     """The bytes of a single-file format, and the frames BVH had to interpolate."""
     if kind == "json":
         arrays = data.export_arrays(model, seq, cam, None if fps_assumed else fps)
         return data.json_text(arrays, seq.failed).encode(), ()
     if kind == "csv":
-        text = livelink.livelink_csv(model, seq.frames, seq.sigma, seq.theta, fps)
+        text = livelink.livelink_csv(model, seq.frames, seq.sigma, seq.theta, fps, start)
         return text.encode(), ()
     times = (seq.frames - seq.frames[0]) / fps
     motion = rig_motion(model, seq.theta, seq.t, seq.shape(), times)
@@ -253,5 +268,6 @@ def _encode(
         extras,
         camera=_gltf_camera(cam, image_size),
         max_influences=max_influences,
+        theta=seq.theta,
     )
     return glb.glb_bytes(model, content), ()
