@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 
-.PHONY: install test bench accuracy lint clean
+.PHONY: install test test-blender bench accuracy lint clean
 
 install: $(BIN)/monocap
 	$(BIN)/monocap models fetch
@@ -25,6 +25,22 @@ lint:
 test: lint
 	$(BIN)/python -m pytest -q
 
+# Round trips through real Blender (bpy from PyPI, about 1 GB with its environment), kept
+# out of the plain install: its own environment, Python 3.11 as the bpy wheel needs.
+BLENDER_VENV ?= .venv-blender
+BPY_VERSION  ?= 4.5.17
+
+test-blender: $(BLENDER_VENV)/bin/monocap
+	$(BLENDER_VENV)/bin/python -m pytest -q -p no:cacheprovider tests/blender
+
+$(BLENDER_VENV)/bin/monocap: pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' || { \
+		echo "make test-blender: bpy $(BPY_VERSION) needs Python 3.11; run with PYTHON=python3.11"; exit 1; }
+	$(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(BLENDER_VENV)/bin/python -m pip install --quiet 'bpy==$(BPY_VERSION)' -e '.[dev,blender]'
+	@touch $@
+
 bench:
 	$(BIN)/python -m bench
 
@@ -33,4 +49,4 @@ accuracy:
 	$(BIN)/python tools/accuracy.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(BLENDER_VENV) build *.egg-info src/*.egg-info .pytest_cache .ruff_cache

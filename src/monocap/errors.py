@@ -97,3 +97,9 @@ class BadGroundTruth(MonocapError):
     """A ground-truth file (gt.npz, COCO-WholeBody JSON, joints npz) is unreadable or unusable."""
 
     exit_code = 15
+
+
+class MissingExtra(MonocapError):
+    """An optional dependency that a command needs is not installed (e.g. bpy for FBX)."""
+
+    exit_code = 16

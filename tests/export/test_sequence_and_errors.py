@@ -93,7 +93,7 @@ def test_not_a_work_dir(tmp_path: Path, model) -> None:
 
 def test_unknown_extension_and_directory_target(work, model, tmp_path: Path) -> None:
     with pytest.raises(UsageError, match="unknown format"):
-        export_work(work.root, tmp_path / "x.fbx", model)
+        export_work(work.root, tmp_path / "x.abc", model)
     (tmp_path / "dir.glb").mkdir()
     with pytest.raises(UsageError, match="is a directory"):
         export_work(work.root, tmp_path / "dir.glb", model)
@@ -165,7 +165,7 @@ def test_cli_export_frames_and_stage(gappy_work, tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "code", "message"),
     [
-        (["--to", "x.fbx"], UsageError.exit_code, "unknown format"),
+        (["--to", "x.abc"], UsageError.exit_code, "unknown format"),
         (["--to", "x.bvh", "--stage", "refine"], StageInputMissing.exit_code, "no refine results"),
         (["--to", "x.bvh", "--frames", "9:3"], UsageError.exit_code, "range is empty"),
         (["--to", "x.bvh", "--frames", "100:200"], NoFrames.exit_code, "no readable results"),

@@ -46,8 +46,8 @@ def export(
         Path,
         typer.Option(
             "--to",
-            help="Output file; the extension picks the format: .glb .bvh .obj "
-            ".ply (a folder of per-frame meshes) .csv .json .npz.",
+            help="Output file; the extension picks the format: .glb .fbx (needs "
+            "monocap[blender]) .bvh .obj .ply (a folder of per-frame meshes) .csv .json .npz.",
             show_default=False,
         ),
     ],
@@ -62,7 +62,7 @@ def export(
     max_influences: Annotated[
         int | None,
         typer.Option(
-            help=".glb: the best N skinning influences per vertex, fitted to reproduce the "
+            help=".glb/.fbx: the best N skinning influences per vertex, fitted to reproduce the "
             "full skinning (4 for three.js and engines that read one JOINTS set); default all.",
             show_default=False,
         ),
@@ -87,7 +87,7 @@ def export(
     model_dir: ModelDirOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary line.")] = False,
 ) -> None:
-    """Export WORK's motion: glTF (skinned mesh, morphs, animation), BVH, meshes, CSV, JSON.
+    """Export WORK's motion: glTF/FBX (skinned mesh, morphs, animation), BVH, meshes, CSV, JSON.
 
     Frames without a result are skipped and listed as gaps (BVH interpolates them, since it
     has one fixed frame time). docs/export.md describes every format.

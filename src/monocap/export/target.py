@@ -2,6 +2,7 @@
 
 ========  ===============================================================================
 .glb      skinned mesh + skeleton + 52 ARKit morph targets + animation (:mod:`.glb`)
+.fbx      the same through Blender's FBX exporter, when bpy is installed (:mod:`.fbx`)
 .bvh      skeleton with the fitted shape's offsets, per-frame rotations (:mod:`.bvh`)
 .obj      a folder ``NAME/`` of per-frame meshes ``NNNNNN.obj`` with UVs (:mod:`.mesh`)
 .ply      the same as binary PLY
@@ -26,7 +27,7 @@ import numpy as np
 
 from monocap.body.model import BodyModel
 from monocap.errors import PermissionDenied, UsageError
-from monocap.export import bvh, data, glb, livelink, mesh
+from monocap.export import bvh, data, fbx, glb, livelink, mesh
 from monocap.export.rig import fill_gaps, rig_motion
 from monocap.export.sequence import (
     FrameRange,
@@ -42,6 +43,7 @@ log = logging.getLogger(__name__)
 
 FORMATS: dict[str, str] = {
     ".glb": "glb",
+    ".fbx": "fbx",
     ".bvh": "bvh",
     ".obj": "obj",
     ".ply": "ply",
@@ -50,7 +52,7 @@ FORMATS: dict[str, str] = {
     ".npz": "npz",
 }
 FOLDER_FORMATS = ("obj", "ply")
-INFLUENCE_FORMATS = ("glb",)
+INFLUENCE_FORMATS = ("glb", "fbx")
 # Used when the work directory does not know its frame rate (images without --fps).
 DEFAULT_FPS = 30.0
 
@@ -82,7 +84,7 @@ class ExportResult:
             if self.failed:
                 line += f" ({len(self.failed)} failed)"
         if self.filled:
-            line += f"; interpolated in the BVH: {format_ranges(self.filled)}"
+            line += f"; interpolated in the {self.kind.upper()}: {format_ranges(self.filled)}"
         return line
 
 
@@ -161,6 +163,8 @@ def export_work(
     if timecode_start is not None and kind != "csv":
         raise UsageError(f"--timecode-start applies to .csv (Live Link Face), not .{kind}")
     start = 0.0 if timecode_start is None else livelink.parse_time_of_day(timecode_start)
+    if kind == "fbx":
+        fbx.require_bpy()  # before any work: a missing extra is a one-line answer
     out = output_path(target, kind)
     check_writable(out, kind in FOLDER_FORMATS)
     work = WorkDir(work_dir)
@@ -182,6 +186,23 @@ def export_work(
     try:
         if kind in FOLDER_FORMATS:
             files = tuple(mesh.write_mesh_folder(out, model, seq, kind, up and mesh.UpAxis(up)))
+        elif kind == "fbx":
+            out.parent.mkdir(parents=True, exist_ok=True)
+            blob, _ = _encode(
+                "glb", model, seq, meta.camera, rate, meta.image_size, max_influences, assumed
+            )
+            span = seq.frames[-1] - seq.frames[0] + 1
+            filled = tuple(
+                int(i)
+                for i in np.setdiff1d(np.arange(seq.frames[0], seq.frames[-1] + 1), seq.frames)
+            )
+            # Written beside the target, then renamed: a file on disk is complete or absent.
+            partial = out.with_name(f".{out.name}.partial.fbx")
+            try:
+                fbx.glb_to_fbx(blob, partial, rate, int(span))
+                os.replace(partial, out)
+            finally:
+                partial.unlink(missing_ok=True)
         elif kind == "npz":
             # An assumed rate would invent times: keep frame indices then (fps 0).
             write_npz(out, data.export_arrays(model, seq, meta.camera, None if assumed else rate))
