@@ -44,14 +44,16 @@ class Keypoints:
 
 @dataclass(frozen=True)
 class Orientations:
-    """Part orientations from L: ``direction (P, 3) float32`` unit, ``confidence (P,)``.
+    """Part orientations: ``dirs (P, 3)`` unit vectors parent -> child in camera axes,
+    ``conf (P,)`` in [0, 1]; the one class for detect (float32, from L) and fit (float64).
 
-    ``confidence`` is the length of the mean L vector along the segment (1 when every sample
-    holds the same unit vector, 0 when the field is empty there); direction is zero where 0.
+    From :func:`extract_pofs`, ``conf`` is the length of the mean L vector along the segment
+    (1 when every sample holds the same unit vector, 0 when the field is empty there); a
+    direction is zero where its confidence is 0.
     """
 
-    direction: np.ndarray
-    confidence: np.ndarray
+    dirs: np.ndarray
+    conf: np.ndarray
 
 
 def rasterise_heatmaps(
@@ -232,4 +234,4 @@ def extract_pofs(
         if norm > 1e-6:
             direction[p] = mean / norm
             confidence[p] = min(norm, 1.0)
-    return Orientations(direction=direction, confidence=confidence)
+    return Orientations(dirs=direction, conf=confidence)

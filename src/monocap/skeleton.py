@@ -11,6 +11,8 @@ paper likewise ignores the face contour); ``FACE_MESH_INDEX`` gives each one's i
 
 from __future__ import annotations
 
+from enum import Enum
+
 import numpy as np
 
 BODY_KEYPOINTS: tuple[str, ...] = (
@@ -146,3 +148,75 @@ def hand_keypoint_names(side: str) -> tuple[str, ...]:
     if side not in ("L", "R"):
         raise ValueError(f"side must be 'L' or 'R', not {side!r}")
     return tuple(f"{side}_{name}" for name in HAND_KEYPOINTS)
+
+
+class Group(str, Enum):
+    """The keypoint groups: one vocabulary for detect, the body model, fit, eval and export.
+
+    A member is its name as a string (``Group.L_hand == "L_hand"``, a dict keyed by groups
+    is read with plain names), so files keep the names they always had. ``Group.parse``
+    checks a name where it comes in. Detect records spell the two hands' field prefixes
+    ``left_hand`` / ``right_hand`` (docs/format.md); :attr:`record_prefix` is that spelling.
+    """
+
+    body = "body"
+    L_hand = "L_hand"
+    R_hand = "R_hand"
+    L_foot = "L_foot"
+    R_foot = "R_foot"
+    face = "face"
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+    @classmethod
+    def parse(cls, name: str) -> Group:
+        """The group called ``name``; ValueError naming the choices when there is none."""
+        try:
+            return cls(name)
+        except ValueError as err:
+            choices = ", ".join(g.value for g in cls)
+            raise ValueError(f"unknown keypoint group {name!r} (one of {choices})") from err
+
+    @property
+    def is_hand(self) -> bool:
+        return self in (Group.L_hand, Group.R_hand)
+
+    @property
+    def is_foot(self) -> bool:
+        return self in (Group.L_foot, Group.R_foot)
+
+    @property
+    def keypoint_names(self) -> tuple[str, ...]:
+        """The group's K keypoint names, in record order (a hand's are a left hand's)."""
+        if self is Group.body:
+            return BODY_KEYPOINTS
+        if self.is_hand:
+            return HAND_KEYPOINTS
+        if self.is_foot:
+            return FOOT_KEYPOINTS
+        return FACE_KEYPOINTS
+
+    @property
+    def parts(self) -> tuple[tuple[int, int], ...]:
+        """The (parent, child) parts with a POF; empty for the feet and the face."""
+        if self is Group.body:
+            return BODY_PARTS
+        return HAND_PARTS if self.is_hand else ()
+
+    @property
+    def record_prefix(self) -> str:
+        """The prefix of this group's fields in detect records (``left_hand_xy``, ...); the
+        two feet share ``feet_xy`` (2, 3, 2) and ``feet_conf`` (2, 3), left foot first."""
+        if self.is_foot:
+            return "feet"
+        return {Group.L_hand: "left_hand", Group.R_hand: "right_hand"}.get(self, self.value)
+
+
+# Every group, in the order the body model and fit stack them.
+KEYPOINT_GROUPS: tuple[Group, ...] = tuple(Group)
+# The groups with Part Orientation Fields.
+POF_GROUPS: tuple[Group, ...] = tuple(g for g in Group if g.parts)

@@ -44,8 +44,8 @@ def test_round_trip_recovers_joints_and_orientations(parts, k, dtype) -> None:
         np.testing.assert_allclose(kp.confidence, conf, atol=0.05)
         # Orientations from the extracted (not the true) joints, as the fitter will get them.
         ori = pof.extract_pofs(l_maps, kp.xy, parts)
-        assert _angle_deg(ori.direction, direction).max() < 1.0
-        assert ori.confidence.min() > 0.2
+        assert _angle_deg(ori.dirs, direction).max() < 1.0
+        assert ori.conf.min() > 0.2
 
 
 def test_pof_is_zero_outside_the_part_rectangle() -> None:
@@ -68,7 +68,7 @@ def test_foreshortened_part_uses_a_disc_and_still_extracts() -> None:
     field = pof.rasterise_pofs(xy, d, parts, SHAPE)
     assert (np.abs(field).sum(axis=0) > 0).sum() >= 1
     ori = pof.extract_pofs(field, xy, parts)
-    assert _angle_deg(ori.direction, d / np.linalg.norm(d)).max() < 1.0
+    assert _angle_deg(ori.dirs, d / np.linalg.norm(d)).max() < 1.0
 
 
 def test_missing_inputs_give_empty_channels_and_nan_keypoints() -> None:
@@ -78,7 +78,7 @@ def test_missing_inputs_give_empty_channels_and_nan_keypoints() -> None:
     kp = pof.extract_keypoints(s)
     assert np.isnan(kp.xy[1]).all() and kp.confidence[1] == 0.0
     ori = pof.extract_pofs(np.zeros((3, *SHAPE)), kp.xy, np.array([[0, 1]]))
-    assert ori.confidence[0] == 0.0 and not ori.direction.any()
+    assert ori.conf[0] == 0.0 and not ori.dirs.any()
 
 
 def test_invalid_part_is_not_drawn() -> None:

@@ -70,7 +70,7 @@ def test_measurements_match_maps_and_world() -> None:
     cos = np.sum(bone * d, axis=1)
     assert cos.min() > 0.95  # only the small ray rotation separates them
     ori = pof.extract_pofs(rec["body_L"].astype(np.float32), kp.xy, parts)
-    assert np.sum(ori.direction * d, axis=1)[rec["body_dir_conf"] > 0].min() > 0.99
+    assert np.sum(ori.dirs * d, axis=1)[rec["body_dir_conf"] > 0].min() > 0.99
 
 
 def test_feet_and_face_records() -> None:

@@ -16,8 +16,9 @@ import scipy.sparse as sp
 
 from monocap.body import lbs
 from monocap.errors import BadModelFile, UsageError
+from monocap.skeleton import KEYPOINT_GROUPS, POF_GROUPS, Group
 
-KEYPOINT_GROUPS: tuple[str, ...] = ("body", "L_hand", "R_hand", "L_foot", "R_foot", "face")
+__all__ = ["KEYPOINT_GROUPS", "BodyModel", "BodyParams", "KeypointGroup", "PriorBlock", "validate"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,12 +71,12 @@ class BodyModel:
     expr_basis: np.ndarray  # (Vf, 3, E) metres per unit sigma
     skin_index: np.ndarray  # (V, k) int64
     skin_weight: np.ndarray  # (V, k) float64, rows sum to 1
-    keypoints: dict[str, KeypointGroup]
+    keypoints: dict[Group, KeypointGroup]  # keys: skeleton.Group (plain names read them)
     joint_groups: dict[str, tuple[int, ...]]  # named sets of joints the fitter may free
     coupling_dst: np.ndarray  # (C,) int64: theta_eff[dst] += M @ theta[src]
     coupling_src: np.ndarray  # (C,) int64
     coupling_matrix: np.ndarray  # (C, 3, 3)
-    prior: dict[str, PriorBlock]
+    prior: dict[Group, PriorBlock]  # per POF group (body, L_hand, R_hand) the model has
     limit_frames: np.ndarray  # (J, 3, 3) columns: anatomical axes (twist, flex, abduct)
     limit_lower: np.ndarray  # (J, 3) radians about those axes
     limit_upper: np.ndarray  # (J, 3)
@@ -166,6 +167,10 @@ def validate(model: BodyModel, where: str) -> None:
         problems.append("parents not ordered root first")
     if model.skin_index.size and (model.skin_index.min() < 0 or model.skin_index.max() >= n_j):
         problems.append("skin_index out of range")
+    unknown = [str(k) for k in model.keypoints if k not in KEYPOINT_GROUPS]
+    unknown += [f"prior {k}" for k in model.prior if k not in POF_GROUPS]
+    if unknown:
+        problems.append(f"unknown group names {unknown}")
     for kname, kp in model.keypoints.items():
         if (kp.vertex_index.size and kp.vertex_index.max() >= n_v) or (
             kp.joint_index.size and kp.joint_index.max() >= n_j

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from monocap.body.model import KEYPOINT_GROUPS, BodyModel, KeypointGroup, PriorBlock, validate
+from monocap.body.model import BodyModel, KeypointGroup, PriorBlock, validate
 from monocap.errors import BadModelFile, SourceNotFound
+from monocap.skeleton import KEYPOINT_GROUPS, Group
 
 FORMAT_VERSION = 1
 
@@ -93,11 +94,18 @@ def read_body_model(path: Path) -> BodyModel:
     return model
 
 
+def _group(name: str) -> Group:
+    try:
+        return Group.parse(name)
+    except ValueError as err:
+        raise BadModelFile(f"prior block: {err}") from err
+
+
 def _from_arrays(data) -> BodyModel:
     keypoints = {}
     for kname in KEYPOINT_GROUPS:
         if f"kp__{kname}__names" not in data:
-            continue
+            continue  # an unknown group's arrays are left unread (docs/body_model.md)
         p = f"kp__{kname}__"
         keypoints[kname] = KeypointGroup(
             names=tuple(str(s) for s in data[p + "names"]),
@@ -110,7 +118,7 @@ def _from_arrays(data) -> BodyModel:
         )
     groups = {str(g): tuple(int(j) for j in data[f"group__{g}"]) for g in data["group_names"]}
     prior = {
-        str(n): PriorBlock(
+        _group(str(n)): PriorBlock(
             joints=_i64(data, f"prior__{n}__joints"),
             mu=_f64(data, f"prior__{n}__mu"),
             A=_f64(data, f"prior__{n}__A"),

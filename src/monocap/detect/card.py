@@ -182,6 +182,6 @@ def run_card_network(
         affine,
         xy,
         kp.confidence,
-        ori.direction,
-        (ori.confidence * (conf_joint > 0)).astype(np.float32),
+        ori.dirs,
+        (ori.conf * (conf_joint > 0)).astype(np.float32),
     )

@@ -175,8 +175,8 @@ class FrameDetection:
             "body_landmarks_conf": self.body_landmarks_conf.astype(np.float32),
             "body_world": self.body_world.astype(np.float32),
         }
-        rec.update(self.body.fields("body"))
-        rec.update(self.left_hand.fields("left_hand"))
-        rec.update(self.right_hand.fields("right_hand"))
+        rec.update(self.body.fields(skeleton.Group.body.record_prefix))
+        rec.update(self.left_hand.fields(skeleton.Group.L_hand.record_prefix))
+        rec.update(self.right_hand.fields(skeleton.Group.R_hand.record_prefix))
         rec.update(self.face.fields())
         return rec

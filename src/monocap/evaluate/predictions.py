@@ -16,11 +16,13 @@ import numpy as np
 from monocap.errors import StageInputMissing
 from monocap.evaluate.groundtruth import K_STANDARD, SLICES, standard_from_groups
 from monocap.io.workdir import WorkDir
+from monocap.skeleton import KEYPOINT_GROUPS
 
 log = logging.getLogger(__name__)
 
 STAGE_FIELDS = ("keypoints", "keypoint_groups", "keypoint_starts", "camera")
-DETECT_GROUPS = {"body": "body", "left_hand": "L_hand", "right_hand": "R_hand", "face": "face"}
+# Detect record field prefix -> keypoint group (the feet are stacked in feet_xy, left first).
+DETECT_GROUPS = {g.record_prefix: g.value for g in KEYPOINT_GROUPS if not g.is_foot}
 DETECT_FIELDS = tuple(f"{p}_{s}" for p in DETECT_GROUPS for s in ("xy", "conf")) + (
     "feet_xy",
     "feet_conf",

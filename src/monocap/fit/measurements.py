@@ -15,20 +15,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from monocap import skeleton
+from monocap.pof import Orientations
+from monocap.skeleton import KEYPOINT_GROUPS, POF_GROUPS, Group
 
-KEYPOINT_GROUPS: dict[str, int] = {
-    "body": len(skeleton.BODY_KEYPOINTS),
-    "L_hand": len(skeleton.HAND_KEYPOINTS),
-    "R_hand": len(skeleton.HAND_KEYPOINTS),
-    "L_foot": len(skeleton.FOOT_KEYPOINTS),
-    "R_foot": len(skeleton.FOOT_KEYPOINTS),
-    "face": len(skeleton.FACE_KEYPOINTS),
-}
-PART_GROUPS: dict[str, np.ndarray] = {
-    "body": skeleton.parts_array(skeleton.BODY_PARTS),
-    "L_hand": skeleton.parts_array(skeleton.HAND_PARTS),
-    "R_hand": skeleton.parts_array(skeleton.HAND_PARTS),
-}
+__all__ = ["KEYPOINT_GROUPS", "PART_GROUPS", "Keypoints2D", "Measurements", "Orientations"]
+
+# (P, 2) parts of each group with POFs.
+PART_GROUPS: dict[Group, np.ndarray] = {g: skeleton.parts_array(g.parts) for g in POF_GROUPS}
 # Minimum confidence for a body keypoint to count towards the person's box.
 BOX_MIN_CONF = 0.2
 
@@ -42,14 +35,6 @@ class Keypoints2D:
 
 
 @dataclass(frozen=True)
-class Orientations:
-    """``dirs`` (P, 3) float64 unit vectors parent -> child, camera axes; ``conf`` (P,)."""
-
-    dirs: np.ndarray
-    conf: np.ndarray
-
-
-@dataclass(frozen=True)
 class Measurements:
     """One frame's detections: keypoint groups and POF groups by name (module docstring)."""
 
@@ -58,9 +43,7 @@ class Measurements:
 
     def __post_init__(self) -> None:
         for name, kp in self.keypoints.items():
-            want = KEYPOINT_GROUPS.get(name)
-            if want is None:
-                raise ValueError(f"unknown keypoint group {name!r}")
+            want = len(Group.parse(name).keypoint_names)
             if kp.uv.shape != (want, 2) or kp.conf.shape != (want,):
                 raise ValueError(
                     f"keypoint group {name}: expected ({want}, 2) and ({want},), "
@@ -80,7 +63,7 @@ class Measurements:
         """Boolean (K,) mask of the group's usable keypoints (all False when absent)."""
         kp = self.keypoints.get(group)
         if kp is None:
-            return np.zeros(KEYPOINT_GROUPS[group], dtype=bool)
+            return np.zeros(len(Group.parse(group).keypoint_names), dtype=bool)
         ok = np.nan_to_num(kp.conf) >= min_conf
         return ok & np.all(np.isfinite(kp.uv), axis=1)
 
@@ -108,9 +91,9 @@ def box_size(meas: Measurements, fallback: float) -> float:
     return float(fallback)
 
 
-# Fields of WORK/detect/NNNNNN.npz the fitter reads (docs/detect.md): prefix -> our group.
-_DETECT_KEYPOINTS = {"body": "body", "left_hand": "L_hand", "right_hand": "R_hand", "face": "face"}
-_DETECT_PARTS = {"body": "body", "left_hand": "L_hand", "right_hand": "R_hand"}
+# Fields of WORK/detect/NNNNNN.npz the fitter reads (docs/format.md): prefix -> group.
+_DETECT_KEYPOINTS = {g.record_prefix: g for g in KEYPOINT_GROUPS if not g.is_foot}
+_DETECT_PARTS = {g.record_prefix: g for g in POF_GROUPS}
 DETECT_FIELDS: tuple[str, ...] = tuple(
     [f"{p}_{s}" for p in _DETECT_KEYPOINTS for s in ("xy", "conf")]
     + [f"{p}_{s}" for p in _DETECT_PARTS for s in ("dir", "dir_conf")]
@@ -137,8 +120,8 @@ def from_detect(rec: Mapping[str, np.ndarray]) -> Measurements:
             pofs[group] = Orientations(_f64(rec[f"{prefix}_dir"]), _f64(rec[f"{prefix}_dir_conf"]))
     if "feet_xy" in rec and "feet_conf" in rec:
         xy, conf = _f64(rec["feet_xy"]), _f64(rec["feet_conf"])
-        kps["L_foot"] = Keypoints2D(xy[0], conf[0])
-        kps["R_foot"] = Keypoints2D(xy[1], conf[1])
+        kps[Group.L_foot] = Keypoints2D(xy[0], conf[0])
+        kps[Group.R_foot] = Keypoints2D(xy[1], conf[1])
     return Measurements(kps, pofs)
 
 

@@ -10,8 +10,8 @@ import numpy as np
 
 from monocap.body import BodyModel, BodyParams, posed_joints
 from monocap.body import keypoints as bk
-from monocap.fit.measurements import KEYPOINT_GROUPS
 from monocap.fit.objective import ModelKeypoints
+from monocap.skeleton import KEYPOINT_GROUPS, Group
 
 
 def model_digest(model: BodyModel) -> str:
@@ -58,7 +58,7 @@ class KeypointModel:
 
     def __init__(self, model: BodyModel, groups: Sequence[str] | None = None) -> None:
         self.model = model
-        wanted = KEYPOINT_GROUPS if groups is None else groups
+        wanted = KEYPOINT_GROUPS if groups is None else tuple(Group.parse(g) for g in groups)
         self.groups = tuple(g for g in wanted if g in model.keypoints)
         self.points = bk.point_set(model, self.groups)
         self.slices: dict[str, slice] = {}

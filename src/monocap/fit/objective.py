@@ -2,11 +2,9 @@
 
 :func:`frame_residuals` evaluates every named term (see :mod:`monocap.fit.terms`) for the
 current parameters, with Jacobians wrt the free parameters of a ``ParamLayout``.
-Term names: ``<group>_2d`` for each keypoint group (``body``, ``L_hand``, ``R_hand``,
-``L_foot``, ``R_foot`` make F^B_2D, F^LH_2D, F^RH_2D and the paper's foot term F^T;
-``face`` is F^F), ``<group>_pof`` for the POF groups (``body``, ``L_hand``, ``R_hand``),
-``<block>_prior`` for each pose-prior block of the body model, ``shape`` (R^phi) and
-``expression`` (R^sigma).
+Term names: :class:`monocap.fit.names.Term` (``<group>_2d`` for each keypoint group,
+``<group>_pof`` for the POF groups, ``<group>_prior`` for each pose-prior block of the body
+model, ``shape`` (R^phi) and ``expression`` (R^sigma)).
 """
 
 from __future__ import annotations
@@ -19,9 +17,11 @@ import numpy as np
 
 from monocap.body.keypoints import ParamLayout
 from monocap.body.model import BodyParams, PriorBlock
-from monocap.fit import projection, terms
+from monocap.fit import names, projection, terms
 from monocap.fit.measurements import PART_GROUPS, Measurements, box_size
+from monocap.fit.names import Term
 from monocap.fit.upper_body import assume_vertical_legs, is_upper_body_only
+from monocap.skeleton import Group
 
 
 @dataclass(frozen=True)
@@ -86,11 +86,12 @@ class FrameProblem:
 
 
 def _weight_2d(group: str, w: terms.Weights) -> float:
-    if group == "body":
+    g = Group.parse(group)
+    if g is Group.body:
         return w.keypoints_body
-    if group.endswith("_hand"):
+    if g.is_hand:
         return w.keypoints_hand
-    if group.endswith("_foot"):
+    if g.is_foot:
         return w.keypoints_foot
     return w.keypoints_face
 
@@ -114,7 +115,10 @@ def frame_residuals(
     only one hand's fingers needs only that hand's terms: the others are constants).
     """
 
-    def want(name: str) -> bool:
+    if include is not None:
+        include = frozenset(names.terms(include))
+
+    def want(name: Term) -> bool:
         return include is None or name in include
 
     w = problem.weights
@@ -124,7 +128,7 @@ def frame_residuals(
     out: list[terms.Residual] = []
     for group, kp in problem.meas.keypoints.items():
         rows = mk.slices.get(group)
-        if rows is None or not want(f"{group}_2d"):
+        if rows is None or not want(Term.keypoints_2d(group)):
             continue
         conf = kp.conf
         if keypoint_masks is not None and group in keypoint_masks:
@@ -132,7 +136,7 @@ def frame_residuals(
         sub = projection.Projection(proj.uv[rows], proj.d_points[rows], proj.d_zref[rows])
         out.append(
             terms.keypoints_2d(
-                f"{group}_2d",
+                Term.keypoints_2d(group),
                 sub,
                 d_points[rows],
                 d_zref,
@@ -144,36 +148,41 @@ def frame_residuals(
         )
     for group, parts in PART_GROUPS.items():
         rows = mk.slices.get(group)
-        if rows is None or not want(f"{group}_pof"):
+        if rows is None or not want(Term.pof(group)):
             continue
         po = problem.meas.pofs.get(group)
         if po is None:
             continue
         dirs, conf = po.dirs, po.conf
-        weight = w.pof_body if group == "body" else w.pof_hand
+        weight = w.pof_body if group is Group.body else w.pof_hand
         if part_masks is not None and group in part_masks:
             conf = np.where(part_masks[group], conf, 0.0)
         out.append(
-            terms.pof(f"{group}_pof", mk.points[rows], d_points[rows], parts, dirs, conf, weight)
+            terms.pof(Term.pof(group), mk.points[rows], d_points[rows], parts, dirs, conf, weight)
         )
     free = set(layout.joints)
     for name, prior in problem.priors.items():
         if include is not None and not free.intersection(int(j) for j in prior.joints):
             continue
-        weight = w.prior_hand if "hand" in name else w.prior_body
+        weight = w.prior_hand if Group.parse(name).is_hand else w.prior_body
         x = np.asarray(params.theta, float)[prior.joints].reshape(-1)
         out.append(
             terms.gaussian_prior(
-                f"{name}_prior", x, theta_selection(layout, prior.joints), prior.mu, prior.A, weight
+                Term.prior(name),
+                x,
+                theta_selection(layout, prior.joints),
+                prior.mu,
+                prior.A,
+                weight,
             )
         )
     phi, sigma = np.asarray(params.phi, float), np.asarray(params.sigma, float)
-    if want("shape"):
-        out.append(terms.l2("shape", phi, block_selection(layout, "phi", len(phi)), w.shape))
-    if want("expression"):
+    if want(Term.shape):
+        out.append(terms.l2(Term.shape, phi, block_selection(layout, "phi", len(phi)), w.shape))
+    if want(Term.expression):
         out.append(
             terms.l2(
-                "expression", sigma, block_selection(layout, "sigma", len(sigma)), w.expression
+                Term.expression, sigma, block_selection(layout, "sigma", len(sigma)), w.expression
             )
         )
     return out

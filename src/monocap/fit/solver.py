@@ -20,7 +20,7 @@ from scipy.optimize import least_squares
 
 from monocap.body.keypoints import ParamLayout
 from monocap.body.model import BodyParams
-from monocap.fit import terms
+from monocap.fit import names, terms
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem, ModelKeypoints, frame_residuals, reprojection_errors
 
@@ -72,6 +72,10 @@ class StageSpec:
     restart: bool = False
     with_parents: bool = False
     max_nfev: int = 100
+
+    def __post_init__(self) -> None:
+        if self.terms is not None:  # a misspelt term would otherwise be silently left out
+            object.__setattr__(self, "terms", names.terms(self.terms))
 
 
 @dataclass(frozen=True)
@@ -185,6 +189,7 @@ def stacked(
     ``exclude``: names of terms to leave out (the sequence shape step counts R^phi once);
     ``include``: see :func:`monocap.fit.objective.frame_residuals`.
     """
+    exclude = names.terms(exclude)
     kp_masks: dict[str, np.ndarray] = {}
     part_masks: dict[str, np.ndarray] = {}
     if torso_only:

@@ -18,8 +18,10 @@ from monocap.errors import NoFrames, UsageError
 from monocap.evaluate.groundtruth import INDEX, NAMES, load_ground_truth, standard_from_groups
 from monocap.export.sequence import PARAM_STAGES, load_sequence
 from monocap.io.workdir import WorkDir
+from monocap.skeleton import KEYPOINT_GROUPS
 
-CONF_GROUPS = {"body": "body", "left_hand": "L_hand", "right_hand": "R_hand", "face": "face"}
+# Detect record field prefix -> keypoint group, for the groups with their own fields.
+CONF_GROUPS = {g.record_prefix: g.value for g in KEYPOINT_GROUPS if not g.is_foot}
 
 
 def keypoint_index(name: str) -> int:
