@@ -1,17 +1,22 @@
-"""Refine speed and effect on a synthetic 720p sequence (one core).
+"""Refine speed, memory and effect on a synthetic 1080p sequence (one core).
 
-The sequence is :func:`monocap.refine.synthetic.make_work` at 1280 x 720 (the person about
-560 px tall): the default body model in a smooth motion under a random texture, and fits
+The sequence is :func:`monocap.refine.synthetic.make_work` at 1920 x 1080 (the person about
+840 px tall): the default body model in a smooth motion under a random texture, and fits
 jittered by about 2 degrees per body joint and 1 cm. The stage runs in a child process with
-one thread for numpy's BLAS and OpenCV, so the number is what one core gives. Reported:
-milliseconds per frame of the whole stage (driver, file I/O and all) and of its parts, and
-the acceleration error and MPJPE of the 18 body keypoints before and after refine.
+one thread for numpy's BLAS, OpenCV and onnxruntime, so the number is what one core gives;
+times are the process's CPU time (``time.process_time``), which a busy machine inflates less
+than the wall clock, reported beside it.
+Reported: milliseconds per frame of the whole stage (driver, file I/O and all) and of its
+parts, peak memory at two sequence lengths (flat in the length: one window is held at a
+time), and the body keypoints' acceleration error, MPJPE and PA-MPJPE of the fit, of the
+fit through the 6 Hz Butterworth baseline (:mod:`monocap.refine.baseline`) and of refine.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -20,48 +25,51 @@ from pathlib import Path
 
 import numpy as np
 
-N_FRAMES = 12
-SIZE = (1280, 720)
+N_FRAMES = 48
+LONG = 96  # the second length, for the memory figure
+SIZE = (1920, 1080)
 
 
-def _child(root: Path) -> dict:
+def _child(root: Path, n_frames: int) -> dict:
     import cv2
 
     cv2.setNumThreads(1)
     from monocap.body import BodyParams
     from monocap.evaluate import metrics
     from monocap.io.sources import open_source
-    from monocap.refine import tracking
+    from monocap.refine import pairs, stage, window
+    from monocap.refine.baseline import butterworth
     from monocap.refine.stage import RefineStage
     from monocap.refine.synthetic import make_work
     from monocap.stage import StageContext, run_stage
 
-    work, truths, fits, km = make_work(root, n=N_FRAMES, size=SIZE, focal=1000.0)
+    work, truths, fits, km = make_work(root, n=n_frames, size=SIZE, focal=1500.0)
     meta = work.read_meta()
     ctx = StageContext(work, meta, open_source(meta.source["path"], fps=25.0))
-    stage = RefineStage(km, "default", selected=meta.selected())
-    stage.tracker  # noqa: B018 - build the per-model tables outside the timing
-    parts: dict[str, list[float]] = {"texture": [], "synthetic": [], "flow": [], "solve": []}
+    st = RefineStage(km, "default", selected=meta.selected())
+    st._build()  # the per-model tables and the network, outside the timing
+    parts: dict[str, list[float]] = {k: [] for k in ("read", "view", "flow", "solve")}
     timed = {
-        "texture": ("Tracker", "texture"),
-        "synthetic": ("Tracker", "synthetic"),
-        "flow": (None, "flow_targets"),
-        "solve": ("Tracker", "_solve"),
+        "read": (stage.RefineStage, "_read_images"),
+        "view": (stage, "make_view"),
+        "flow": (stage, "pair_flow"),
+        "solve": (window.WindowSolver, "solve"),
     }
-    for key, (cls, name) in timed.items():
-        owner = getattr(tracking, cls) if cls else tracking
+    for key, (owner, name) in timed.items():
         original = getattr(owner, name)
 
         def wrapped(*a, _f=original, _k=key, **kw):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             out = _f(*a, **kw)
-            parts[_k].append(time.perf_counter() - t0)
+            parts[_k].append(time.process_time() - t0)
             return out
 
         setattr(owner, name, wrapped)
-    t0 = time.perf_counter()
-    run_stage(stage, ctx, meta.selected(), force=True, progress=False)
-    total = time.perf_counter() - t0
+    del pairs
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0, c0 = time.perf_counter(), time.process_time()
+    run_stage(st, ctx, meta.selected(), force=True, progress=False)
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     rows = km.slices["body"]
     refined = [
         BodyParams(
@@ -70,20 +78,23 @@ def _child(root: Path) -> dict:
                 for k in ("theta", "t", "phi", "sigma")
             )
         )
-        for f in range(N_FRAMES)
+        for f in range(n_frames)
     ]
-    pts = [np.stack([km.keypoints(p)[rows] for p in ps]) for ps in (truths, fits, refined)]
-    steps = N_FRAMES - 1  # the first frame is its fit result
+    gt, fit, ref = (np.stack([km.keypoints(p)[rows] for p in ps]) for ps in (truths, fits, refined))
+    pts = {"fit": fit, "butterworth": butterworth(fit, 25.0), "refine": ref}
     return {
-        "ms_per_frame": 1000 * total / N_FRAMES,
-        "ms_per_step": {k: 1000 * sum(v) / steps for k, v in parts.items()},
-        "accel": [metrics.accel_error(p, pts[0]) for p in pts[1:]],
-        "mpjpe": [metrics.mpjpe(p, pts[0], None) for p in pts[1:]],
-        "pa_mpjpe": [metrics.pa_mpjpe(p, pts[0]) for p in pts[1:]],
+        "ms_per_frame": 1000 * cpu / n_frames,
+        "wall_ms_per_frame": 1000 * total / n_frames,
+        "ms_parts": {k: 1000 * sum(v) / n_frames for k, v in parts.items()},
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "rss_before_mb": rss0 / 1024,
+        "accel": {k: metrics.accel_error(p, gt) for k, p in pts.items()},
+        "mpjpe": {k: metrics.mpjpe(p, gt, None) for k, p in pts.items()},
+        "pa_mpjpe": {k: metrics.pa_mpjpe(p, gt) for k, p in pts.items()},
     }
 
 
-def run() -> list[str]:
+def _run_child(n_frames: int) -> dict:
     env = {
         **os.environ,
         "OMP_NUM_THREADS": "1",
@@ -92,32 +103,47 @@ def run() -> list[str]:
     }
     with tempfile.TemporaryDirectory() as tmp:
         out = subprocess.run(
-            [sys.executable, "-m", "bench.refine", tmp],
+            [sys.executable, "-m", "bench.refine", tmp, str(n_frames)],
             env=env,
             check=True,
             capture_output=True,
             text=True,
         ).stdout
-    r = json.loads(out.strip().splitlines()[-1])
-    s = r["ms_per_step"]
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def run() -> list[str]:
+    r = _run_child(N_FRAMES)
+    long = _run_child(LONG)
+    s = r["ms_parts"]
+    stages = ("fit", "butterworth", "refine")
+
+    def row(label: str, key: str) -> str:
+        return f"| {label} | " + " | ".join(f"{r[key][k]:.1f}" for k in stages) + " |"
+
     return [
-        "## refine (texture-consistency tracking)",
+        "## refine (sequence windows with texture consistency)",
         "",
         f"{N_FRAMES} frames at {SIZE[0]}x{SIZE[1]}, one core (child process, 1 thread).",
         "",
         "| measure | value |",
         "|---|---:|",
-        f"| whole stage, ms per frame | {r['ms_per_frame']:.0f} |",
-        f"| texture extraction, ms | {s['texture']:.1f} |",
-        f"| synthetic image (skin + rasterise + textured render), ms | {s['synthetic']:.1f} |",
-        f"| Farneback flow targets (forward + backward), ms | {s['flow']:.1f} |",
-        f"| LM solve, ms | {s['solve']:.1f} |",
-        f"| acceleration error, fit -> refine (mm/frame^2) | {r['accel'][0]:.1f} -> "
-        f"{r['accel'][1]:.1f} ({100 * (1 - r['accel'][1] / r['accel'][0]):.0f} % less) |",
-        f"| MPJPE, fit -> refine (mm) | {r['mpjpe'][0]:.1f} -> {r['mpjpe'][1]:.1f} |",
-        f"| PA-MPJPE, fit -> refine (mm) | {r['pa_mpjpe'][0]:.1f} -> {r['pa_mpjpe'][1]:.1f} |",
+        f"| whole stage, CPU ms per frame | {r['ms_per_frame']:.0f} |",
+        f"| whole stage, wall-clock ms per frame | {r['wall_ms_per_frame']:.0f} |",
+        f"| reading the frames, ms | {s['read']:.1f} |",
+        f"| views (skin, crop, rasterise, segment), ms | {s['view']:.1f} |",
+        f"| synthetic image + Farneback flow (forward + backward), ms | {s['flow']:.1f} |",
+        f"| window solve (sparse LM), ms | {s['solve']:.1f} |",
+        f"| peak memory, {N_FRAMES} frames -> {LONG} frames (MB) | "
+        f"{r['peak_rss_mb']:.0f} -> {long['peak_rss_mb']:.0f} |",
+        "",
+        "| body keypoints | fit | fit + Butterworth 6 Hz | refine |",
+        "|---|---:|---:|---:|",
+        row("acceleration error (mm/frame^2)", "accel"),
+        row("MPJPE (mm)", "mpjpe"),
+        row("PA-MPJPE (mm)", "pa_mpjpe"),
     ]
 
 
 if __name__ == "__main__":
-    print(json.dumps(_child(Path(sys.argv[1]))))
+    print(json.dumps(_child(Path(sys.argv[1]), int(sys.argv[2]))))

@@ -46,7 +46,7 @@ def test_refine_reduces_acceleration_error_and_keeps_mpjpe(seq):
     assert acc_ref <= 0.6 * acc_fit, (acc_fit, acc_ref)
     assert mp_ref <= mp_fit + 1.0, (mp_fit, mp_ref)
     statuses = [str(work.read_frame("refine", f)["refine_status"]) for f in range(10)]
-    assert statuses[0] == "start" and statuses.count("tracked") >= 8
+    assert statuses.count("tracked") >= 8, statuses
     rec = work.read_frame("refine", 5)
     assert int(rec["n_tracked"]) > 100 and rec["theta"].shape == fits[0].theta.shape
     assert set(work.read_frame("fit", 5)) <= set(rec)  # fit's layout, plus refine's fields
@@ -88,9 +88,9 @@ def test_chunks_as_separate_jobs_match_one_run(seq, tmp_path):
     from monocap.io.workdir import WorkDir
 
     w = WorkDir(one)
-    weights = [float(w.read_frame("refine", f)["blend_weight"]) for f in range(10)]
-    assert np.isnan(weights[0]) and weights[2:4] == pytest.approx([1 / 3, 2 / 3])
-    assert [str(w.read_frame("refine", f)["refine_status"]) for f in (0, 4, 8)] != ["start"] * 3
+    # Chunks of 4 solved with 2 frames of context on each side.
+    windows = [tuple(w.read_frame("refine", f)["refine_window"]) for f in (0, 4, 8)]
+    assert windows == [(0, 5), (2, 9), (6, 9)]
 
 
 def test_refine_needs_fit(tmp_path, image_dir):

@@ -10,6 +10,7 @@ from monocap.cli.common import (
     ForceOpt,
     ModelDirOpt,
     ModelOpt,
+    ModelsDirOpt,
     QuietOpt,
     ShardOpt,
     WorkArg,
@@ -23,24 +24,48 @@ from monocap.pipeline import refine as run_refine
 ChunkOpt = Annotated[
     int,
     typer.Option(
-        help="Restart the recursion every CHUNK frames (0: never), so chunks "
-        "can run as separate jobs; shards are cut at chunk boundaries."
+        help="Frames solved as one window; chunks can run as separate jobs (shards are "
+        "cut at chunk boundaries) and give the files of one run."
     ),
 ]
-OverlapOpt = Annotated[int, typer.Option(help="Frames blended at each chunk seam.")]
-VerticesOpt = Annotated[int, typer.Option(help="Surface vertices tracked by optical flow.")]
+OverlapOpt = Annotated[
+    int, typer.Option(help="Context frames solved with each chunk on either side.")
+]
+VerticesOpt = Annotated[
+    int, typer.Option(help="Surface vertices carrying the texture-consistency term.")
+]
+SegmentationOpt = Annotated[
+    bool,
+    typer.Option(
+        "--segmentation/--no-segmentation",
+        help="Take texture only where selfie_segmentation sees the person.",
+    ),
+]
+SmoothnessOpt = Annotated[
+    float, typer.Option(help="Scale of the acceleration weights (1: the tuned default).")
+]
 
 
 def refine_options(
-    chunk: ChunkOpt = 0,
-    overlap: OverlapOpt = 5,
-    vertices: VerticesOpt = 1500,
+    chunk: ChunkOpt = 32,
+    overlap: OverlapOpt = 8,
+    vertices: VerticesOpt = 800,
+    segmentation: SegmentationOpt = True,
+    smoothness: SmoothnessOpt = 1.0,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
+    models_dir: ModelsDirOpt = None,
 ) -> RefineOptions:
     """The options of refine (and run): one parameter per field of RefineOptions."""
     return RefineOptions(
-        chunk=chunk, overlap=overlap, vertices=vertices, model=model, model_dir=model_dir
+        chunk=chunk,
+        overlap=overlap,
+        vertices=vertices,
+        segmentation=segmentation,
+        smoothness=smoothness,
+        model=model,
+        model_dir=model_dir,
+        models_dir=models_dir,
     )
 
 
@@ -54,10 +79,11 @@ def refine(
     *,
     options: RefineOptions,
 ) -> None:
-    """Remove jitter: track each frame's textured mesh into the next with optical flow.
+    """Remove jitter: solve windows of frames for smooth motion that stays on the person.
 
-    Reads the frames, WORK/fit and WORK/detect; writes WORK/refine with fit's layout. Frames
-    whose tracking fails keep their fit result, flagged, and restart the recursion.
+    Reads the frames, WORK/fit and WORK/detect; writes WORK/refine with fit's layout. Each
+    window is anchored to the detections and the fit's root, carries the textured mesh from
+    frame to frame with optical flow, and penalises acceleration (docs/refine.md).
     """
     summary = run_refine(work_dir, options, shard=shard, force=force, progress=not quiet)
     finish(summary, quiet)

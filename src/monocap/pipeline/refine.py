@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from monocap.errors import StageInputMissing, UsageError
@@ -17,20 +17,28 @@ class RefineOptions:
     """Every option of ``monocap refine`` but the run controls (shard, force, quiet).
 
     One field per CLI option, same name; docs/refine.md says what each does. ``chunk``
-    restarts the recursion every CHUNK frames (0: never), ``overlap`` frames are blended at
-    each seam, ``vertices`` surface vertices are tracked by optical flow.
+    frames are solved as one window with ``overlap`` frames of context on either side
+    (chunks can run as separate jobs and give the files of one run), ``vertices`` surface
+    vertices carry the texture-consistency term, ``segmentation`` takes texture only where
+    ``selfie_segmentation`` (in ``models_dir``) sees the person, ``smoothness`` scales the
+    acceleration weights (1: the tuned default).
     """
 
-    chunk: int = 0
-    overlap: int = 5
-    vertices: int = 1500
+    chunk: int = 32
+    overlap: int = 8
+    vertices: int = 800
+    segmentation: bool = True
+    smoothness: float = 1.0
     model: str = "default"
     model_dir: Path | None = None
+    models_dir: Path | None = None
 
     def __post_init__(self) -> None:
-        if self.chunk < 0 or self.overlap < 0 or self.vertices < 10:
-            raise UsageError("--chunk and --overlap must be >= 0 and --vertices >= 10")
-        if self.chunk and self.overlap >= self.chunk:
+        if self.chunk < 1 or self.overlap < 0 or self.vertices < 10:
+            raise UsageError("--chunk must be >= 1, --overlap >= 0 and --vertices >= 10")
+        if not self.smoothness > 0:
+            raise UsageError(f"--smoothness must be > 0, got {self.smoothness}")
+        if self.overlap >= self.chunk:
             raise UsageError(
                 f"--overlap ({self.overlap}) must be smaller than --chunk ({self.chunk})"
             )
@@ -44,16 +52,16 @@ def refine(
     force: bool = False,
     progress: bool = False,
 ) -> StageSummary:
-    """Track each frame's textured mesh into the next with optical flow (docs/refine.md).
+    """Smooth motion that stays on the person, window by window (docs/refine.md).
 
     Reads the frames, ``work/fit`` and ``work/detect``; writes ``work/refine`` with fit's
-    layout. Frames whose tracking fails keep their fit result, flagged, and restart the
-    recursion.
+    layout.
     """
     from monocap.body import load_body_model
     from monocap.fit.model import KeypointModel
-    from monocap.refine.stage import Chunking, RefineStage
-    from monocap.refine.tracking import RefineSettings
+    from monocap.refine.settings import RefineSettings
+    from monocap.refine.stage import RefineStage
+    from monocap.refine.window import WindowWeights
 
     t0 = time.perf_counter()
     o = options or RefineOptions()
@@ -61,11 +69,18 @@ def refine(
     if not ctx.work.frame_indices("fit"):
         raise StageInputMissing(f"{work} has no fit results; run `monocap fit` first")
     selected = ctx.meta.selected()
-    chunking = Chunking(o.chunk, o.overlap if o.chunk else 0)
-    kmodel = KeypointModel(load_body_model(o.model, o.model_dir))
-    stage = RefineStage(
-        kmodel, model_label(o.model), RefineSettings(n_vertices=o.vertices), chunking, selected
+    w = WindowWeights()
+    settings = RefineSettings(
+        chunk=o.chunk,
+        overlap=o.overlap,
+        n_vertices=o.vertices,
+        segmentation=o.segmentation,
+        weights=replace(
+            w, accel_rot=w.accel_rot * o.smoothness, accel_root=w.accel_root * o.smoothness
+        ),
     )
-    indices = chunking.shard_blocks(selected, Shard.parse(shard))
+    kmodel = KeypointModel(load_body_model(o.model, o.model_dir))
+    stage = RefineStage(kmodel, model_label(o.model), settings, selected, o.models_dir)
+    indices = stage.chunking.shard_blocks(selected, Shard.parse(shard))
     report = run_stage(stage, ctx, indices, force=force, progress=progress)
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)

@@ -22,7 +22,7 @@ class FlowSettings:
     """Farneback parameters (OpenCV's names) and the plausibility limits."""
 
     pyr_scale: float = 0.5
-    levels: int = 4
+    levels: int = 3
     winsize: int = 15
     iterations: int = 3
     poly_n: int = 5

@@ -1,70 +1,49 @@
 """The refine stage: frames + ``WORK/fit`` + ``WORK/detect`` in, ``WORK/refine`` out.
 
-Implements :class:`monocap.stage.Stage`. Frame i+1 is refined from frame i's refined
-result (the driver's ``previous``), so the recursion restarts wherever ``previous`` is
-missing: at the first frame of a run or shard, after a failed frame, and after a frame
-whose tracking failed (its fit result, flagged, is the new start).
-
-Chunks (``--chunk N --overlap O``). The selected frames are cut into chunks of N; chunk c
-restarts the recursion. To hide the seam, the last O frames of chunk c-1 are blended
-from its own chain A into chain B, the chain that starts cold (from the fit) O frames
-before chunk c and that chunk c continues. Chain B over the overlap depends only on those
-O frames, so both chunks compute it and chunks can run as separate jobs (shards are cut
-at chunk boundaries) with results identical to one uninterrupted run.
+Implements :class:`monocap.stage.Stage`. The selected frames are cut into chunks of
+``chunk`` frames; each chunk is solved as one window together with ``overlap`` frames of
+context on each side (:mod:`monocap.refine.window`), from the fit and the texture
+correspondences of consecutive frames (:mod:`monocap.refine.pairs`, computed at the fitted
+poses, so no frame depends on another's *refined* result). A chunk's frames therefore
+depend only on the inputs of its window: any shard, resumed run or separate job writes the
+bytes of one uninterrupted run, and only one window's images and views are held at a time.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from monocap.body.model import BodyParams
+from monocap.body import BodyParams, rest_vertices
+from monocap.body.keypoints import JacobianPlan, vertex_point_set
 from monocap.errors import FrameError
 from monocap.fit.measurements import DETECT_FIELDS, from_detect
 from monocap.fit.model import KeypointModel
-from monocap.fit.objective import build_problem
+from monocap.fit.objective import FrameProblem, build_problem
 from monocap.fit.solver import summarise
 from monocap.fit.stage import frame_record
 from monocap.io.sources import Frame
-from monocap.refine.tracking import RefineSettings, StepResult, Tracker
+from monocap.refine.pairs import FrameView, PairFlow, make_view, pair_flow
+from monocap.refine.settings import RefineSettings
+from monocap.refine.smooth import smooth_channels
+from monocap.refine.window import (
+    VertexLinearisation,
+    WindowProblem,
+    WindowResult,
+    WindowSolver,
+    linearise_vertices,
+)
 from monocap.stage import Shard, StageContext
 
 log = logging.getLogger(__name__)
 
 PARAM_FIELDS = ("theta", "t", "phi", "sigma")
-
-
-@dataclass(frozen=True)
-class Chunking:
-    """``size`` frames per chunk (0: one chunk) and ``overlap`` blended frames at seams."""
-
-    size: int = 0
-    overlap: int = 5
-
-    def chunk_of(self, position: int) -> int:
-        return position // self.size if self.size else 0
-
-    def is_chunk_start(self, position: int) -> bool:
-        return self.size > 0 and position > 0 and position % self.size == 0
-
-    def blend_weight(self, position: int, n_frames: int) -> float | None:
-        """Weight of chain B at ``position`` when it lies in a seam's overlap, else None."""
-        if not self.size or self.overlap < 1:
-            return None
-        nxt = (self.chunk_of(position) + 1) * self.size
-        if nxt >= n_frames or position < nxt - self.overlap:
-            return None
-        return (position - (nxt - self.overlap) + 1) / (self.overlap + 1)
-
-    def shard_blocks(self, indices: list[int], shard: Shard) -> list[int]:
-        """This shard's part of ``indices``, cut at chunk boundaries."""
-        if not self.size:
-            return shard.take(indices)
-        chunks = [indices[i : i + self.size] for i in range(0, len(indices), self.size)]
-        return [i for c in shard.take(chunks) for i in c]
+FIT_FIELDS = (*PARAM_FIELDS, "upper_body_only")  # reading all of fit's fields took 2x as long
 
 
 def params_of(rec: dict[str, np.ndarray], prefix: str = "") -> BodyParams:
@@ -72,123 +51,328 @@ def params_of(rec: dict[str, np.ndarray], prefix: str = "") -> BodyParams:
     return BodyParams(*(np.asarray(rec[prefix + f], np.float64) for f in PARAM_FIELDS))
 
 
-def blend(a: BodyParams, b: BodyParams, w: float) -> BodyParams:
-    """(1 - w) a + w b, per parameter (small angles apart: a linear blend suffices)."""
-    mix = [
-        (1 - w) * np.asarray(x) + w * np.asarray(y)
-        for x, y in zip((a.theta, a.t), (b.theta, b.t), strict=True)
-    ]
-    return BodyParams(mix[0], mix[1], a.phi, a.sigma)
+def spread_vertices(vertices: np.ndarray, n: int) -> np.ndarray:
+    """``(n,) int64`` indices of ``vertices (V, 3)`` spread over the surface.
+
+    Farthest-point sampling from the vertex nearest the centroid: deterministic, and each
+    new vertex is the one farthest from all chosen so far.
+    """
+    v = np.asarray(vertices, float)
+    n = min(int(n), len(v))
+    chosen = np.empty(n, np.int64)
+    chosen[0] = int(np.argmin(np.linalg.norm(v - v.mean(axis=0), axis=1)))
+    dist = np.linalg.norm(v - v[chosen[0]], axis=1)
+    for k in range(1, n):
+        chosen[k] = int(np.argmax(dist))
+        dist = np.minimum(dist, np.linalg.norm(v - v[chosen[k]], axis=1))
+    return np.sort(chosen)
+
+
+@dataclass(frozen=True)
+class Chunking:
+    """Frames per chunk (``size``) and context frames on each side (``overlap``)."""
+
+    size: int = 32
+    overlap: int = 8
+
+    def chunk_of(self, position: int) -> int:
+        return position // self.size
+
+    def window(self, chunk: int, n_frames: int) -> tuple[int, int]:
+        """Selected positions [lo, hi) solved for ``chunk``: its frames and their context."""
+        lo = max(0, chunk * self.size - self.overlap)
+        hi = min(n_frames, (chunk + 1) * self.size + self.overlap)
+        return lo, hi
+
+    def shard_blocks(self, indices: list[int], shard: Shard) -> list[int]:
+        """This shard's part of ``indices``, cut at chunk boundaries."""
+        chunks = [indices[i : i + self.size] for i in range(0, len(indices), self.size)]
+        return [i for c in shard.take(chunks) for i in c]
+
+
+@dataclass
+class _Frame:
+    """One window frame's inputs: fit parameters and problem, detection confidences."""
+
+    fit: BodyParams
+    problem: FrameProblem
+    conf: dict[str, float]
 
 
 class RefineStage:
-    """Texture-consistency tracking after the fit (module docstring)."""
+    """Sequence-level refinement after the fit (module docstring)."""
 
     name = "refine"
-    version = 1
-    needs_frames = True
+    version = 2
+    needs_frames = False  # the stage reads its windows' frames itself
 
     def __init__(
         self,
         kmodel: KeypointModel,
         model_name: str,
         settings: RefineSettings | None = None,
-        chunking: Chunking | None = None,
         selected: list[int] | None = None,
+        models_dir: Path | str | None = None,
     ) -> None:
         self.kmodel = kmodel
         self.model_name = model_name
         self.refine_settings = settings or RefineSettings()
-        self.chunking = chunking or Chunking()
+        s = self.refine_settings
+        self.chunking = Chunking(s.chunk, s.overlap)
         self.selected = list(selected or [])
         self.position = {i: p for p, i in enumerate(self.selected)}
-        self._tracker: Tracker | None = None
+        self.models_dir = models_dir
+        self._built = False
         self._images: dict[int, np.ndarray] = {}
+        self._views: dict[int, FrameView | None] = {}
+        self._frames: dict[int, _Frame | None] = {}
+        self._lins: dict[int, VertexLinearisation] = {}
+        self._pairs: dict[int, PairFlow | None] = {}
+        self._chunk: tuple[int, dict[int, dict[str, Any]]] | None = None
+        self._fingerprints: dict[int, str] = {}
 
-    @property
-    def tracker(self) -> Tracker:
-        if self._tracker is None:  # built on first use: a fully resumed run needs none
-            self._tracker = Tracker(self.kmodel, self.refine_settings)
-        return self._tracker
+    # -- per-model tables, built on first use (a fully resumed run needs none) --------------
+
+    def _build(self) -> None:
+        if self._built:
+            return
+        s = self.refine_settings
+        m = self.kmodel.model
+        zero = BodyParams.zeros(m)
+        self.vertex_ids = spread_vertices(rest_vertices(m, zero.phi), s.n_vertices)
+        self.layout = self.kmodel.layout(("body",), translation=True)
+        self.plan = JacobianPlan.build(m, vertex_point_set(m, self.vertex_ids), self.layout)
+        self.solver = WindowSolver(self.kmodel, self.layout, s.weights)
+        self.segmenter = None
+        if s.segmentation:
+            from monocap.refine.segment import PersonSegmenter
+
+            self.segmenter = PersonSegmenter(self.models_dir)
+        self._built = True
 
     def settings(self) -> dict[str, Any]:
-        return {
-            "model": self.model_name,
-            "refine": self.refine_settings.to_dict(),
-            "chunk": self.chunking.size,
-            "overlap": self.chunking.overlap,
-        }
+        return {"model": self.model_name, "refine": self.refine_settings.to_dict()}
+
+    # -- fingerprints: a frame's result depends on its whole window --------------------------
 
     def input_fingerprint(self, ctx: StageContext, index: int) -> str:
-        fit = ctx.load("fit", index, ("fingerprint",))
-        det = ctx.load("detect", index, ("fingerprint",))
-        fp = [("missing" if r is None else str(r["fingerprint"])) for r in (fit, det)]
-        return f"fit={fp[0]}|detect={fp[1]}|position={self.position.get(index, -1)}"
+        pos = self.position.get(index, -1)
+        if pos < 0:
+            return "unselected"
+        chunk = self.chunking.chunk_of(pos)
+        if chunk not in self._fingerprints:
+            lo, hi = self.chunking.window(chunk, len(self.selected))
+            h = hashlib.sha256()
+            for i in self.selected[lo:hi]:
+                fit = ctx.load("fit", i, ("fingerprint",))
+                det = ctx.load("detect", i, ("fingerprint",))
+                fp = [("missing" if r is None else str(r["fingerprint"])) for r in (fit, det)]
+                src = ctx.source.frame_fingerprint(i) if ctx.source is not None else "-"
+                h.update(f"{i}|{fp[0]}|{fp[1]}|{src};".encode())
+            self._fingerprints = {chunk: h.hexdigest()[:32]}
+        return f"window={self._fingerprints[chunk]}|position={pos}"
 
     # -- inputs ------------------------------------------------------------------------------
 
-    def _image(self, ctx: StageContext, index: int) -> np.ndarray:
-        if index not in self._images:
-            item = next(iter(ctx.source.iter_frames([index])))
-            if not isinstance(item, Frame):
-                raise FrameError(f"frame {index} cannot be read again: {item}")
-            self._remember(index, item.image)
-        return self._images[index]
+    def _load(self, ctx: StageContext, index: int) -> _Frame | None:
+        if index not in self._frames:
+            self._frames[index] = self._read(ctx, index)
+        return self._frames[index]
 
-    def _remember(self, index: int, image: np.ndarray) -> None:
-        self._images[index] = image
-        keep = self.chunking.overlap + 2
-        for old in sorted(self._images)[:-keep]:
-            del self._images[old]
+    def _lin(self, index: int, frame: _Frame) -> VertexLinearisation:
+        if index not in self._lins:
+            self._lins[index] = linearise_vertices(
+                self.kmodel, self.layout, self.plan, frame.fit, frame.problem.intrinsics
+            )
+        return self._lins[index]
 
-    def _inputs(self, ctx: StageContext, index: int):
-        fit = ctx.load("fit", index)
+    def _read(self, ctx: StageContext, index: int) -> _Frame | None:
+        fit = ctx.load("fit", index, FIT_FIELDS)
         det = ctx.load("detect", index, DETECT_FIELDS)
         if fit is None or det is None:
-            raise FrameError(f"frame {index} has no {'fit' if fit is None else 'detect'} result")
+            return None
         cam = ctx.meta.camera
         upper = "on" if bool(fit.get("upper_body_only", False)) else "off"
+        meas = from_detect(det)
         problem = build_problem(
-            from_detect(det),
+            meas,
             (cam.fx, cam.fy, cam.cx, cam.cy),
             self.kmodel.model.prior,
             ctx.meta.image_size,
             upper_body=upper,
         )
-        return params_of(fit), problem
+        conf = {}
+        for group in ("L_hand", "R_hand", "face"):
+            kp = meas.keypoints.get(group)
+            c = 0.0 if kp is None else float(np.mean(np.nan_to_num(kp.conf)))
+            conf[group] = min(max(c, 0.0), 1.0)
+        return _Frame(params_of(fit), problem, conf)
 
-    def _z(self, params: BodyParams) -> np.ndarray:
-        return self.kmodel.keypoints(params)[self.kmodel.slices["body"], 2]
+    def _read_images(self, ctx: StageContext, indices: list[int]) -> None:
+        missing = [i for i in indices if i not in self._images]
+        if not missing:
+            return
+        if ctx.source is None:
+            raise FrameError("refine needs the source frames")
+        for item in ctx.source.iter_frames(missing):
+            if isinstance(item, Frame):
+                self._images[item.index] = item.image
 
-    def _advance(
-        self,
-        ctx,
-        index_prev: int,
-        params_prev: BodyParams,
-        index: int,
-        image: np.ndarray,
-        inputs=None,
-    ) -> StepResult:
-        """One tracking step into frame ``index``; ``inputs`` its (fit params, problem)."""
-        fit_params, problem = inputs if inputs is not None else self._inputs(ctx, index)
-        return self.tracker.step(
-            self._image(ctx, index_prev),
-            params_prev,
-            image,
-            fit_params,
-            problem,
-            self._z(params_prev),
+    def _view(self, index: int, frame: _Frame) -> FrameView | None:
+        if index not in self._views:
+            image = self._images.get(index)
+            view = None
+            if image is not None:
+                view = make_view(
+                    image,
+                    self.kmodel.model,
+                    frame.fit,
+                    frame.problem.intrinsics,
+                    self.vertex_ids,
+                    self.refine_settings.pairs,
+                    self.segmenter,
+                )
+            self._views[index] = view
+        return self._views[index]
+
+    def _pair(self, a: int, fa: _Frame, b: int, fb: _Frame) -> PairFlow | None:
+        if a not in self._pairs:
+            s = self.refine_settings
+            va, vb = self._view(a, fa), self._view(b, fb)
+            pair = None
+            if va is not None and vb is not None:
+                pair = pair_flow(va, vb, self.kmodel.model, s.pairs)
+                if len(pair.ids) < s.min_tracked or not pair.plausible:
+                    pair = PairFlow(
+                        pair.ids[:0],
+                        pair.disp[:0],
+                        pair.plausible,
+                        pair.cut,
+                        pair.median_flow,
+                        pair.photometric_ratio,
+                    )
+            self._pairs[a] = pair
+        return self._pairs[a]
+
+    def _forget_before(self, index: int) -> None:
+        for store in (self._images, self._views, self._frames, self._lins, self._pairs):
+            for old in [i for i in store if i < index]:
+                del store[old]
+
+    # -- one chunk ---------------------------------------------------------------------------
+
+    def _smoothed_base(self, frames: list[_Frame | None], joined: np.ndarray) -> list:
+        """The fit's parameters with fingers and expression smoothed (module smooth)."""
+        s = self.refine_settings
+        m = self.kmodel.model
+        present = [f for f in frames if f is not None]
+        if not present:
+            return []
+        fill = present[0]
+        rows = [f if f is not None else fill for f in frames]
+        theta = np.stack([np.asarray(f.fit.theta, float) for f in rows])
+        sigma = np.stack([np.asarray(f.fit.sigma, float) for f in rows])
+        for group in ("L_hand", "R_hand"):
+            joints = [j for j in m.joint_groups.get(group, ()) if j not in self.layout.joints]
+            if not joints:
+                continue
+            c = np.array([0.0 if f is None else f.conf[group] for f in frames])
+            y = theta[:, joints].reshape(len(rows), -1)
+            out = smooth_channels(y, c, s.hand_velocity, s.hand_accel, joined=joined)
+            theta[:, joints] = out.reshape(len(rows), len(joints), 3)
+        if sigma.shape[1]:
+            c = np.array([0.0 if f is None else f.conf["face"] for f in frames])
+            sigma = smooth_channels(sigma, c, s.face_velocity, s.face_accel, joined=joined)
+        return [
+            BodyParams(theta[k], np.asarray(f.fit.t, float), np.asarray(f.fit.phi), sigma[k])
+            for k, f in enumerate(rows)
+        ]
+
+    def _solve_chunk(self, ctx: StageContext, chunk: int) -> dict[int, dict[str, Any]]:
+        self._build()
+        ch = self.chunking
+        lo, hi = ch.window(chunk, len(self.selected))
+        idx = self.selected[lo:hi]
+        self._forget_before(idx[0])
+        self._read_images(ctx, idx)
+        frames = [self._load(ctx, i) for i in idx]
+        n = len(idx)
+        pairs: list[PairFlow | None] = [None] * max(n - 1, 0)
+        joined = np.zeros(max(n - 1, 0), bool)
+        for k in range(n - 1):
+            fa, fb = frames[k], frames[k + 1]
+            if fa is None or fb is None:
+                continue
+            pair = self._pair(idx[k], fa, idx[k + 1], fb)
+            pairs[k] = pair
+            joined[k] = pair is None or not pair.cut
+        # A frame is solved when its shot within the window spans at least three frames.
+        solve = np.zeros(n, bool)
+        start = 0
+        for k in range(1, n + 1):
+            if k == n or not joined[k - 1]:
+                if k - start >= 3:
+                    solve[start:k] = True
+                start = k
+        solve &= np.array([f is not None for f in frames])
+        has_pair = np.zeros(n, bool)
+        for k, pair in enumerate(pairs):
+            if pair is not None and len(pair.ids):
+                has_pair[k] = has_pair[k + 1] = True
+        base = self._smoothed_base(frames, joined)
+        result: WindowResult | None = None
+        if base:
+            wp = WindowProblem(
+                base=base,
+                problems=[(f or next(g for g in frames if g)).problem for f in frames],
+                pairs=pairs,
+                vertices=[
+                    self._lin(i, f) if f is not None and has_pair[k] else None
+                    for k, (i, f) in enumerate(zip(idx, frames, strict=True))
+                ],
+                joined=joined,
+                solve=solve,
+                fps=float(ctx.meta.fps) if ctx.meta.fps > 0 else 30.0,
+            )
+            result = self.solver.solve(wp)
+        out: dict[int, dict[str, Any]] = {}
+        first, last = chunk * ch.size, min((chunk + 1) * ch.size, len(self.selected))
+        for pos in range(first, last):
+            k = pos - lo
+            frame = frames[k]
+            if frame is None:
+                continue
+            params = result.params[k] if solve[k] else frame.fit
+            incoming = pairs[k - 1] if k > 0 else None
+            if not solve[k]:
+                status = "fallback"
+            elif (incoming is not None and len(incoming.ids)) or (
+                k < n - 1 and pairs[k] is not None and len(pairs[k].ids)
+            ):
+                status = "tracked"
+            else:
+                status = "smoothed"
+            out[idx[k]] = self._record(frame, params, status, incoming, result, idx)
+        return out
+
+    def _record(self, frame, params, status, incoming, result, idx) -> dict[str, Any]:
+        fit = summarise(frame.problem, self.kmodel, params, ())
+        record: dict[str, Any] = frame_record(self.kmodel, fit, frame.problem, warm=True)
+        record.update(
+            {
+                "refine_status": np.asarray(status),
+                "n_tracked": np.int64(0 if incoming is None else len(incoming.ids)),
+                "flow_median_px": np.float64(np.nan if incoming is None else incoming.median_flow),
+                "flow_photometric": np.float64(
+                    np.nan if incoming is None else incoming.photometric_ratio
+                ),
+                "refine_window": np.asarray([idx[0], idx[-1]], np.int64),
+                "refine_cost": np.float64(np.nan if result is None else result.cost),
+                "refine_nfev": np.int64(0 if result is None else result.iterations),
+                "converged": np.asarray(status != "fallback"),
+            }
         )
-
-    def _chain_b(self, ctx: StageContext, start: int, upto: int) -> BodyParams:
-        """Chain B at selected position ``upto``, recomputed from its cold ``start``."""
-        idx = self.selected[start]
-        params, _ = self._inputs(ctx, idx)
-        for pos in range(start + 1, upto + 1):
-            nxt = self.selected[pos]
-            params = self._advance(ctx, idx, params, nxt, self._image(ctx, nxt)).params
-            idx = nxt
-        return params
+        return record
 
     # -- the frame ---------------------------------------------------------------------------
 
@@ -199,63 +383,12 @@ class RefineStage:
         image: np.ndarray | None,
         previous: dict[str, np.ndarray] | None,
     ) -> dict[str, Any]:
-        self._remember(index, image)
         pos = self.position[index]
-        ch = self.chunking
-        inputs = self._inputs(ctx, index)
-        fit_params, problem = inputs
-        prev_idx = int(previous["frame_index"]) if previous is not None else None
-        if previous is not None and prev_idx != self.selected[pos - 1]:
-            previous = None
-        status, reason, step = "start", "", None
-        if ch.is_chunk_start(pos) and ch.overlap > 0:
-            # Continue chain B, which the previous chunk blended into over its last frames.
-            prev_b = (
-                params_of(previous, "chain_b_")
-                if previous is not None and "chain_b_theta" in previous
-                else self._chain_b(ctx, pos - ch.overlap, pos - 1)
-            )
-            step = self._advance(ctx, self.selected[pos - 1], prev_b, index, image, inputs)
-        elif previous is not None and not ch.is_chunk_start(pos):
-            step = self._advance(ctx, prev_idx, params_of(previous, "chain_"), index, image, inputs)
-        chain = fit_params if step is None else step.params
-        if step is not None:
-            status = "fallback" if step.fallback else "tracked"
-            reason = step.reason
-        out_params = chain
-        record: dict[str, Any] = {}
-        w = ch.blend_weight(pos, len(self.selected))
-        if w is not None:
-            b_start = (ch.chunk_of(pos) + 1) * ch.size - ch.overlap
-            if pos == b_start:
-                chain_b = fit_params  # chain B starts cold here
-            elif previous is None or "chain_b_theta" not in previous:
-                chain_b = self._chain_b(ctx, b_start, pos)
-            else:
-                chain_b = self._advance(
-                    ctx, prev_idx, params_of(previous, "chain_b_"), index, image, inputs
-                ).params
-            out_params = blend(chain, chain_b, w)
-            record.update(
-                {f"chain_b_{f}": getattr(chain_b, f).astype(np.float64) for f in PARAM_FIELDS}
-            )
-        fit = summarise(problem, self.kmodel, out_params, ())
-        record.update(frame_record(self.kmodel, fit, problem, warm=step is not None))
-        record.update(
-            {f"chain_{f}": np.asarray(getattr(chain, f), np.float64) for f in PARAM_FIELDS}
-        )
-        flow = None if step is None else step.flow
-        record.update(
-            {
-                "refine_status": np.asarray(status),
-                "refine_reason": np.asarray(reason),
-                "blend_weight": np.float64(np.nan if w is None else w),
-                "n_tracked": np.int64(0 if step is None else step.n_tracked),
-                "flow_median_px": np.float64(np.nan if flow is None else flow.median_flow),
-                "flow_photometric": np.float64(np.nan if flow is None else flow.photometric_ratio),
-                "refine_cost": np.float64(np.nan if step is None else step.cost),
-                "refine_nfev": np.int64(0 if step is None else step.nfev),
-                "converged": np.asarray(step is None or not step.fallback),
-            }
-        )
+        chunk = self.chunking.chunk_of(pos)
+        if self._chunk is None or self._chunk[0] != chunk:
+            self._chunk = None  # free the last chunk before solving the next
+            self._chunk = (chunk, self._solve_chunk(ctx, chunk))
+        record = self._chunk[1].get(index)
+        if record is None:
+            raise FrameError(f"frame {index} has no fit or detect result")
         return record

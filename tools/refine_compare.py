@@ -1,0 +1,97 @@
+"""fit, fit + 6 Hz Butterworth and refine side by side on prepared work directories.
+
+Each argument is a folder with ``work/`` (detect and fit done) and, for synthetic
+sequences, ``seq/gt.npz`` (``monocap synth``). refine runs on ``work/`` when it has no
+results yet (``--force`` reruns it, in a child process so the timing is its own). Printed,
+and written as JSON with ``--json``: per sequence and stage, with ground truth the body's
+acceleration error, MPJPE, PA-MPJPE (mm) and root error (mm), and without it (every
+sequence) the median 2D distance of the body keypoints to the detections (px) and the body's
+root-relative acceleration (mm/frame^2), the figures of ``monocap eval WORK``.
+
+    python tools/refine_compare.py build/refine-eval/test-* --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from monocap.evaluate import score
+from monocap.evaluate.groundtruth import load_ground_truth
+from monocap.evaluate.predictions import load_predictions
+from monocap.evaluate.selfcheck_work import check_arrays, filtered
+from monocap.io.workdir import WorkDir
+
+STAGES = ("fit", "butterworth", "refine")
+
+
+def run_refine(work: Path, force: bool, extra: list[str]) -> float:
+    if (work / "refine").is_dir() and not force:
+        return float("nan")
+    cmd = [sys.executable, "-m", "monocap.cli.app", "refine", str(work), "--quiet", *extra]
+    if force:
+        cmd.append("--force")
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True)
+    return time.perf_counter() - t0
+
+
+def compare(folder: Path) -> dict:
+    work = folder / "work"
+    meta = WorkDir(work).read_meta()
+    frames = np.asarray(meta.selected())
+    cam = np.array([meta.camera.fx, meta.camera.fy, meta.camera.cx, meta.camera.cy])
+    fit = load_predictions(work, "fit", frames)
+    preds = {
+        "fit": fit,
+        "butterworth": filtered(fit, cam, meta.fps),
+        "refine": load_predictions(work, "refine", frames),
+    }
+    out: dict = {"frames": len(frames), "fps": meta.fps}
+    gt_path = folder / "seq" / "gt.npz"
+    gt = load_ground_truth(gt_path) if gt_path.is_file() else None
+    for name, pred in preds.items():
+        row = {}
+        check = check_arrays(name, pred, meta.fps, {})
+        row["median_2d_px"] = check.reprojection_px["body"].median
+        row["accel_mm"] = check.accel_mm["body"]
+        if gt is not None:
+            body = score.evaluate(gt, pred).groups["body"]
+            row["accel_error_mm"] = body.accel_error_mm
+            row["mpjpe_mm"] = body.mpjpe_mm
+            row["pa_mpjpe_mm"] = body.pa_mpjpe_mm
+            row["root_error_mm"] = body.root_error_mm
+        out[name] = row
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folders", nargs="+", type=Path)
+    ap.add_argument("--force", action="store_true", help="rerun refine")
+    ap.add_argument("--json", type=Path, help="write the figures here")
+    ap.add_argument("--refine-args", default="", help="extra arguments for monocap refine")
+    a = ap.parse_args()
+    results = {}
+    for folder in a.folders:
+        secs = run_refine(folder / "work", a.force, a.refine_args.split())
+        res = compare(folder)
+        res["refine_seconds"] = secs
+        results[folder.name] = res
+        keys = [k for k in res["fit"]]
+        print(f"{folder.name} ({res['frames']} frames, refine {secs:.1f} s)")
+        print("  " + " ".join(f"{k:>15}" for k in ["stage", *keys]))
+        for st in STAGES:
+            print("  " + " ".join([f"{st:>15}", *(f"{res[st][k]:15.1f}" for k in keys)]))
+    if a.json:
+        a.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
