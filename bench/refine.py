@@ -28,22 +28,36 @@ import numpy as np
 N_FRAMES = 48
 LONG = 96  # the second length, for the memory figure
 SIZE = (1920, 1080)
+PF = ("theta", "t", "phi", "sigma")
 
 
-def _child(root: Path, n_frames: int) -> dict:
+def _make(root: Path, n_frames: int) -> dict:
+    """Write the sequence (frames, detect, fit) and its truth; a process of its own, so the
+    stage's process measures the stage's memory alone."""
+    from monocap.refine.synthetic import make_work
+
+    _, truths, fits, _ = make_work(root, n=n_frames, size=SIZE, focal=1500.0, ext="jpg")
+    for name, ps in (("truth", truths), ("fits", fits)):
+        np.savez(root / f"{name}.npz", **{k: np.stack([getattr(p, k) for p in ps]) for k in PF})
+    return {}
+
+
+def _stage(root: Path, n_frames: int) -> dict:
     import cv2
 
     cv2.setNumThreads(1)
-    from monocap.body import BodyParams
+    from monocap.body import BodyParams, load_body_model
     from monocap.evaluate import metrics
+    from monocap.fit.model import KeypointModel
     from monocap.io.sources import open_source
-    from monocap.refine import pairs, stage, window
+    from monocap.io.workdir import WorkDir
+    from monocap.refine import stage, window
     from monocap.refine.baseline import butterworth
     from monocap.refine.stage import RefineStage
-    from monocap.refine.synthetic import make_work
     from monocap.stage import StageContext, run_stage
 
-    work, truths, fits, km = make_work(root, n=n_frames, size=SIZE, focal=1500.0)
+    km = KeypointModel(load_body_model())
+    work = WorkDir(root / "work")
     meta = work.read_meta()
     ctx = StageContext(work, meta, open_source(meta.source["path"], fps=25.0))
     st = RefineStage(km, "default", selected=meta.selected())
@@ -65,22 +79,24 @@ def _child(root: Path, n_frames: int) -> dict:
             return out
 
         setattr(owner, name, wrapped)
-    del pairs
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0, c0 = time.perf_counter(), time.process_time()
     run_stage(st, ctx, meta.selected(), force=True, progress=False)
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     rows = km.slices["body"]
+
+    def load(name: str) -> list[BodyParams]:
+        d = np.load(root / f"{name}.npz")
+        return [BodyParams(*(d[k][f] for k in PF)) for f in range(n_frames)]
+
     refined = [
-        BodyParams(
-            *(
-                np.asarray(work.read_frame("refine", f)[k], float)
-                for k in ("theta", "t", "phi", "sigma")
-            )
-        )
+        BodyParams(*(np.asarray(work.read_frame("refine", f)[k], float) for k in PF))
         for f in range(n_frames)
     ]
-    gt, fit, ref = (np.stack([km.keypoints(p)[rows] for p in ps]) for ps in (truths, fits, refined))
+    gt, fit, ref = (
+        np.stack([km.keypoints(p)[rows] for p in ps])
+        for ps in (load("truth"), load("fits"), refined)
+    )
     pts = {"fit": fit, "butterworth": butterworth(fit, 25.0), "refine": ref}
     return {
         "ms_per_frame": 1000 * cpu / n_frames,
@@ -102,13 +118,14 @@ def _run_child(n_frames: int) -> dict:
         "MKL_NUM_THREADS": "1",
     }
     with tempfile.TemporaryDirectory() as tmp:
-        out = subprocess.run(
-            [sys.executable, "-m", "bench.refine", tmp, str(n_frames)],
-            env=env,
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout
+        for mode in ("make", "stage"):
+            out = subprocess.run(
+                [sys.executable, "-m", "bench.refine", mode, tmp, str(n_frames)],
+                env=env,
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
     return json.loads(out.strip().splitlines()[-1])
 
 
@@ -134,7 +151,7 @@ def run() -> list[str]:
         f"| views (skin, crop, rasterise, segment), ms | {s['view']:.1f} |",
         f"| synthetic image + Farneback flow (forward + backward), ms | {s['flow']:.1f} |",
         f"| window solve (sparse LM), ms | {s['solve']:.1f} |",
-        f"| peak memory, {N_FRAMES} frames -> {LONG} frames (MB) | "
+        f"| peak memory of the stage's process, {N_FRAMES} -> {LONG} frames (MB) | "
         f"{r['peak_rss_mb']:.0f} -> {long['peak_rss_mb']:.0f} |",
         "",
         "| body keypoints | fit | fit + Butterworth 6 Hz | refine |",
@@ -146,4 +163,5 @@ def run() -> list[str]:
 
 
 if __name__ == "__main__":
-    print(json.dumps(_child(Path(sys.argv[1]), int(sys.argv[2]))))
+    mode = {"make": _make, "stage": _stage}[sys.argv[1]]
+    print(json.dumps(mode(Path(sys.argv[2]), int(sys.argv[3]))))

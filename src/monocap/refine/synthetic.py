@@ -64,11 +64,14 @@ def make_work(
     cut_at: int | None = None,
     size: tuple[int, int] = (W, H),
     focal: float = 620.0,
+    ext: str = "png",
 ):
     """Write frames + meta + detect + fit into ``root``; return (work, truths, fits, km).
 
     ``size`` (W, H) pixels and ``focal`` pixels set the camera (the person is 3.2 m away);
-    ``cut_at`` replaces that frame by a rotated copy, as a cut in the video would.
+    ``cut_at`` replaces that frame by a rotated copy, as a cut in the video would; ``ext``
+    the frames' format ("png", or "jpg" at quality 95: a 1080p PNG of this noise texture
+    takes longer to decode than a video frame).
     """
     w_img, h_img = size
     cam = (focal, focal, (w_img - 1) / 2, (h_img - 1) / 2)
@@ -98,7 +101,7 @@ def make_work(
         crop[r.mask] = np.clip(r.rgb[r.mask], 0, 255).astype(np.uint8)
         if cut_at is not None and f == cut_at:
             img = np.ascontiguousarray(np.flipud(np.fliplr(img)))  # a cut: another view
-        cv2.imwrite(str(frames_dir / f"{f:04d}.png"), img)
+        cv2.imwrite(str(frames_dir / f"{f:04d}.{ext}"), img, [cv2.IMWRITE_JPEG_QUALITY, 95])
         theta = p.theta.copy()
         theta[body] += rng.normal(0, 0.035, (len(body), 3))
         fits.append(BodyParams(theta, p.t + rng.normal(0, 0.01, 3), p.phi, p.sigma))
