@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from monocap.errors import FrameError, UsageError
+from monocap.io.prefetch import prefetch
 from monocap.io.sources import Frame, FrameSource
 from monocap.io.workdir import SCHEMA_VERSION, Meta, WorkDir, valid_frame
 
@@ -137,7 +138,21 @@ def _frames(
     elif ctx.source is None:
         raise UsageError(f"stage {stage.name} needs the source frames")
     else:
-        yield from ctx.source.iter_frames(todo)
+        # Decoded in a thread, two frames ahead (bounded memory), while the stage works.
+        yield from prefetch(ctx.source.iter_frames(todo), depth=2)
+
+
+def _with_next(items: Iterator[Any]) -> Iterator[tuple[Any, Any]]:
+    """Each item with the one after it (None after the last): the look-ahead hint."""
+    it = iter(items)
+    current = next(it, _NONE)
+    while current is not _NONE:
+        after = next(it, _NONE)
+        yield current, (None if after is _NONE else after)
+        current = after
+
+
+_NONE = object()
 
 
 def run_stage(
@@ -172,10 +187,18 @@ def run_stage(
         dynamic_ncols=True,
         leave=True,
     )
+    # A stage may take a hint of the next frame (see DetectStage.look_ahead) to start on it
+    # early; hints never change results.
+    ahead = getattr(stage, "look_ahead", None)
     try:
-        for index, item in zip(todo, _frames(ctx, stage, todo), strict=True):
+        pairs = _with_next(zip(todo, _frames(ctx, stage, todo), strict=True))
+        for (index, item), following in pairs:
             bar.update(1)
             pos = position[index]
+            if ahead is not None and following is not None:
+                next_index, next_item = following
+                if isinstance(next_item, Frame) and position[next_index] == pos + 1:
+                    ahead(ctx, next_index, next_item.image)
             previous = None
             if pos > 0:
                 prev_index = indices[pos - 1]

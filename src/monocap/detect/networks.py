@@ -85,9 +85,10 @@ class DefaultNetworks:
     def open(models_dir: Path | None = None, parallel: bool = True) -> DefaultNetworks:
         """Open the default networks from the models store (raises ModelsMissing).
 
-        With ``parallel`` the hand and face networks get one thread each, so that the three
-        can run side by side (detect_frame's pool) instead of fighting over the cores; the
-        pose networks, which run alone, keep onnxruntime's default (all cores).
+        With ``parallel`` every network gets one thread, so that they can run side by side
+        (DetectStage runs both hands and the face in a pool, and the next frame's pose
+        network beside them) instead of fighting over the cores; without it, onnxruntime's
+        default (one thread per core) for each.
         """
         try:
             from monocap.nets.store import open_model  # imported only when detect runs
@@ -99,10 +100,7 @@ class DefaultNetworks:
         from monocap.nets.store import RuntimeConfig
 
         one = RuntimeConfig(threads=1) if parallel else None
-        models = {
-            role: open_model(name, models_dir, None if role.startswith("pose") else one)
-            for role, name in DEFAULT_MODELS.items()
-        }
+        models = {role: open_model(name, models_dir, one) for role, name in DEFAULT_MODELS.items()}
         return DefaultNetworks(**models)
 
 

@@ -32,7 +32,7 @@ def _nan(*shape: int) -> np.ndarray:
     return np.full(shape, np.nan, np.float32)
 
 
-def _roi_array(roi: Roi | None) -> np.ndarray:
+def roi_array(roi: Roi | None) -> np.ndarray:
     return _nan(5) if roi is None else roi.as_array()
 
 
@@ -91,9 +91,9 @@ class PartResult:
             f"{prefix}_S": np.where(self.S < S_FLOOR, 0.0, self.S).astype(MAP_DTYPE),
             f"{prefix}_L": self.L.astype(MAP_DTYPE),
             f"{prefix}_map_to_image": self.map_to_image.astype(np.float32),
-            f"{prefix}_roi": _roi_array(self.roi),
+            f"{prefix}_roi": roi_array(self.roi),
             f"{prefix}_presence": np.float32(self.presence),
-            f"track_{prefix}_roi": _roi_array(self.next_roi),
+            f"track_{prefix}_roi": roi_array(self.next_roi),
         }
 
 
@@ -120,9 +120,9 @@ class FaceResult:
             "face_xy": self.xy.astype(np.float32),
             "face_conf": self.conf.astype(np.float32),
             "face_mesh": self.mesh.astype(np.float32),
-            "face_roi": _roi_array(self.roi),
+            "face_roi": roi_array(self.roi),
             "face_presence": np.float32(self.presence),
-            "track_face_roi": _roi_array(self.next_roi),
+            "track_face_roi": roi_array(self.next_roi),
         }
 
 

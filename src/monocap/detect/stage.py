@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,12 +17,13 @@ import numpy as np
 
 from monocap.detect import vis
 from monocap.detect.card import NetworkCard, run_card_network
+from monocap.detect.geometry import Roi
 from monocap.detect.measure import BODY_PARTS, HAND_PARTS
 from monocap.detect.networks import DEFAULT_MODELS, DefaultNetworks, Model
 from monocap.detect.record import FrameDetection, PartResult
-from monocap.detect.tracker import DetectSettings, TrackState, detect_frame
+from monocap.detect.tracker import BodyFound, DetectSettings, TrackState, detect_parts, find_body
 from monocap.errors import FrameError
-from monocap.stage import StageContext
+from monocap.stage import FRAME_FAILURES, StageContext
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +55,19 @@ def _with_plugin(
     )
 
 
+@dataclass(frozen=True)
+class _Guess:
+    """A body search started ahead for frame ``index`` from region ``body`` and ``age``."""
+
+    index: int
+    body: Roi | None
+    age: int
+    future: Future
+
+    def matches(self, index: int, state: TrackState) -> bool:
+        return index == self.index and state.body == self.body and state.age == self.age
+
+
 class DetectStage:
     """Per-frame S, L and measurements for body, hands, feet and face."""
 
@@ -77,10 +91,15 @@ class DetectStage:
         self.hand_plugin = hand_plugin
         self.debug_vis = debug_vis
         self.model_ids = dict(model_ids or DEFAULT_MODELS)
-        # Both hands and the face run side by side (see DefaultNetworks.open(parallel=True)).
+        # Both hands and the face run side by side (see DefaultNetworks.open(parallel=True)),
+        # and the next frame's body search runs meanwhile (look_ahead).
         self.pool = None
+        self.pose_pool = None
         if workers > 1:
             self.pool = ThreadPoolExecutor(workers, thread_name_prefix="detect")
+            self.pose_pool = ThreadPoolExecutor(1, thread_name_prefix="detect-pose")
+        self._ahead: tuple[int, np.ndarray] | None = None
+        self._guess: _Guess | None = None
 
     def settings(self) -> dict[str, Any]:
         plug = {}
@@ -94,14 +113,44 @@ class DetectStage:
         # The frame itself is fingerprinted by the driver; the camera shapes the 3D output.
         return repr(ctx.meta.camera.to_dict())
 
+    def look_ahead(self, ctx: StageContext, index: int, image: np.ndarray | None) -> None:
+        """The driver's hint that frame ``index`` (``image``) is processed next, right after
+        the one about to be: its body search then starts as soon as this frame's body is
+        found, while this frame's hands and face are measured. A hint only: the next frame
+        uses that search only if it started from the very region and age its ``previous``
+        record holds, so the records are the same with or without hints."""
+        ok = image is not None and image.ndim == 3 and image.shape[2] == 3
+        self._ahead = (index, image) if ok and self.pose_pool is not None else None
+
+    def _body(self, index: int, image: np.ndarray, state: TrackState) -> BodyFound:
+        guess, self._guess = self._guess, None
+        s = self.detect_settings
+        if guess is not None and guess.matches(index, state):
+            try:
+                return guess.future.result()
+            except FRAME_FAILURES:
+                pass  # computed again below, where the failure is reported as usual
+        return find_body(self.nets, image, state.body, state.age, s)
+
     def detect(
-        self, ctx: StageContext, image: np.ndarray, previous: dict[str, np.ndarray] | None
+        self,
+        ctx: StageContext,
+        image: np.ndarray,
+        previous: dict[str, np.ndarray] | None,
+        index: int = -1,
     ) -> FrameDetection:
         """The frame's detection as a dataclass (what :meth:`process` writes)."""
         k = ctx.meta.camera.matrix()
-        fd = detect_frame(
-            self.nets, image, k, TrackState.from_record(previous), self.detect_settings, self.pool
-        )
+        state = TrackState.from_record(previous)
+        found = self._body(index, image, state)
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and self.pose_pool is not None:
+            body, age = found.next_state()
+            future = self.pose_pool.submit(
+                find_body, self.nets, ahead[1], body, age, self.detect_settings
+            )
+            self._guess = _Guess(ahead[0], body, age, future)
+        fd = detect_parts(self.nets, image, k, state, found, self.detect_settings, self.pool)
         if fd.presence <= 0:
             return fd
         if self.body_plugin is not None:
@@ -126,7 +175,7 @@ class DetectStage:
     ) -> dict[str, np.ndarray]:
         if image is None or image.ndim != 3 or image.shape[2] != 3:
             raise FrameError(f"frame {index}: no colour image to detect on")
-        rec = self.detect(ctx, image, previous).to_record()
+        rec = self.detect(ctx, image, previous, index).to_record()
         if self.debug_vis:
             folder = Path(ctx.work.stage_dir(self.name)) / "vis"
             folder.mkdir(parents=True, exist_ok=True)

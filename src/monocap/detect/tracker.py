@@ -27,10 +27,12 @@ from monocap.detect.record import (
     K_HAND,
     P_HAND,
     SOURCE_DETECTOR,
+    SOURCE_NONE,
     SOURCE_TRACKED,
     FaceResult,
     FrameDetection,
     PartResult,
+    roi_array,
     roi_or_none,
 )
 
@@ -220,28 +222,43 @@ def _face(
     return FaceResult(xy, conf, mesh.xy, roi, mesh.score, fc.roi_from_mesh(mesh.xy))
 
 
-def detect_frame(
-    nets: DefaultNetworks,
-    image: np.ndarray,
-    k: np.ndarray,
-    state: TrackState,
-    s: DetectSettings,
-    pool: Executor | None = None,
-) -> FrameDetection:
-    """Detect the target person in ``image`` (BGR uint8 ``(H, W, 3)``) given the previous
-    frame's ``state`` and the camera matrix ``k (3, 3)``.
+@dataclass(frozen=True)
+class BodyFound:
+    """The first half of a frame's detection: where the body is (the pose chain).
 
-    With a ``pool``, both hands and the face (independent once the pose is known) run in
-    its threads at the same time; the results are the same either way.
+    ``pose`` is None when no body was confirmed (the frame is then empty); ``people`` is -1
+    when the detector did not run; ``age`` counts frames since the detector placed the region.
     """
+
+    pose: bp.PoseLandmarks | None
+    roi: Roi | None
+    source: int
+    people: int
+    age: int
+
+    def next_state(self) -> tuple[Roi | None, int]:
+        """The body region and age the next frame starts from, exactly as its record stores
+        them (float32 region, read back), so a look-ahead sees what a resumed run sees."""
+        if self.pose is None:
+            return None, 0
+        nxt = roi_or_none(roi_array(bp.roi_from_landmarks(self.pose.xy)))
+        return nxt, int(np.int32(self.age))
+
+
+def find_body(
+    nets: DefaultNetworks, image: np.ndarray, body: Roi | None, age: int, s: DetectSettings
+) -> BodyFound:
+    """Locate the body in ``image`` (BGR uint8 ``(H, W, 3)``) from the previous frame's body
+    region ``body`` (None: not tracked) and its detector ``age``; depends on nothing else,
+    so the next frame's can run while this frame's hands and face are measured."""
     people = -1  # -1: the detector did not run on this frame, so nobody was counted
-    roi, source, age = state.body, SOURCE_TRACKED, state.age + 1
+    roi, source, age = body, SOURCE_TRACKED, age + 1
     if roi is None or (s.recheck_every > 0 and age >= s.recheck_every):
         found = _detect_people(nets, image, s)
         people, age = len(found), 0
         if roi is None:
             if not found:
-                return FrameDetection.empty(people=0)
+                return BodyFound(None, None, SOURCE_NONE, 0, 0)
             roi, source = bp.roi_from_detection(found[0]), SOURCE_DETECTOR
         elif len(found) > 1:
             log.info("%d people in view; keeping the tracked one", len(found))
@@ -254,7 +271,24 @@ def detect_frame(
             roi, source = bp.roi_from_detection(found[0]), SOURCE_DETECTOR
             pl = _pose(nets, image, roi)
     if pl.score < s.min_body:
-        return FrameDetection.empty(people=people)
+        return BodyFound(None, None, SOURCE_NONE, people, 0)
+    return BodyFound(pl, roi, source, people, age)
+
+
+def detect_parts(
+    nets: DefaultNetworks,
+    image: np.ndarray,
+    k: np.ndarray,
+    state: TrackState,
+    found: BodyFound,
+    s: DetectSettings,
+    pool: Executor | None = None,
+) -> FrameDetection:
+    """The second half: hands, face, feet and the body's maps, given :func:`find_body`'s
+    result for this frame and the previous frame's ``state`` (hand and face regions)."""
+    if found.pose is None:
+        return FrameDetection.empty(people=found.people)
+    pl, roi = found.pose, found.roi
     jobs = [
         (_hand, (nets, image, pl, "L", state.left_hand, k, s)),
         (_hand, (nets, image, pl, "R", state.right_hand, k, s)),
@@ -271,8 +305,8 @@ def detect_frame(
     feet_xy, feet_conf = ms.feet_keypoints(pl.xy[:33], conf33)
     return FrameDetection(
         presence=pl.score,
-        source=source,
-        people=people,
+        source=found.source,
+        people=found.people,
         body=body,
         left_hand=left,
         right_hand=right,
@@ -282,5 +316,23 @@ def detect_frame(
         body_landmarks=pl.xy[:33].copy(),
         body_landmarks_conf=conf33.astype(np.float32),
         body_world=world33,
-        track_age=age,
+        track_age=found.age,
     )
+
+
+def detect_frame(
+    nets: DefaultNetworks,
+    image: np.ndarray,
+    k: np.ndarray,
+    state: TrackState,
+    s: DetectSettings,
+    pool: Executor | None = None,
+) -> FrameDetection:
+    """Detect the target person in ``image`` (BGR uint8 ``(H, W, 3)``) given the previous
+    frame's ``state`` and the camera matrix ``k (3, 3)``.
+
+    With a ``pool``, both hands and the face (independent once the pose is known) run in
+    its threads at the same time; the results are the same either way.
+    """
+    found = find_body(nets, image, state.body, state.age, s)
+    return detect_parts(nets, image, k, state, found, s, pool)

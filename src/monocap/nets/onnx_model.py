@@ -22,11 +22,18 @@ DEVICES = ("cpu", "cuda", "auto")
 
 @dataclass(frozen=True)
 class RuntimeConfig:
-    """How to run a network. ``threads`` 0 lets onnxruntime pick (one per core)."""
+    """How to run a network. ``threads`` 0 lets onnxruntime pick (one per core).
+
+    ``spin``: whether onnxruntime's idle pool threads busy-wait for work. Off by default:
+    spinning shortens a lone call by a little and burns the cores that other threads (and
+    other users of a shared machine) need; with detect's hands and face running beside the
+    pose network, spinning cost 30 % more CPU time on a 1080p clip (2 cores).
+    """
 
     device: str = "cpu"  # "cpu", "cuda" (fails without onnxruntime-gpu), "auto"
     threads: int = 0
     inter_threads: int = 1
+    spin: bool = False
 
 
 def providers_for(device: str) -> list[str]:
@@ -116,6 +123,9 @@ class OnnxModel:
         if cfg.threads:
             opts.intra_op_num_threads = int(cfg.threads)
         opts.inter_op_num_threads = max(int(cfg.inter_threads), 1)
+        spin = "1" if cfg.spin else "0"
+        opts.add_session_config_entry("session.intra_op.allow_spinning", spin)
+        opts.add_session_config_entry("session.inter_op.allow_spinning", spin)
         source: bytes | str = model if isinstance(model, bytes) else str(model)
         self.name = name or (Path(model).stem if not isinstance(model, bytes) else "model")
         providers = providers_for(cfg.device)
