@@ -105,7 +105,9 @@ def part_regions(
         x1, y1 = min(hi[0], w), min(hi[1], h)
         if x0 >= x1 or y0 >= y1:
             continue
-        ys, xs = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+        # Rows and columns broadcast: the same values as a full float32 grid, less work.
+        xs = np.arange(x0, x1, dtype=np.float32)[None, :]
+        ys = np.arange(y0, y1, dtype=np.float32)[:, None]
         d = b - a
         length = float(np.hypot(d[0], d[1]))
         if length < width:

@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from monocap.errors import FrameError, UsageError
+from monocap.io.background import BackgroundWriter
 from monocap.io.prefetch import prefetch
 from monocap.io.sources import Frame, FrameSource
 from monocap.io.workdir import SCHEMA_VERSION, Meta, WorkDir, valid_frame
@@ -190,6 +191,9 @@ def run_stage(
     # A stage may take a hint of the next frame (see DetectStage.look_ahead) to start on it
     # early; hints never change results.
     ahead = getattr(stage, "look_ahead", None)
+    # Records are compressed and written in a thread (two at most waiting) while the next
+    # frame is processed; no stage reads its own results back during a run.
+    writer = BackgroundWriter(depth=2)
     try:
         pairs = _with_next(zip(todo, _frames(ctx, stage, todo), strict=True))
         for (index, item), following in pairs:
@@ -230,10 +234,11 @@ def run_stage(
             }
             if isinstance(item, Frame):
                 record["frame_name"] = item.name
-            work.write_frame(stage.name, index, record)
+            writer.submit(work.write_frame, stage.name, index, record)
             computed[index] = {k: np.asarray(v) for k, v in record.items()}
             report.computed += 1
     finally:
+        writer.close()
         bar.close()
         report.seconds = time.perf_counter() - t0
     work.record_failures(stage.name)

@@ -33,6 +33,7 @@ ROI_SCALE = 1.25  # margin the landmark model was trained with (full-body BlazeP
 REFINE_KERNEL = 7
 REFINE_MIN_CONFIDENCE = 0.5
 _ANCHORS = anc.ssd_anchors(anc.POSE_ANCHORS)
+_CELLS = np.arange(HEATMAP_SIZE)  # int64, as np.mgrid gives
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -141,7 +142,8 @@ def refine_from_heatmap(uv: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
         win = heatmap[j, y0:y1, x0:x1]
         if win.max() < REFINE_MIN_CONFIDENCE or win.sum() <= 0:
             continue
-        ys, xs = np.mgrid[y0:y1, x0:x1]
+        # Cell centres as broadcast rows and columns: the same products as full grids.
+        xs, ys = _CELLS[None, x0:x1], _CELLS[y0:y1, None]
         total = win.sum()
         out[j] = [((xs + 0.5) * win).sum() / total / ww, ((ys + 0.5) * win).sum() / total / hh]
     return out

@@ -1,4 +1,4 @@
-"""prefetch: same items in order, errors where they happened, early stop closes the source."""
+"""prefetch and BackgroundWriter: order kept, errors raised where they belong, bounded."""
 
 from __future__ import annotations
 
@@ -48,3 +48,23 @@ def test_early_stop_closes_the_producer_and_reads_boundedly() -> None:
 def test_depth_must_be_positive() -> None:
     with pytest.raises(ValueError):
         list(prefetch(iter([1]), depth=0))
+
+
+def test_background_writer_runs_in_order_and_raises_failures() -> None:
+    from monocap.io.background import BackgroundWriter
+
+    done = []
+    with BackgroundWriter(depth=2) as w:
+        for i in range(50):
+            w.submit(done.append, i)
+    assert done == list(range(50))
+
+    def fail(x):
+        raise OSError(f"disk full at {x}")
+
+    w = BackgroundWriter(depth=1)
+    w.submit(fail, 3)
+    with pytest.raises(OSError, match="disk full at 3"):
+        for i in range(100):  # the failure surfaces at a later submit or at close
+            w.submit(done.append, i)
+        w.close()
