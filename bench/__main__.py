@@ -30,6 +30,7 @@ MODULES: tuple[str, ...] = (
     "export",
     "evaluate",
     "pipeline",
+    "real",
 )
 
 
