@@ -3,14 +3,22 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 
-.PHONY: install test test-blender bench accuracy lint clean
+.PHONY: install browser test test-blender bench accuracy lint clean
 
 install: $(BIN)/monocap
 	$(BIN)/monocap models fetch
-	@# The Khronos glTF validator for the .glb export test, only where Node.js exists.
+	@# From the npm registry, only where Node.js exists: the Khronos glTF validator (.glb
+	@# export test), three.js (the report's 3D view, MIT) and playwright-core (drives
+	@# Debian's chromium in the 3D view's screenshot test; `make browser` installs it).
 	@if command -v npm >/dev/null 2>&1; then \
-		npm install --silent --no-audit --no-fund --prefix $(VENV)/node gltf-validator@2.0.0-dev.3.10; \
-	else echo "node/npm not found: the glTF validator test will be skipped"; fi
+		npm install --silent --no-audit --no-fund --prefix $(VENV)/node \
+			gltf-validator@2.0.0-dev.3.10 three@0.187.0 playwright-core@1.66.0; \
+	else echo "node/npm not found: no 3D view in reports; the validator and viewer tests will be skipped"; fi
+
+# Debian's Chromium for the report's screenshot test (root, apt); CI runs it first.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { apt-get update -q && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; }
 
 $(BIN)/monocap: pyproject.toml
 	$(PYTHON) -m venv $(VENV)

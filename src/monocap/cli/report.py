@@ -24,6 +24,10 @@ def report(
     joint: Annotated[
         str, typer.Option(help="Keypoint whose trajectory is plotted.")
     ] = "L_shoulder",
+    viewer: Annotated[
+        bool,
+        typer.Option(help="Include the interactive 3D view (three.js, installed by make install)."),
+    ] = True,
 ) -> None:
     """Write a quality report: overlays, plots, and a per-frame table of what worked."""
     from monocap.cli.common import context_for_work
@@ -78,6 +82,8 @@ def report(
             from monocap.viz.report import eval_section
 
             sections = (eval_section(check_work(work_dir)),)
+            if viewer:
+                sections = (*_viewer(work_dir, stage), *sections)
         page = render_html(
             f"monocap report: {work_dir}", summary, counts, plots, pics, rows, sections
         )
@@ -97,6 +103,27 @@ def _thumbnails(work_dir: Path, stage: str, n: int) -> list[tuple[int, str]]:
         typer.echo(f"monocap: note: no overlays ({err})", err=True)
         return []
     return thumbnails(ctx.work, ctx.source, stage, n)
+
+
+def _viewer(work_dir: Path, stage: str) -> tuple[str, ...]:
+    """The 3D view section, or none (with a note) when three.js is not installed."""
+    from monocap.cli.common import context_for_work
+    from monocap.viz.viewer import find_three, node_modules, viewer_for_work
+
+    three = find_three()
+    if three is None:
+        typer.echo(
+            f"monocap: note: no 3D view (three.js not found in {node_modules()}; "
+            "`make install` puts it there, or set MONOCAP_NODE_MODULES)",
+            err=True,
+        )
+        return ()
+    try:
+        ctx = context_for_work(work_dir, needs_frames=True)
+        source = ctx.source
+    except MonocapError:
+        ctx, source = context_for_work(work_dir), None  # the 3D view without video frames
+    return (viewer_for_work(ctx.work, source, stage, three),)
 
 
 def register(app: typer.Typer) -> None:
