@@ -21,7 +21,6 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -33,8 +32,11 @@ from monocap.io.workdir import SCHEMA_VERSION, Meta, WorkDir, valid_frame
 
 log = logging.getLogger(__name__)
 
-# Failures of one frame that must not stop the others. Anything else is a bug and stops.
-FRAME_FAILURES = (FrameError, ValueError, ArithmeticError, np.linalg.LinAlgError, cv2.error)
+# Failures of one frame that must not stop the others: data problems only, a FrameError
+# raised on purpose (an unreadable frame, no person, unusable inputs) or a linear-algebra
+# failure on the frame's numbers. Anything else (a ValueError from a shape bug, ...) is a
+# bug and ends the run (the CLI: one line, or the traceback with --debug).
+FRAME_FAILURES = (FrameError, np.linalg.LinAlgError)
 
 
 @dataclass(frozen=True)

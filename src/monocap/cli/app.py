@@ -32,8 +32,15 @@ def _root(
     version: Annotated[
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Print version.")
     ] = False,
+    debug: Annotated[
+        bool,
+        typer.Option("--debug", help="Show the traceback of an internal error (a bug)."),
+    ] = False,
 ) -> None:
     """Monocular total motion capture: body, hands, feet and face from ordinary video."""
+    from monocap.cli.errors import set_debug
+
+    set_debug(debug)
     level = logging.WARNING - 10 * min(verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
 

@@ -1,4 +1,9 @@
-"""Turn user errors into one line on stderr and a documented exit code."""
+"""Turn errors into one line on stderr and a documented exit code.
+
+User errors (:class:`monocap.errors.MonocapError`, and OS errors a user causes) print
+``monocap: error: ...``; any other exception is a bug in monocap and prints
+``monocap: internal error: ...`` with exit code 70, or its traceback under ``--debug``.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +19,17 @@ from monocap.errors import DiskFull, MonocapError, PermissionDenied
 
 log = logging.getLogger(__name__)
 Fn = TypeVar("Fn", bound=Callable)
+
+# click's base of usage errors (typer.BadParameter, ...): vendored or not, depending on typer.
+ClickException = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
+INTERNAL_ERROR = 70  # sysexits' EX_SOFTWARE (docs/cli.md)
+_debug = False
+
+
+def set_debug(on: bool) -> None:
+    """``monocap --debug``: let a bug's exception through with its traceback."""
+    global _debug
+    _debug = on
 
 
 def as_user_error(err: OSError) -> MonocapError | None:
@@ -44,5 +60,17 @@ def handle_errors(fn: Fn) -> Fn:
         except KeyboardInterrupt as err:
             typer.echo("monocap: interrupted; rerun the same command to resume", err=True)
             raise typer.Exit(code=130) from err
+        except (typer.Exit, typer.Abort, ClickException):
+            raise
+        except Exception as err:  # a bug: one clear line, the traceback on demand
+            if _debug:
+                raise
+            log.debug("internal error", exc_info=True)
+            typer.echo(
+                f"monocap: internal error: {type(err).__name__}: {err} (a bug in monocap; "
+                "rerun with `monocap --debug ...` for the traceback)",
+                err=True,
+            )
+            raise typer.Exit(code=INTERNAL_ERROR) from err
 
     return wrapper  # type: ignore[return-value]

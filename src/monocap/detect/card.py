@@ -31,7 +31,7 @@ from monocap import pof
 from monocap.detect.geometry import Roi, apply_affine, crop_image
 from monocap.detect.measure import MAP_SIZE, map_to_image, resample_maps
 from monocap.detect.networks import Model
-from monocap.errors import UsageError
+from monocap.errors import BadModelFile, UsageError
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,9 @@ def _channels(out: np.ndarray, layout: str, pick: tuple[int, ...]) -> np.ndarray
     if layout == "NHWC":
         a = a.transpose(2, 0, 1)
     if max(pick) >= a.shape[0]:
-        raise ValueError(f"card asks for channel {max(pick)} of an output with {a.shape[0]}")
+        raise BadModelFile(
+            f"the card asks for channel {max(pick)} of an output with {a.shape[0]} channels"
+        )
     return a[list(pick)]
 
 

@@ -15,6 +15,8 @@ from typing import Protocol
 
 import numpy as np
 
+from monocap.errors import BadModelFile
+
 log = logging.getLogger(__name__)
 
 # Store names of the default networks (one file each under the models directory).
@@ -57,7 +59,7 @@ def run(model: Model, role: str, tensor: np.ndarray) -> list[np.ndarray]:
     if role == "pose_landmarks" and len(values) == 5:
         return [values[0], values[1], values[3], values[4]]  # skip the segmentation mask
     if len(values) != len(names):
-        raise ValueError(f"{role}: expected outputs {names}, got {sorted(out)}")
+        raise BadModelFile(f"{role}: expected outputs {names}, got {sorted(out)}")
     return values
 
 
@@ -120,7 +122,6 @@ def open_plugin_model(path: Path, layout: str = "NCHW") -> Model:
     """A user's plug-in ``.onnx`` network as an OnnxModel (BadModelFile when unreadable)."""
     from onnxruntime.capi import onnxruntime_pybind11_state as ort_state
 
-    from monocap.errors import BadModelFile
     from monocap.nets.store import OnnxModel
 
     # onnxruntime's own load errors (InvalidProtobuf, ...) are not RuntimeErrors.

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from monocap import skeleton
+from monocap.errors import FrameError
 from monocap.pof import Orientations
 from monocap.skeleton import KEYPOINT_GROUPS, POF_GROUPS, Group
 
@@ -122,7 +123,10 @@ def from_detect(rec: Mapping[str, np.ndarray]) -> Measurements:
         xy, conf = _f64(rec["feet_xy"]), _f64(rec["feet_conf"])
         kps[Group.L_foot] = Keypoints2D(xy[0], conf[0])
         kps[Group.R_foot] = Keypoints2D(xy[1], conf[1])
-    return Measurements(kps, pofs)
+    try:
+        return Measurements(kps, pofs)
+    except ValueError as err:  # a record of other shapes (another detector, a damaged file)
+        raise FrameError(f"unusable detect record: {err}") from err
 
 
 def has_person(meas: Measurements) -> bool:
