@@ -14,9 +14,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from monocap.body.model import BodyParams
+from monocap.fit import lm
 from monocap.fit.frame import FitSettings, fit_measurements
 from monocap.fit.measurements import Measurements
 from monocap.fit.model import KeypointModel
@@ -70,9 +70,8 @@ def _phi_step(
             js.append(jac)
         return np.concatenate(rs), np.concatenate(js)
 
-    sol = least_squares(
-        lambda x: fun_jac(x)[0], phi, jac=lambda x: fun_jac(x)[1], method="lm", max_nfev=max_nfev
-    )
+    # scipy's default tolerances, as this step always had.
+    sol = lm.solve(fun_jac, phi, lm.LMOptions(max_nfev, xtol=1e-8, ftol=1e-8))
     return sol.x, float(2.0 * sol.cost)
 
 

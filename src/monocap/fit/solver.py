@@ -16,11 +16,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from monocap.body.keypoints import ParamLayout
 from monocap.body.model import BodyParams
-from monocap.fit import names, terms
+from monocap.errors import FrameError
+from monocap.fit import lm, names, terms
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem, ModelKeypoints, frame_residuals, reprojection_errors
 
@@ -184,7 +184,7 @@ def stacked(
     exclude: tuple[str, ...] = (),
     include: tuple[str, ...] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Residual vector (M,) and Jacobian (M, N), padded to M >= N with zero rows.
+    """Residual vector (M,) and Jacobian (M, N) of the objective's terms.
 
     ``exclude``: names of terms to leave out (the sequence shape step counts R^phi once);
     ``include``: see :func:`monocap.fit.objective.frame_residuals`.
@@ -199,15 +199,7 @@ def stacked(
         kp_masks.update({"L_hand": PALM_KEYPOINTS, "R_hand": PALM_KEYPOINTS})
         part_masks.update({"L_hand": PALM_PARTS, "R_hand": PALM_PARTS})
     res = frame_residuals(problem, mk, layout, params, kp_masks, part_masks, include)
-    res = [t for t in res if t.name not in exclude]
-    r, jac = terms.stack(res, layout.size)
-    if len(r) < layout.size:
-        # MINPACK's LM needs at least as many rows as unknowns; zero rows change neither
-        # the minimum nor the steps.
-        pad = layout.size - len(r)
-        r = np.concatenate([r, np.zeros(pad)])
-        jac = np.concatenate([jac, np.zeros((pad, layout.size))])
-    return r, jac
+    return terms.stack([t for t in res if t.name not in exclude], layout.size)
 
 
 def solve_stage(
@@ -215,46 +207,24 @@ def solve_stage(
     model: KeypointModel,
     params: BodyParams,
     layout: ParamLayout,
-    name: str = "stage",
-    torso_only: bool = False,
-    max_nfev: int = 100,
-    jacobian: str = "analytic",
-    include: tuple[str, ...] | None = None,
-    palm_only: bool = False,
+    spec: StageSpec,
+    jacobian: lm.Jacobian = lm.Jacobian.analytic,
 ) -> tuple[BodyParams, StageInfo]:
-    """Minimise the objective over ``layout``'s free parameters, the rest held at ``params``.
+    """Minimise the objective over ``layout``'s free parameters, the rest held at ``params``,
+    with the stage's terms, masks and evaluation budget (``spec``)."""
 
-    ``jacobian="finite"`` uses scipy's finite differences instead; only the benchmark's
-    baseline does, to measure what the analytic Jacobian saves.
-    """
-    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+    def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = layout.unpack(x, params)
+        mk = model.evaluate(p, layout)
+        return stacked(problem, mk, layout, p, spec.torso_only, spec.palm_only, include=spec.terms)
 
-    def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = x.tobytes()
-        if key not in cache:
-            cache.clear()
-            p = layout.unpack(x, params)
-            cache[key] = stacked(
-                problem,
-                model.evaluate(p, layout),
-                layout,
-                p,
-                torso_only,
-                palm_only,
-                include=include,
-            )
-        return cache[key]
-
-    x0 = layout.pack(params)
-    if layout.size == 0:
-        return params, StageInfo(name, 0, 0.5 * float(np.sum(evaluate(x0)[0] ** 2)), 1)
-    jac = (lambda x: evaluate(x)[1]) if jacobian == "analytic" else "2-point"
-    sol = least_squares(
-        lambda x: evaluate(x)[0], x0, jac=jac, method="lm", max_nfev=max_nfev, xtol=1e-6, ftol=1e-6
-    )
-    return layout.unpack(sol.x, params), StageInfo(
-        name, int(sol.nfev), float(sol.cost), int(sol.status)
-    )
+    try:
+        sol = lm.solve(
+            residuals, layout.pack(params), lm.LMOptions(spec.max_nfev, jacobian=jacobian)
+        )
+    except FrameError as err:
+        raise FrameError(f"fit stage {spec.name}: {err}") from err
+    return layout.unpack(sol.x, params), StageInfo(spec.name, sol.nfev, sol.cost, sol.status)
 
 
 def fit_frame(
@@ -263,7 +233,7 @@ def fit_frame(
     init: BodyParams,
     stages: Sequence[StageSpec],
     warm: bool = False,
-    jacobian: str = "analytic",
+    jacobian: lm.Jacobian = lm.Jacobian.analytic,
 ) -> FrameFit:
     """Run ``stages`` in order (skipping the cold-only ones when ``warm``) from ``init``."""
     params = init
@@ -279,18 +249,7 @@ def fit_frame(
             starts.append(prior_mean(problem, params, model.layout(spec.groups, False).joints))
         best = None
         for start in starts:
-            got = solve_stage(
-                problem,
-                model,
-                start,
-                layout,
-                spec.name,
-                spec.torso_only,
-                spec.max_nfev,
-                jacobian,
-                spec.terms,
-                spec.palm_only,
-            )
+            got = solve_stage(problem, model, start, layout, spec, jacobian)
             if best is None or got[1].cost < best[1].cost:
                 best = got
         params, info = best
