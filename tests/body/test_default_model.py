@@ -17,7 +17,7 @@ from monocap.body import (
     posed_joints,
     skin_mesh,
 )
-from monocap.body.prior import limit_residuals, prior_residuals
+from monocap.fit.terms import gaussian_prior
 
 REFERENCE = Path(__file__).parent / "data" / "anny_reference.npz"
 GROUPS = ["body", "L_hand", "R_hand", "L_foot", "R_foot", "face"]
@@ -134,28 +134,19 @@ def test_prior_signs_match_anatomy(model):
     assert np.allclose(model.limit_lower[hip_r, 2], -model.limit_upper[hip_l, 2])
 
 
-def test_prior_and_limits(model):
+def test_prior_zero_at_rest_and_ranges_hold_the_rest_pose(model):
     zero = np.zeros((model.n_joints, 3))
     for name in ("body", "L_hand", "R_hand"):
         block = model.prior[name]
-        r, jac = prior_residuals(block, zero)
-        assert np.allclose(r, 0.0) and jac.shape == (3 * len(block.joints),) * 2
-    joints = np.array(model.joint_groups["body"])
-    res, _ = limit_residuals(model, zero, joints)
-    assert np.all(res == 0.0)
+        x = zero[block.joints].reshape(-1)
+        res = gaussian_prior(name, x, np.eye(len(x)), block.mu, block.A, 1.0)
+        assert np.allclose(res.r, 0.0) and res.jac.shape == (3 * len(block.joints),) * 2
+    # The stored ranges (the synthetic motions keep to them) contain the rest pose, and a
+    # hyperextended knee leaves them.
+    assert np.all(model.limit_lower <= 0.0) and np.all(model.limit_upper >= 0.0)
     knee = model.joint("lowerleg01.R")
-    theta = zero.copy()
-    theta[knee] = model.limit_frames[knee][:, 1] * -0.5  # hyperextension
-    res, jac = limit_residuals(model, theta, joints)
-    i = list(joints).index(knee)
-    assert res[3 * i + 1] < -0.3
-    # The limit Jacobian is exact (the residual is affine where active).
-    step = np.random.default_rng(1).normal(size=theta[joints].shape) * 1e-3
-    moved = theta.copy()
-    moved[joints] += step
-    res2, _ = limit_residuals(model, moved, joints)
-    active = res != 0
-    assert np.allclose((res2 - res)[active], (jac @ step.reshape(-1))[active], atol=1e-12)
+    local = model.limit_frames[knee].T @ (model.limit_frames[knee][:, 1] * -0.5)
+    assert local[1] < model.limit_lower[knee, 1]
 
 
 def test_posed_keypoints_follow_joints(model):

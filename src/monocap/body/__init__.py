@@ -25,8 +25,9 @@ package; the modules are split along their seams: ``model`` (the dataclasses), `
   ``points_and_jacobian(model, params, plan) -> ((K, 3), (K, 3, N))`` camera-frame metres.
 - ``skin_mesh(model, params) -> (V, 3)``; ``model.faces`` (T, 3), ``model.uv`` (U, 2) and
   ``model.uv_faces`` (T, 3) for rendering and texturing.
-- Pose prior: ``monocap.body.prior`` (Gaussian ``||A (theta - mu)||^2`` per body / hand and
-  soft anatomical limits).
+- Pose prior: ``model.prior`` (Gaussian ``||A (theta - mu)||^2`` per body / hand), built by
+  ``monocap.body.prior`` from anatomical ranges, which the model also stores
+  (``limit_frames``, ``limit_lower``, ``limit_upper``: the synthetic motions keep to them).
 """
 
 from monocap.body.forward import effective_pose, posed_joints, rest_joints, rest_vertices, skin_mesh

@@ -1,12 +1,14 @@
-"""Pose prior: a Gaussian ``||A (theta - mu)||^2`` (the paper's form) and soft joint limits.
+"""Pose prior: a Gaussian ``||A (theta - mu)||^2`` (the paper's form), and joint ranges.
 
 There is no motion-capture data here to learn from, so the default prior is built from
 anatomical ranges of motion: each joint gets an anatomical frame (columns: twist axis along
 the bone, flexion axis, abduction axis) and a range [lo, hi] per axis. The Gaussian has mean
 0 (the rest pose) and, per axis, standard deviation (hi - lo) / 4, so the range spans about
-+-2 sigma; the soft limits penalise the part of ``frame.T @ theta_j`` outside [lo, hi]. Both
-are linear in theta (the frame components of an axis-angle vector), so their Jacobians are
-constant. A learned prior can replace ``mu`` and ``A`` in the model file.
++-2 sigma (linear in theta: the frame components of an axis-angle vector). The frames and
+ranges are stored in the model file too (``limit_frames``, ``limit_lower``, ``limit_upper``):
+the synthetic motions keep to them (:mod:`monocap.evaluate.motion`); the fit's prior term is
+:func:`monocap.fit.terms.gaussian_prior` on ``mu`` and ``A``, which a learned prior can
+replace in the model file.
 
 Ranges (degrees) follow the American Academy of Orthopaedic Surgeons' average ranges of
 motion (AAOS, *Joint Motion: Method of Measuring and Recording*, 1965, as tabulated in
@@ -22,7 +24,7 @@ import dataclasses
 
 import numpy as np
 
-from monocap.body.model import BodyModel, PriorBlock
+from monocap.body.model import PriorBlock
 
 # name pattern -> ((twist lo, hi), (flex lo, hi), (abduct lo, hi)) in degrees, left side.
 # Flexion is positive when it is for knee, spine, neck, ankle (plantar) and toes in this
@@ -110,33 +112,6 @@ def gaussian_block(limits: JointLimits, joints: np.ndarray) -> PriorBlock:
         inv_sigma = np.where(np.isfinite(span), 4.0 / np.where(np.isfinite(span), span, 1.0), 0.0)
         A[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = inv_sigma[:, None] * limits.frames[j].T
     return PriorBlock(joints=joints, mu=np.zeros(3 * n), A=A)
-
-
-def prior_residuals(block: PriorBlock, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Residuals ``A (theta[joints] - mu)`` (m,) and their Jacobian (m, 3n) w.r.t. those thetas."""
-    x = np.asarray(theta, dtype=np.float64)[block.joints].reshape(-1)
-    return block.A @ (x - block.mu), block.A
-
-
-def limit_residuals(
-    model: BodyModel, theta: np.ndarray, joints: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Soft limits: the excess of each frame component beyond [lo, hi], radians.
-
-    Returns residuals (3n,) (zero inside the range) and their Jacobian (3n, 3n) w.r.t.
-    ``theta[joints]``.
-    """
-    joints = np.asarray(joints, dtype=np.int64)
-    frames = model.limit_frames[joints]  # (n, 3, 3)
-    local = np.einsum("nai,na->ni", frames, np.asarray(theta, np.float64)[joints])
-    lo, hi = model.limit_lower[joints], model.limit_upper[joints]
-    res = np.where(local > hi, local - hi, np.where(local < lo, local - lo, 0.0))
-    active = (local > hi) | (local < lo)
-    n = len(joints)
-    jac = np.zeros((3 * n, 3 * n))
-    for i in range(n):
-        jac[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = active[i][:, None] * frames[i].T
-    return res.reshape(-1), jac
 
 
 def segment_frames(heads: np.ndarray, tips: np.ndarray, palmar: np.ndarray) -> np.ndarray:

@@ -66,15 +66,6 @@ def roi_from_alignment(center: np.ndarray, scale_point: np.ndarray, target_angle
     return Roi(float(c[0]), float(c[1]), size, size, angle)
 
 
-def roi_from_direction(
-    center: np.ndarray, start: np.ndarray, end: np.ndarray, target_angle: float, size: float
-) -> Roi:
-    """A square of side ``size`` at ``center`` rotated so start -> end points at target."""
-    d = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
-    angle = normalize_angle(target_angle - math.atan2(-d[1], d[0]))
-    return Roi(float(center[0]), float(center[1]), float(size), float(size), angle)
-
-
 def transform_roi(
     roi: Roi,
     scale: float = 1.0,

@@ -63,16 +63,6 @@ def run(model: Model, role: str, tensor: np.ndarray) -> list[np.ndarray]:
     return values
 
 
-def run_batch(model: Model, role: str, tensors: list[np.ndarray]) -> list[list[np.ndarray]]:
-    """Run several crops through one network.
-
-    The converted MediaPipe graphs have a fixed batch of one, so the crops go one call each;
-    a network whose input batch is open could take them stacked, but a fixed-size graph
-    would reject that, and we cannot ask every Model, so we do not try.
-    """
-    return [run(model, role, t) for t in tensors]
-
-
 @dataclass(frozen=True)
 class DefaultNetworks:
     """The five default networks, by role."""

@@ -108,12 +108,6 @@ def builtin_names() -> dict[int, str]:
 
 
 @cache
-def builtin_codes() -> dict[str, int]:
-    """Inverse of :func:`builtin_names`."""
-    return {v: k for k, v in builtin_names().items()}
-
-
-@cache
 def options_names() -> dict[int, str]:
     """BuiltinOptions union tag -> options table name, e.g. ``1 -> "Conv2DOptions"``."""
     import tflite
