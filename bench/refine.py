@@ -1,6 +1,6 @@
 """Refine speed, memory and effect on a synthetic 1080p sequence (one core).
 
-The sequence is :func:`monocap.refine.synthetic.make_work` at 1920 x 1080 (the person about
+The sequence is :func:`tests.synthetic_work.make_work` at 1920 x 1080 (the person about
 840 px tall): the default body model in a smooth motion under a random texture, and fits
 jittered by about 2 degrees per body joint and 1 cm. The stage runs in a child process with
 one thread for numpy's BLAS, OpenCV and onnxruntime, so the number is what one core gives;
@@ -34,7 +34,7 @@ PF = ("theta", "t", "phi", "sigma")
 def _make(root: Path, n_frames: int) -> dict:
     """Write the sequence (frames, detect, fit) and its truth; a process of its own, so the
     stage's process measures the stage's memory alone."""
-    from monocap.refine.synthetic import make_work
+    from tests.synthetic_work import make_work
 
     _, truths, fits, _ = make_work(root, n=n_frames, size=SIZE, focal=1500.0, ext="jpg")
     for name, ps in (("truth", truths), ("fits", fits)):

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+
+# Shared helper modules at the top of tests/ (synthetic_work, toy_stage) import by name.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def frame_image(i: int, size: tuple[int, int] = (64, 48)) -> np.ndarray:

@@ -6,7 +6,7 @@ import shutil
 import subprocess
 import sys
 
-from monocap.refine.synthetic import make_work
+from synthetic_work import make_work
 
 
 def test_killed_fit_resumes_to_identical_files(tmp_path, kill_when_written):

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from monocap.body import BodyParams
 from monocap.cli.app import app
 from monocap.evaluate import metrics
-from monocap.refine.synthetic import make_work
+from synthetic_work import make_work
 
 runner = CliRunner()
 

@@ -2,7 +2,7 @@ import cv2
 from typer.testing import CliRunner
 
 from monocap.cli.app import app
-from monocap.refine.synthetic import make_work
+from synthetic_work import make_work
 
 runner = CliRunner()
 
