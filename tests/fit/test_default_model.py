@@ -81,3 +81,54 @@ def test_missing_keypoints_and_pof_matters(default):
         b = km.joints(_fit(km, truth, settings).params)
         z.append(np.abs((a[:, 2] - a[0, 2]) - (b[:, 2] - b[0, 2])).mean())
     assert z[1] > 2 * z[0], z
+
+
+def test_learned_pose_prior_term_is_used_and_keeps_the_fit_exact(default):
+    from monocap.fit.objective import frame_residuals
+    from monocap.fit.pose_prior import with_pose_prior
+
+    from monocap.body.mixture import load_mixture
+
+    model, km = default
+    # A pose the mixture finds typical (its heaviest component's mean), fingers from the
+    # anatomical prior: with exact data the learned prior must not pull it far away (we see
+    # 17 mm: the best component of the min is not always that one; the anatomical prior's
+    # bias on its own poses is 5 mm, test_exact_data_within_10mm).
+    mix = load_mixture()
+    truth = prior_pose(model, 2, spread=0.3)
+    theta = truth.theta.copy()
+    theta[mix.joints(model)] = mix.means[np.argmax(mix.weights)].reshape(-1, 3)
+    truth = truth.replace(theta=theta)
+    fit = _fit(km, truth, FitSettings(pose_prior="learned"))
+    assert "body_learned_prior" in fit.terms and fit.converged
+    assert _errors(model, km, truth, fit.params).mean() < 0.025
+    assert "body_learned_prior" not in _fit(km, truth).terms
+    # The term's analytic Jacobian, through the layout, against central differences.
+    meas = synthetic.synthetic_measurements(km, truth, INTR)
+    problem = _fit_problem(km, meas)
+    learned = with_pose_prior(problem, model, "learned")
+    covered = set(learned.mixture_joints)
+    assert not covered & {int(j) for j in learned.priors["body"].joints}
+    assert covered | {int(j) for j in learned.priors["body"].joints} == {
+        int(j) for j in problem.priors["body"].joints
+    }
+    layout = km.layout(("body",), True)
+    x0 = layout.pack(truth)
+
+    def term(x):
+        p = layout.unpack(x, truth)
+        res = frame_residuals(learned, km.evaluate(p, layout), layout, p)
+        return next(r for r in res if r.name == "body_learned_prior")
+
+    jac = term(x0).jac
+    h = 1e-6
+    num = np.stack(
+        [(term(x0 + h * e).r - term(x0 - h * e).r) / (2 * h) for e in np.eye(layout.size)], 1
+    )
+    assert np.allclose(jac, num, atol=1e-5)
+
+
+def _fit_problem(km, meas):
+    from monocap.fit.objective import build_problem
+
+    return build_problem(meas, INTR, km.model.prior, (1280, 720))

@@ -18,7 +18,7 @@ from monocap.cli.common import (
     with_options,
 )
 from monocap.cli.errors import handle_errors
-from monocap.pipeline import FitOptions, Projection, UpperBody
+from monocap.pipeline import FitOptions, PosePrior, Projection, UpperBody
 from monocap.pipeline import fit as run_fit
 
 ShapeOpt = Annotated[
@@ -56,6 +56,14 @@ ShapeWeightOpt = Annotated[
     ),
 ]
 
+PosePriorOpt = Annotated[
+    PosePrior,
+    typer.Option(
+        help="Body pose prior: the anatomical Gaussian, the Gaussian mixture learned "
+        "from CMU motion capture, or both (docs/fit.md)."
+    ),
+]
+
 
 def fit_options(
     shape: ShapeOpt = None,
@@ -63,6 +71,7 @@ def fit_options(
     upper_body: UpperBodyOpt = UpperBody.auto,
     shape_frames: ShapeFramesOpt = 8,
     shape_weight: ShapeWeightOpt = 1000.0,
+    pose_prior: PosePriorOpt = PosePrior.anatomical,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
 ) -> FitOptions:
@@ -73,6 +82,7 @@ def fit_options(
         upper_body=upper_body,
         shape_frames=shape_frames,
         shape_weight=shape_weight,
+        pose_prior=pose_prior,
         model=model,
         model_dir=model_dir,
     )

@@ -13,6 +13,7 @@ from monocap.fit.init import initial_params
 from monocap.fit.measurements import Measurements
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem, build_problem
+from monocap.fit.pose_prior import POSE_PRIORS, with_pose_prior
 from monocap.fit.solver import FrameFit, default_stages, fit_frame
 
 log = logging.getLogger(__name__)
@@ -36,12 +37,15 @@ class FitSettings:
     upper_body: str = "auto"
     weights: terms.Weights = field(default_factory=terms.Weights)
     max_nfev: int = 100
+    pose_prior: str = "anatomical"  # monocap.fit.pose_prior.POSE_PRIORS
 
     def __post_init__(self) -> None:
         if self.projection not in projection.MODES:
             raise ValueError(f"projection must be one of {projection.MODES}")
         if self.upper_body not in ("auto", "on", "off"):
             raise ValueError("upper_body must be auto, on or off")
+        if self.pose_prior not in POSE_PRIORS:
+            raise ValueError(f"pose_prior must be one of {POSE_PRIORS}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -78,6 +82,7 @@ def fit_measurements(
         settings.weights,
         settings.upper_body,
     )
+    problem = with_pose_prior(problem, model.model, settings.pose_prior)
     stages = tuple(
         replace(s, max_nfev=settings.max_nfev)
         for s in default_stages(tuple(model.model.joint_groups), shape=free_shape)

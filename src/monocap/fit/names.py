@@ -2,9 +2,10 @@
 
 A term is named after what it measures: ``<group>_2d`` for each keypoint group (F^B_2D,
 F^LH_2D, F^RH_2D, the paper's foot term F^T, the face term F^F), ``<group>_pof`` for the
-groups with POFs, ``<group>_prior`` for the body model's pose-prior blocks, ``shape``
-(R^phi) and ``expression`` (R^sigma). Members are their names as strings, so the
-``term_names`` of fit records are unchanged (docs/format.md). A new term needs a member
+groups with POFs, ``<group>_prior`` for the body model's pose-prior blocks,
+``body_learned_prior`` for the learned mixture, ``shape`` (R^phi) and ``expression``
+(R^sigma). Members are their names as strings, so the ``term_names`` of fit records are
+unchanged (docs/format.md). A new term needs a member
 here: naming one that is not (a typo in a :class:`~monocap.fit.solver.StageSpec`) raises
 instead of silently dropping the term.
 """
@@ -30,6 +31,7 @@ class Term(str, Enum):
     body_prior = "body_prior"
     L_hand_prior = "L_hand_prior"
     R_hand_prior = "R_hand_prior"
+    body_learned_prior = "body_learned_prior"  # the learned mixture (monocap.fit.pose_prior)
     shape = "shape"
     expression = "expression"
 

@@ -4,7 +4,8 @@
 current parameters, with Jacobians wrt the free parameters of a ``ParamLayout``.
 Term names: :class:`monocap.fit.names.Term` (``<group>_2d`` for each keypoint group,
 ``<group>_pof`` for the POF groups, ``<group>_prior`` for each pose-prior block of the body
-model, ``shape`` (R^phi) and ``expression`` (R^sigma)).
+model, ``body_learned_prior`` for the learned mixture (when the problem carries one),
+``shape`` (R^phi) and ``expression`` (R^sigma)).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from monocap.body.keypoints import ParamLayout
+from monocap.body.mixture import PoseMixture
 from monocap.body.model import BodyParams, PriorBlock
 from monocap.fit import names, projection, terms
 from monocap.fit.measurements import PART_GROUPS, Measurements, box_size
@@ -83,6 +85,9 @@ class FrameProblem:
     weights: terms.Weights = field(default_factory=terms.Weights)
     priors: Mapping[str, PriorBlock] = field(default_factory=dict)
     upper_body: bool = False
+    # The learned pose prior (monocap.fit.pose_prior) and its joints, when in use.
+    mixture: PoseMixture | None = None
+    mixture_joints: tuple[int, ...] = ()
 
 
 def _weight_2d(group: str, w: terms.Weights) -> float:
@@ -174,6 +179,18 @@ def frame_residuals(
                 prior.mu,
                 prior.A,
                 weight,
+            )
+        )
+    mix_free = include is None or free.intersection(problem.mixture_joints)
+    if problem.mixture is not None and mix_free:
+        joints = np.asarray(problem.mixture_joints)
+        out.append(
+            terms.mixture_prior(
+                Term.body_learned_prior,
+                problem.mixture,
+                np.asarray(params.theta, float)[joints].reshape(-1),
+                theta_selection(layout, joints),
+                w.prior_learned,
             )
         )
     phi, sigma = np.asarray(params.phi, float), np.asarray(params.sigma, float)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from monocap.body.mixture import PoseMixture, mixture_residuals
 from monocap.fit.projection import Projection
 
 REF_BOX_PX = 368.0
@@ -43,6 +44,10 @@ class Weights:
     pof_hand: float = 2500.0
     prior_body: float = 200.0
     prior_hand: float = 10.0
+    # The learned mixture's Mahalanobis distance is in the same units as the anatomical
+    # Gaussian's (squared standard deviations) but its spread is the real one, several times
+    # tighter; the weight was chosen on validation subjects (docs/fit.md, "Pose prior").
+    prior_learned: float = 50.0
     # The paper's w^phi = 0.01 is for Adam's shape coefficients; ours are the body model's,
     # normalised to unit variance over Anny's phenotypes. At 0.01 the overall size, which
     # monocular data hardly sees (a larger person further away projects almost the same),
@@ -165,6 +170,16 @@ def gaussian_prior(
     """Pose prior ``weight * ||A (x - mu)||^2``: ``x`` (n,), ``d_x`` (n, N), ``matrix`` (m, n)."""
     s = np.sqrt(weight)
     return Residual(name, s * (matrix @ (x - mean)), s * (matrix @ d_x))
+
+
+def mixture_prior(
+    name: str, mix: PoseMixture, x: np.ndarray, d_x: np.ndarray, weight: float
+) -> Residual:
+    """Learned pose prior ``weight * E(x)`` (:mod:`monocap.body.mixture`): ``x`` (D,) the
+    mixture joints' thetas, ``d_x`` (D, N) their derivative wrt the free parameters."""
+    r, jac, _ = mixture_residuals(mix, x)
+    s = np.sqrt(weight)
+    return Residual(name, s * r, s * (jac @ d_x))
 
 
 def l2(name: str, x: np.ndarray, d_x: np.ndarray, weight: float) -> Residual:

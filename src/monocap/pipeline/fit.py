@@ -28,6 +28,15 @@ class UpperBody(str, Enum):
     off = "off"
 
 
+class PosePrior(str, Enum):
+    """The body pose prior: the anatomical Gaussian, the mixture learned from CMU motion
+    capture (monocap.fit.pose_prior), or both."""
+
+    anatomical = "anatomical"
+    learned = "learned"
+    both = "both"
+
+
 @dataclass(frozen=True)
 class FitOptions:
     """Every option of ``monocap fit`` but the run controls (shard, force, quiet).
@@ -42,12 +51,17 @@ class FitOptions:
     upper_body: UpperBody = UpperBody.auto
     shape_frames: int = 8
     shape_weight: float = 1000.0
+    pose_prior: PosePrior = PosePrior.anatomical
     model: str = "default"
     model_dir: Path | None = None
 
     def __post_init__(self) -> None:
         # Plain strings are accepted and checked against the enums.
-        for name, kind in (("projection", Projection), ("upper_body", UpperBody)):
+        for name, kind in (
+            ("projection", Projection),
+            ("upper_body", UpperBody),
+            ("pose_prior", PosePrior),
+        ):
             try:
                 object.__setattr__(self, name, kind(getattr(self, name)))
             except ValueError as err:
@@ -88,6 +102,7 @@ def fit(
         projection=o.projection.value,
         upper_body=o.upper_body.value,
         weights=Weights(shape=o.shape_weight),
+        pose_prior=o.pose_prior.value,
     )
     seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
     stage = FitStage(body, model_label(o.model), seq_shape, settings)
