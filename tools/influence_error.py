@@ -11,7 +11,13 @@ renormalised (what an engine does with a file that has more) and the N fitted by
   ones), at two amplitudes, with weights fitted on the generic poses only: what another
   motion retargeted onto the exported mesh gets.
 
-``python tools/influence_error.py`` prints the table; ``--write`` puts it into
+- with ``--cmu DIR`` (the CMU data of /work/shared/data, README there), real motion: the
+  first take of each CMU test subject (``monocap.mocap.split.TEST_SUBJECTS``), retargeted
+  onto the model (``monocap.mocap.retarget``, about 30 frames per take), with weights fitted
+  on the generic poses only and on the take's own frames plus them (as ``monocap export``
+  fits them for a capture); nothing is chosen on these numbers.
+
+``python tools/influence_error.py [--cmu DIR]`` prints the table; ``--write`` puts it into
 docs/export.md between the ``influence-table`` markers.
 """
 
@@ -65,14 +71,37 @@ def held_out(model, scale: float, n: int, phi: np.ndarray) -> list[BodyParams]:
 
 
 def row(label: str, e: np.ndarray) -> str:
-    worst = e.max(axis=0)
+    worst = e.max(axis=0)  # per vertex, over the poses
     return (
         f"| {label} | {e.max():.1f} | {np.percentile(e, 99):.2f} | {int((worst > 3).sum())} "
         f"| {int((worst > 5).sum())} |"
     )
 
 
-def table(n: int = 4) -> str:
+def cmu_rows(model, data_dir: Path, n: int, generic: np.ndarray, trunc) -> list[str]:
+    from monocap.mocap.cmu import clip_names, load_clip, subject_file
+    from monocap.mocap.retarget import retarget_clip
+    from monocap.mocap.split import TEST_SUBJECTS
+
+    errs: dict[str, list[np.ndarray]] = {"trunc": [], "generic": [], "own": []}
+    for subject in TEST_SUBJECTS:
+        clip = load_clip(data_dir, clip_names(subject_file(data_dir, subject))[0])
+        rc = retarget_clip(model, clip, step=max(1, len(clip.positions) // 30))
+        params = [BodyParams(th, np.zeros(3), rc.phi, np.zeros(model.n_expr)) for th in rc.theta]
+        own = fit_influences(model, rc.phi, n, np.concatenate([rc.theta, generic]))
+        errs["trunc"].append(errors_mm(model, params, trunc))
+        errs["generic"].append(errors_mm(model, params, fit_influences(model, rc.phi, n, generic)))
+        errs["own"].append(errors_mm(model, params, own))
+    k = sum(len(e) for e in errs["trunc"])
+    label = f"CMU test subjects' first takes ({len(TEST_SUBJECTS)} takes, {k} frames)"
+    return [
+        row(f"{label}, strongest renormalised", np.concatenate(errs["trunc"])),
+        row(f"{label}, fitted on generic poses", np.concatenate(errs["generic"])),
+        row(f"{label}, fitted on the take too (as exported)", np.concatenate(errs["own"])),
+    ]
+
+
+def table(n: int = 4, cmu: Path | None = None) -> str:
     model = load_body_model()
     seq = [known_params(model, i) for i in range(6)]
     phi = seq[0].phi
@@ -100,14 +129,17 @@ def table(n: int = 4) -> str:
         lines.append(
             row(f"held-out poses {scale} rad, fitted", errors_mm(model, poses, generic_fit))
         )
+    if cmu is not None:
+        lines += cmu_rows(model, cmu, n, generic, trunc)
     return "\n".join(lines)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="update docs/export.md")
+    ap.add_argument("--cmu", type=Path, help="CMU data folder: add rows on real motion")
     args = ap.parse_args()
-    text = table()
+    text = table(cmu=args.cmu)
     print(text)
     if args.write:
         doc = DOC.read_text()

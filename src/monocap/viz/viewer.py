@@ -9,8 +9,8 @@ relative paths, which cannot resolve inside a page; a small loader script theref
 each module's text into a ``blob:`` URL and points the ``import`` specifiers of the others at
 those URLs (the only change made to the library's text), then imports them.
 
-The view opens through the capture camera (the glTF camera: the video's field of view, at
-the origin looking down -Z), so the mesh sits where it is in the video frame beside it;
+The view opens through the capture camera (the video's field of view and principal point,
+at the origin looking down -Z), so the mesh sits where it is in the video frame beside it;
 drag to orbit, wheel to zoom, "capture view" to return, the slider or "play" to move in
 time. ``window.monocapViewer`` (``ready``, ``show(i)``, ``frames``) lets tests drive it.
 """
@@ -125,6 +125,11 @@ def viewer_data(
         "width": VIEW_WIDTH,
         "height": round(VIEW_WIDTH * h / w),
         "depth": float(max(root[2], 0.1)),
+        # The principal point's offset from the image centre, in canvas pixels.
+        "shift": [
+            float((w / 2 - camera.cx) * VIEW_WIDTH / w),
+            float((h / 2 - camera.cy) * VIEW_WIDTH / w),
+        ],
         "background": BACKGROUND,
         "image_of": image_of if keys else [-1] * len(seq.frames),
         "images": [images[k] for k in keys],
@@ -182,6 +187,9 @@ function monocapView(THREE, GLTFLoader, OrbitControls) {
   sun.position.set(0.3, 1.0, 1.0);
   scene.add(sun);
   const camera = new THREE.PerspectiveCamera(data.yfov_deg, data.width / data.height, 0.01, 100);
+  // A principal point away from the image centre shifts the view, as the video's lens does.
+  camera.setViewOffset(data.width, data.height, data.shift[0], data.shift[1],
+                       data.width, data.height);
   const controls = new OrbitControls(camera, canvas);
   const captureView = () => {
     camera.position.set(0, 0, 0);
