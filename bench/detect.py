@@ -69,10 +69,10 @@ def busy_seconds(spans: list[tuple[float, float]]) -> float:
 
 def run_once(video: Path, work: Path) -> dict:
     """Detect every frame of ``video`` into ``work``; timings and peak memory of this process."""
-    from monocap.cli.common import context_for_source
     from monocap.detect.networks import DefaultNetworks
     from monocap.detect.stage import DetectStage
     from monocap.detect.tracker import DetectSettings
+    from monocap.pipeline.context import context_for_source
     from monocap.stage import run_stage
 
     nets = DefaultNetworks.open()

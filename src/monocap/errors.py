@@ -2,8 +2,9 @@
 
 Everything a user can cause (a wrong path, a bad file, a full disk) raises a subclass of
 :class:`MonocapError`; the CLI prints its message as one line on stderr and exits with its
-``exit_code``. Any other exception is a bug and keeps its traceback. The codes are listed in
-``docs/cli.md``.
+``exit_code``. Any other exception is a bug: the CLI prints it as one line and exits with 70
+(``monocap --debug`` shows its traceback). A :class:`FrameError` inside a stage fails only
+its frame. The codes are listed in ``docs/cli.md``.
 """
 
 from __future__ import annotations
