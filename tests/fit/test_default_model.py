@@ -84,10 +84,9 @@ def test_missing_keypoints_and_pof_matters(default):
 
 
 def test_learned_pose_prior_term_is_used_and_keeps_the_fit_exact(default):
+    from monocap.body.mixture import load_mixture
     from monocap.fit.objective import frame_residuals
     from monocap.fit.pose_prior import with_pose_prior
-
-    from monocap.body.mixture import load_mixture
 
     model, km = default
     # A pose the mixture finds typical (its heaviest component's mean), fingers from the
