@@ -12,6 +12,7 @@ import numpy as np
 
 from monocap.detect.measure import BODY_PARTS, HAND_PARTS
 from monocap.detect.record import roi_or_none
+from monocap.skeleton import Group
 
 _GREEN, _YELLOW, _CYAN, _WHITE = (80, 220, 80), (0, 220, 255), (255, 220, 0), (255, 255, 255)
 
@@ -69,7 +70,7 @@ def overlay(image: np.ndarray, rec: dict[str, np.ndarray]) -> np.ndarray:
         cv2.putText(img, "no person", (10, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.8, _WHITE, 2)
         return img
     _draw_part(img, rec, "body", BODY_PARTS, _GREEN, 0.04 * diag)
-    for side in ("left_hand", "right_hand"):
+    for side in (Group.L_hand.record_prefix, Group.R_hand.record_prefix):
         if float(rec[f"{side}_presence"]) > 0 and np.isfinite(rec[f"{side}_xy"]).all():
             _draw_part(img, rec, side, HAND_PARTS, _YELLOW, 0.015 * diag)
     for p in rec["face_xy"]:
