@@ -92,3 +92,20 @@ def test_graph_sees_the_body_package():
 def test_no_import_cycle_in_monocap():
     cycle = find_cycle(import_graph())
     assert cycle is None, "import cycle: " + " -> ".join(cycle or [])
+
+
+def test_only_the_cli_imports_the_cli_or_typer():
+    """The library (monocap.pipeline and below) never reaches up into the CLI layer."""
+    graph = import_graph()
+    offenders = {
+        m: sorted(e for e in edges if e.startswith("monocap.cli"))
+        for m, edges in graph.items()
+        if not m.startswith("monocap.cli")
+    }
+    assert not {m: e for m, e in offenders.items() if e}
+    for path in (SRC / "monocap").rglob("*.py"):
+        if "cli" not in path.relative_to(SRC / "monocap").parts:
+            tree = ast.parse(path.read_text())
+            names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+            names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+            assert "typer" not in names, path
