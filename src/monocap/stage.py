@@ -26,6 +26,7 @@ from tqdm import tqdm
 
 from monocap.errors import FrameError, UsageError
 from monocap.io.background import BackgroundWriter
+from monocap.io.npz import json_field
 from monocap.io.prefetch import prefetch
 from monocap.io.sources import Frame, FrameSource
 from monocap.io.workdir import SCHEMA_VERSION, Meta, WorkDir, valid_frame
@@ -46,12 +47,19 @@ class StageContext:
     work: WorkDir
     meta: Meta
     source: FrameSource | None = None
+    # (stage, index) -> fingerprint of every earlier-stage result loaded since the last
+    # clear: run_stage records what a frame's fingerprint read, so `status` can tell later
+    # whether those inputs are still the ones the result was made from.
+    reads: dict[tuple[str, int], str] = field(default_factory=dict, compare=False, repr=False)
 
     def load(
         self, stage: str, index: int, fields: tuple[str, ...] | None = None
     ) -> dict[str, np.ndarray] | None:
         """Another stage's result for frame ``index`` (None when absent or unreadable)."""
-        return self.work.read_frame(stage, index, fields)
+        data = self.work.read_frame(stage, index, fields)
+        if data is not None and "fingerprint" in data:
+            self.reads[(stage, index)] = str(data["fingerprint"])
+        return data
 
 
 class Stage(Protocol):
@@ -113,11 +121,24 @@ class StageReport:
     seconds: float = 0.0
 
 
-def frame_fingerprint(stage: Stage, ctx: StageContext, index: int) -> str:
-    """Hash of everything frame ``index``'s output depends on (inputs, settings, versions)."""
+def source_frame(stage: Stage, ctx: StageContext, index: int) -> str | None:
+    """The source frame's own fingerprint when ``stage`` reads frames, else None."""
+    if stage.needs_frames and ctx.source is not None:
+        return ctx.source.frame_fingerprint(index)
+    return None
+
+
+def frame_fingerprint(
+    stage: Stage, ctx: StageContext, index: int, frame_fp: str | None = None
+) -> str:
+    """Hash of everything frame ``index``'s output depends on (inputs, settings, versions).
+
+    ``frame_fp`` is :func:`source_frame`'s value when the caller has it already.
+    """
     extra = stage.input_fingerprint(ctx, index)
     if stage.needs_frames and ctx.source is not None:
-        extra = f"{ctx.source.frame_fingerprint(index)}|{extra}"
+        frame_fp = frame_fp if frame_fp is not None else source_frame(stage, ctx, index)
+        extra = f"{frame_fp}|{extra}"
     blob = json.dumps(
         {
             "stage": stage.name,
@@ -170,7 +191,14 @@ def run_stage(
     work = ctx.work
     work.stage_dir(stage.name).mkdir(parents=True, exist_ok=True)
     indices = sorted(indices)
-    fingerprints = {i: frame_fingerprint(stage, ctx, i) for i in indices}
+    fingerprints: dict[int, str] = {}
+    upstream: dict[int, dict[str, str]] = {}
+    frame_fps = {i: source_frame(stage, ctx, i) for i in indices}
+    for i in indices:
+        ctx.reads.clear()
+        fingerprints[i] = frame_fingerprint(stage, ctx, i, frame_fps[i])
+        upstream[i] = {f"{s}/{j:06d}": fp for (s, j), fp in sorted(ctx.reads.items())}
+    ctx.reads.clear()
     done = set()
     if not force:
         for i in indices:
@@ -222,6 +250,8 @@ def run_stage(
                 if not isinstance(err, FrameError):
                     message = f"{type(err).__name__}: {message}"
                 log.warning("%s: frame %d failed: %s", stage.name, index, message)
+                # The old result goes first: from now on nothing may read it as current.
+                work.discard_frame(stage.name, index)
                 work.write_failure(stage.name, index, message)
                 report.failed[index] = message
                 continue
@@ -233,9 +263,13 @@ def run_stage(
                 "frame_index": index,
                 "frame_time": index / rate if rate > 0 else float("nan"),
                 "stage": stage.name,
+                # What `status` checks without the stage's settings (see io/workdir.py).
+                "upstream": json_field(upstream[index]),
             }
             if isinstance(item, Frame):
                 record["frame_name"] = item.name
+            if frame_fps[index] is not None:
+                record["source_frame"] = frame_fps[index]
             writer.submit(work.write_frame, stage.name, index, record)
             computed[index] = {k: np.asarray(v) for k, v in record.items()}
             report.computed += 1

@@ -2,49 +2,90 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import typer
 
 from monocap.cli.common import WorkArg
 from monocap.cli.errors import handle_errors
-from monocap.errors import Incomplete
-from monocap.io.workdir import WorkDir
+from monocap.errors import Incomplete, MonocapError
+from monocap.io.sources import open_source
+from monocap.io.workdir import Freshness, Meta, WorkDir
 
 
 @dataclass(frozen=True)
 class StageStatus:
-    """Counts over the work directory's selected frames for one stage."""
+    """Counts over the work directory's selected frames for one stage.
+
+    ``missing`` includes the ``stale`` frames: a file that is unreadable, of another schema,
+    or made from inputs that changed since (see :class:`monocap.io.workdir.Freshness`).
+    """
 
     stage: str
     done: int
     failed: int
     missing: int
+    stale: int = 0
 
 
-def stage_status(work: WorkDir, stage: str, selected: list[int]) -> StageStatus:
+def stage_status(
+    work: WorkDir, stage: str, selected: list[int], fresh: Freshness | None = None
+) -> StageStatus:
+    """Count ``stage``'s current, failed and missing results among ``selected``."""
+    fresh = fresh or Freshness(work)
     wanted = set(selected)
-    done = wanted & set(work.frame_indices(stage))
+    present = wanted & set(work.frame_indices(stage))
+    done = {i for i in present if fresh.current(stage, i)}
     failed = (wanted & set(work.failed_indices(stage))) - done
-    return StageStatus(stage, len(done), len(failed), len(wanted) - len(done) - len(failed))
+    stale = len(present - done - failed)
+    return StageStatus(stage, len(done), len(failed), len(wanted) - len(done) - len(failed), stale)
+
+
+def source_frames(meta: Meta) -> Callable[[int], str] | None:
+    """The source's per-frame fingerprints now, or None when the source cannot be opened.
+
+    A source that changed as a whole (another video at the same path) makes every frame
+    stale: no recorded frame fingerprint can match.
+    """
+    try:
+        src = open_source(meta.source["path"], fps=meta.fps or None)
+    except MonocapError:
+        return None
+    if src.info.fingerprint != meta.source.get("fingerprint"):
+        return lambda index: "(the source changed)"
+
+    def frame_fp(index: int) -> str:
+        return src.frame_fingerprint(index) if 0 <= index < src.info.frame_count else ""
+
+    return frame_fp
 
 
 @handle_errors
 def status(work_dir: WorkArg) -> None:
     """Print, per stage, how many frames are done, failed or missing.
 
-    Exits with code 12 while any frame of any stage present is missing (for scripts).
+    A result counts as done only when it is current: readable, of this schema, and made
+    from the source frame and earlier results on disk now. Exits with code 12 while any
+    frame of any stage present is missing (for scripts).
     """
     work = WorkDir(work_dir)
     meta = work.read_meta()
     selected = meta.selected()
-    rows = [stage_status(work, s, selected) for s in work.stages()]
+    fresh = Freshness(work, source_frames(meta))
+    rows = [stage_status(work, s, selected, fresh) for s in work.stages()]
     typer.echo(f"{work_dir}: {len(selected)} frames selected from {meta.source['path']}")
     typer.echo(f"{'stage':<10}{'done':>8}{'failed':>8}{'missing':>9}")
     for r in rows:
         typer.echo(f"{r.stage:<10}{r.done:>8}{r.failed:>8}{r.missing:>9}")
     if not rows:
         typer.echo("(no stage has run yet)")
+    stale = sum(r.stale for r in rows)
+    if stale:
+        typer.echo(
+            f"({stale} of the missing have a result file that is unreadable or out of date; "
+            "rerunning the stage recomputes them)"
+        )
     missing = sum(r.missing for r in rows)
     if missing:
         raise Incomplete(f"{missing} frame results missing")

@@ -19,7 +19,7 @@ import numpy as np
 
 from monocap.body.model import BodyParams
 from monocap.errors import NoFrames, StageInputMissing, UsageError
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import Freshness, WorkDir
 
 log = logging.getLogger(__name__)
 
@@ -204,9 +204,16 @@ def load_sequence(
     present = [i for i in work.frame_indices(stage) if i in rng]
     wanted = sorted(set(expected) | set(present))
     records: list[tuple[int, dict[str, np.ndarray]]] = []
+    fresh = Freshness(work)
     for i in wanted:
         data = work.read_frame(stage, i)
         if data is None:
+            continue
+        if not fresh.current(stage, i):
+            # Made from earlier results that changed since: not this capture any more.
+            log.warning(
+                "%s frame %d is out of date (its inputs changed); treated as a gap", stage, i
+            )
             continue
         missing = [f for f in required if f not in data]
         if missing:

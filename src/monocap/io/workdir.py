@@ -16,6 +16,7 @@ import json
 import logging
 import re
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ import numpy as np
 from monocap import __version__
 from monocap.camera import Intrinsics
 from monocap.errors import PermissionDenied, StageInputMissing, UsageError, WorkDirMismatch
-from monocap.io.npz import read_npz, write_json_atomic, write_npz
+from monocap.io.npz import from_json_field, read_npz, write_json_atomic, write_npz
 from monocap.io.sources import SourceInfo, select
 
 log = logging.getLogger(__name__)
@@ -195,16 +196,29 @@ class WorkDir:
         return sorted(int(m.group(1)) for p in d.iterdir() if (m := pattern.match(p.name)))
 
     def stages(self) -> list[str]:
-        """Stage folders present, in pipeline order first, then any others by name."""
+        """Stage folders present, in pipeline order first, then any others by name.
+
+        Another folder counts only when it holds per-frame files: plots/, an export's
+        folder of meshes and the like are no stage.
+        """
         order = ["detect", "fit", "refine"]
         present = [p.name for p in self.root.iterdir() if p.is_dir() and not p.name.startswith(".")]
-        return [s for s in order if s in present] + sorted(s for s in present if s not in order)
+        others = [
+            s
+            for s in sorted(present)
+            if s not in order and (self.frame_indices(s) or self.failed_indices(s))
+        ]
+        return [s for s in order if s in present] + others
 
     def write_frame(self, stage: str, index: int, arrays: dict[str, Any]) -> None:
         """Write one frame's result atomically and clear an earlier failure record."""
         self.stage_dir(stage).mkdir(parents=True, exist_ok=True)
         write_npz(self.frame_path(stage, index), arrays)
         self.failed_path(stage, index).unlink(missing_ok=True)
+
+    def discard_frame(self, stage: str, index: int) -> None:
+        """Remove frame ``index``'s result of ``stage`` (a recompute failed: it is stale)."""
+        self.frame_path(stage, index).unlink(missing_ok=True)
 
     def write_failure(self, stage: str, index: int, message: str) -> None:
         write_json_atomic(
@@ -238,6 +252,66 @@ class WorkDir:
         if meta.failures.get(stage, {}) != failed:
             meta.failures = {**meta.failures, stage: failed}
             self.write_meta(meta)
+
+
+# The fields :class:`Freshness` reads of every frame file (a few bytes each).
+HEAD_FIELDS = ("schema_version", "fingerprint", "upstream", "source_frame")
+_FINGERPRINT = re.compile(r"^[0-9a-f]{32}$")
+
+
+class Freshness:
+    """Which frame results are current, without the stages' settings (``status``, export).
+
+    A result is current when its file loads, has this schema and a fingerprint, was made
+    from the source frame the source holds now (``source_frame``, when ``source_frame_of``
+    can tell) and from earlier-stage results that are still on disk with the fingerprints
+    it recorded (``upstream``), each of them current in turn. A result whose stage settings
+    changed is not caught here (only the stage knows its settings); rerunning it is.
+    """
+
+    def __init__(self, work: WorkDir, source_frame_of: Callable[[int], str] | None = None) -> None:
+        """``source_frame_of(index) -> str`` gives the source frame's fingerprint now."""
+        self.work = work
+        self.source_frame_of = source_frame_of
+        self._known: dict[tuple[str, int], bool] = {}
+
+    def current(self, stage: str, index: int) -> bool:
+        key = (stage, index)
+        if key not in self._known:
+            self._known[key] = False  # a cycle of upstream references is never current
+            self._known[key] = self._check(stage, index)
+        return self._known[key]
+
+    def _check(self, stage: str, index: int) -> bool:
+        head = self.work.read_frame(stage, index, HEAD_FIELDS)
+        if head is None or "schema_version" not in head or "fingerprint" not in head:
+            return False
+        try:
+            if int(head["schema_version"]) != SCHEMA_VERSION:
+                return False
+        except (TypeError, ValueError):
+            return False
+        if not _FINGERPRINT.match(str(head["fingerprint"])):
+            return False
+        if "source_frame" in head and self.source_frame_of is not None:
+            if str(head["source_frame"]) != self.source_frame_of(index):
+                return False
+        if "upstream" not in head:
+            return True
+        try:
+            upstream = from_json_field(head["upstream"])
+            refs = [(k.rsplit("/", 1), str(fp)) for k, fp in dict(upstream).items()]
+        except (TypeError, ValueError, AttributeError):
+            return False
+        for ref, fp in refs:
+            if len(ref) != 2 or not ref[1].isdigit():
+                return False
+            got = self.work.read_frame(ref[0], int(ref[1]), ("fingerprint",))
+            if got is None or str(got.get("fingerprint")) != fp:
+                return False
+            if not self.current(ref[0], int(ref[1])):
+                return False
+        return True
 
 
 def valid_frame(data: dict[str, np.ndarray] | None, fingerprint: str) -> bool:
