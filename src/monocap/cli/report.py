@@ -10,7 +10,7 @@ import typer
 
 from monocap.cli.common import WorkArg
 from monocap.cli.errors import handle_errors
-from monocap.errors import MonocapError, StageInputMissing
+from monocap.errors import MonocapError, StageInputMissing, UsageError
 
 
 @handle_errors
@@ -34,12 +34,18 @@ def report(
     from monocap.cli.status import stage_status
     from monocap.export.sequence import pick_stage
     from monocap.io.npz import write_bytes_atomic
+    from monocap.io.output import refuse_own_paths
     from monocap.viz.plots import quality_plot, trajectory_plot
     from monocap.viz.report import frame_rows, render_html
     from monocap.viz.series import quality, trajectories
 
     ctx = context_for_work(work_dir)
     work, meta = ctx.work, ctx.meta
+    target = to or work.root / "report.html"
+    if to is not None:
+        refuse_own_paths(to, work, meta.source.get("path"))
+        if to.is_dir():
+            raise UsageError(f"--to {to}: is a directory; give a file name")
     try:
         stage = pick_stage(work, None)
     except StageInputMissing:
@@ -87,7 +93,7 @@ def report(
         page = render_html(
             f"monocap report: {work_dir}", summary, counts, plots, pics, rows, sections
         )
-    target = to or work.root / "report.html"
+    target.parent.mkdir(parents=True, exist_ok=True)
     write_bytes_atomic(target, page.encode())
     typer.echo(str(target))
 

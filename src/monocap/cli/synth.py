@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import functools
 import logging
+import os
+import shutil
+import tempfile
 from enum import Enum
 from pathlib import Path
 from typing import Annotated
@@ -12,6 +15,7 @@ import typer
 
 from monocap.cli.errors import handle_errors
 from monocap.errors import UsageError
+from monocap.io.output import check_video, frame_files
 
 log = logging.getLogger(__name__)
 
@@ -129,15 +133,60 @@ def synth(
     else:
         given = None if procedural else load_bvh_motion(model, Path(motion), joint_map, frames, fps)
     prep = prepare(model, settings, given)
+    check_replaceable(out)
     out.mkdir(parents=True, exist_ok=True)
     gt = ground_truth(model, prep)
-    written = write_frames(out, render_frames(model, prep), fmt.value, fps, frames)
-    write_gt(out, gt)
+    # Written aside, then moved in with gt.npz last: OUT never mixes two sequences, and a
+    # sequence without gt.npz is an unfinished one.
+    staging = Path(tempfile.mkdtemp(prefix=".synth.", suffix=".tmp", dir=out))
+    try:
+        written = write_frames(staging, render_frames(model, prep), fmt.value, fps, frames)
+        if fmt is FrameFormat.mp4:
+            check_video(written, frames, out / written.name)
+        write_gt(staging, gt)
+        written = publish(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     typer.echo(
         f"synth: {frames} frames ({prep.motion.name}, view {view}, {framing}) -> "
         f"{written}; ground truth {out / 'gt.npz'}",
         err=True,
     )
+
+
+# What a synth folder holds (docs/eval.md); --force replaces exactly these.
+SYNTH_OUTPUTS = ("frames", "video.mp4", "camera.json", "gt.npz")
+_FRAME_FILE = frame_files("png", "jpg")
+
+
+def check_replaceable(out: Path) -> None:
+    """UsageError when OUT/frames holds files synth did not write (nothing is replaced)."""
+    folder = out / "frames"
+    if folder.is_dir():
+        foreign = [p.name for p in folder.iterdir() if not _FRAME_FILE(p.name)]
+        if foreign:
+            raise UsageError(
+                f"{folder} holds files synth did not write ({', '.join(sorted(foreign)[:3])}); "
+                "choose another OUT"
+            )
+
+
+def publish(staging: Path, out: Path) -> Path:
+    """Move a finished sequence from ``staging`` into ``out``; returns its frames' path."""
+    (out / "gt.npz").unlink(missing_ok=True)
+    for name in SYNTH_OUTPUTS:
+        old = out / name
+        if old.is_dir():
+            shutil.rmtree(old)
+        else:
+            old.unlink(missing_ok=True)
+    written = out / "frames"
+    for name in SYNTH_OUTPUTS:  # gt.npz last
+        if (staging / name).exists():
+            os.replace(staging / name, out / name)
+            if name == "video.mp4":
+                written = out / name
+    return written
 
 
 def register(app: typer.Typer) -> None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +38,7 @@ from monocap.export.sequence import (
     pick_stage,
 )
 from monocap.io.npz import write_bytes_atomic, write_npz
+from monocap.io.output import refuse_own_paths, staged_folder
 from monocap.io.workdir import WorkDir
 
 log = logging.getLogger(__name__)
@@ -169,6 +171,7 @@ def export_work(
     check_writable(out, kind in FOLDER_FORMATS)
     work = WorkDir(work_dir)
     meta = work.read_meta()
+    refuse_own_paths(out, work, meta.source.get("path"))
     seq = load_sequence(work, pick_stage(work, stage), frames)
     check_model(model, seq)
     rate, assumed = _rate(fps, seq.fps)
@@ -185,7 +188,10 @@ def export_work(
     files: tuple[Path, ...] = (out,)
     try:
         if kind in FOLDER_FORMATS:
-            files = tuple(mesh.write_mesh_folder(out, model, seq, kind, up and mesh.UpAxis(up)))
+            # Written aside and swapped in whole: no frame of an older export stays behind.
+            with staged_folder(out, _mesh_files) as tmp:
+                written = mesh.write_mesh_folder(tmp, model, seq, kind, up and mesh.UpAxis(up))
+            files = tuple(out / p.name for p in written)
         elif kind == "fbx":
             out.parent.mkdir(parents=True, exist_ok=True)
             blob, _ = _encode(
@@ -225,6 +231,15 @@ def export_work(
         fps=rate,
         fps_assumed=assumed,
         files=files,
+    )
+
+
+def _mesh_files(name: str) -> bool:
+    """A file :func:`mesh.write_mesh_folder` writes (frames, the material and its texture)."""
+    return (
+        bool(re.fullmatch(r"\d{6,}\.(obj|ply)", name))
+        or name == mesh.MTL_NAME
+        or bool(re.fullmatch(r"material_?\d*\.(png|jpe?g)", name))
     )
 
 

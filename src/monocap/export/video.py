@@ -13,6 +13,8 @@ frames without a result show the plain frame labelled "no <stage> result". Outpu
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +36,7 @@ from monocap.export.sequence import FrameRange, StageSequence, load_sequence, pi
 from monocap.export.target import DEFAULT_FPS, check_model, check_writable
 from monocap.fit.measurements import DETECT_FIELDS, from_detect
 from monocap.io.npz import write_bytes_atomic
+from monocap.io.output import check_video, frame_files, refuse_own_paths, staged_file, staged_folder
 from monocap.io.sources import open_source
 from monocap.io.workdir import WorkDir
 from monocap.render import project_points
@@ -81,18 +84,20 @@ def output_kind(target: Path) -> tuple[str, Path]:
 
 
 class FrameSink:
-    """Writes composed frames to a video (OpenCV VideoWriter) or a folder of PNGs."""
+    """Writes composed frames to a video (OpenCV VideoWriter) or a folder of PNGs.
+
+    ``path`` is a temporary file or folder (see :func:`_staged_sink`); :meth:`close` checks
+    that the video holds every frame written, since OpenCV's writer fails silently.
+    """
 
     def __init__(self, kind: str, path: Path, fps: float) -> None:
         self.kind, self.path, self.fps = kind, path, fps
         self.writer: cv2.VideoWriter | None = None
         self.size: tuple[int, int] | None = None
-        if kind == "png":
-            path.mkdir(parents=True, exist_ok=True)
-        else:
-            path.parent.mkdir(parents=True, exist_ok=True)
+        self.count = 0
 
     def write(self, index: int, image: np.ndarray) -> None:
+        self.count += 1
         if self.kind == "png":
             ok, png = cv2.imencode(".png", image)
             if not ok:
@@ -107,7 +112,7 @@ class FrameSink:
             self.writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, self.size)
             if not self.writer.isOpened():
                 raise UsageError(
-                    f"OpenCV cannot write {self.path} with codec "
+                    f"OpenCV cannot write {self.path.suffix} video with codec "
                     f"{VIDEO_CODECS[f'.{self.kind}']}; try .avi or PNG frames"
                 )
         h, w = image.shape[:2]
@@ -120,6 +125,36 @@ class FrameSink:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.release()
+            self.writer = None
+
+    def check(self, target: Path) -> None:
+        """Raise unless the finished video holds the ``count`` frames written to it."""
+        if self.kind == "png" or self.count == 0:
+            return
+        check_video(self.path, self.count, target)
+
+
+PNG_FILES = frame_files("png")
+
+
+@contextmanager
+def _staged_sink(kind: str, out: Path, fps: float) -> Iterator[FrameSink]:
+    """A sink writing to a temporary name; ``out`` is replaced only when all went well."""
+    if kind == "png":
+        with staged_folder(out, PNG_FILES) as tmp:
+            sink = FrameSink(kind, tmp, fps)
+            try:
+                yield sink
+            finally:
+                sink.close()
+        return
+    with staged_file(out) as tmp:
+        sink = FrameSink(kind, tmp, fps)
+        try:
+            yield sink
+        finally:
+            sink.close()
+        sink.check(out)
 
 
 def model_keypoints(model: BodyModel, seq: StageSequence, i: int) -> dict[str, np.ndarray]:
@@ -163,6 +198,7 @@ def render_work(
     check_writable(out, kind == "png")
     work = WorkDir(work_dir)
     meta = work.read_meta()
+    refuse_own_paths(out, work, meta.source.get("path"))
     seq = load_sequence(work, pick_stage(work, stage), frames)
     check_model(model, seq)
     try:
@@ -178,9 +214,8 @@ def render_work(
     rate = fps if fps and fps > 0 else (meta.fps if meta.fps > 0 else DEFAULT_FPS)
     where = {int(f): k for k, f in enumerate(seq.frames)}
     cam = meta.camera
-    sink = FrameSink(kind, out, rate)
     written, meshed, unreadable = [], [], []
-    try:
+    with _staged_sink(kind, out, rate) as sink:
         items = zip(wanted, src.iter_frames(wanted), strict=True)
         for index, item in tqdm(
             items, total=len(wanted), desc="render", unit="frame", disable=not progress
@@ -214,12 +249,11 @@ def render_work(
                 meshed.append(index)
             sink.write(index, overlay.compose(image, side))
             written.append(index)
-    finally:
-        sink.close()
-    if not written:
-        raise SourceUnreadable(
-            f"none of the {len(wanted)} source frames could be read from {meta.source['path']}"
-        )
+        if not written:
+            # Raised inside: an earlier overlay at ``out`` stays as it was.
+            raise SourceUnreadable(
+                f"none of the {len(wanted)} source frames could be read from {meta.source['path']}"
+            )
     return RenderResult(
         target=out,
         kind=kind,

@@ -256,7 +256,6 @@ class WorkDir:
 
 # The fields :class:`Freshness` reads of every frame file (a few bytes each).
 HEAD_FIELDS = ("schema_version", "fingerprint", "upstream", "source_frame")
-_FINGERPRINT = re.compile(r"^[0-9a-f]{32}$")
 
 
 class Freshness:
@@ -291,7 +290,7 @@ class Freshness:
                 return False
         except (TypeError, ValueError):
             return False
-        if not _FINGERPRINT.match(str(head["fingerprint"])):
+        if head["fingerprint"].dtype.kind != "U" or not str(head["fingerprint"]):
             return False
         if "source_frame" in head and self.source_frame_of is not None:
             if str(head["source_frame"]) != self.source_frame_of(index):
