@@ -104,3 +104,18 @@ def test_png_render_replaces_the_whole_folder(work: WorkDir, tmp_path: Path):
     (out / "000099.png").write_bytes(cv2.imencode(".png", np.zeros((2, 2, 3), np.uint8))[1])
     assert invoke("render", work.root, "--to", out).exit_code == 0
     assert sorted(p.name for p in out.iterdir()) == [f"{i:06d}.png" for i in range(6)]
+
+
+def test_synth_force_with_fewer_frames_keeps_no_old_ones(tmp_path: Path):
+    out = tmp_path / "seq"
+    args = ("synth", out, "--size", "96x64", "--noise", "0")
+    assert invoke(*args, "--frames", "4").exit_code == 0
+    assert invoke(*args, "--frames", "2").exit_code == 2  # no --force: refused
+    assert invoke(*args, "--frames", "2", "--force").exit_code == 0
+    assert sorted(p.name for p in (out / "frames").iterdir()) == ["000000.png", "000001.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["camera.json", "frames", "gt.npz"]
+    # Someone's own file among the frames: synth refuses rather than delete it.
+    (out / "frames" / "notes.txt").write_text("mine")
+    res = invoke(*args, "--frames", "2", "--force")
+    assert res.exit_code == 2 and "did not write" in res.output
+    assert (out / "frames" / "notes.txt").exists() and (out / "gt.npz").exists()
