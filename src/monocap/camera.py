@@ -47,6 +47,25 @@ class Intrinsics:
         )
 
 
+# Focal lengths beyond this (pixels) are no camera: a 100 mm lens on a 1 um pixel is 1e5.
+MAX_FOCAL_PX = 1e7
+
+
+def check_intrinsics(intr: Intrinsics, where: str) -> Intrinsics:
+    """``intr`` when its values are a camera (finite, 0 < f <= MAX_FOCAL_PX); else UsageError."""
+    values = (intr.fx, intr.fy, intr.cx, intr.cy)
+    if not all(math.isfinite(v) for v in values):
+        raise UsageError(f"{where}: camera values must be finite numbers, not {values}")
+    if not (0 < intr.fx <= MAX_FOCAL_PX and 0 < intr.fy <= MAX_FOCAL_PX):
+        raise UsageError(
+            f"{where}: fx and fy must be positive and at most {MAX_FOCAL_PX:g} pixels, "
+            f"not {intr.fx:g}, {intr.fy:g}"
+        )
+    if max(abs(intr.cx), abs(intr.cy)) > MAX_FOCAL_PX:
+        raise UsageError(f"{where}: principal point ({intr.cx:g}, {intr.cy:g}) is out of range")
+    return intr
+
+
 def default_intrinsics(width: int, height: int) -> Intrinsics:
     """The documented default for a ``width`` x ``height`` image (see module docstring)."""
     f = math.hypot(width, height)
@@ -55,8 +74,10 @@ def default_intrinsics(width: int, height: int) -> Intrinsics:
 
 def focal_intrinsics(focal: float, width: int, height: int) -> Intrinsics:
     """Intrinsics from ``--focal PIXELS`` with the principal point at the image centre."""
-    if not focal > 0:
-        raise UsageError(f"--focal must be a positive number of pixels, not {focal}")
+    if not (math.isfinite(focal) and 0 < focal <= MAX_FOCAL_PX):
+        raise UsageError(
+            f"--focal must be a positive number of pixels (at most {MAX_FOCAL_PX:g}), not {focal}"
+        )
     return Intrinsics(focal, focal, (width - 1) / 2.0, (height - 1) / 2.0, "--focal")
 
 
@@ -64,14 +85,14 @@ def load_intrinsics(path: Path) -> Intrinsics:
     """Read ``{"fx":..,"fy":..,"cx":..,"cy":..}`` (or ``{"K": [[..],[..],[..]]}``) from JSON."""
     try:
         d = json.loads(Path(path).read_text())
+        if not isinstance(d, dict):
+            raise TypeError("the file holds no JSON object")
         if "K" in d:
             k = np.asarray(d["K"], dtype=float).reshape(3, 3)
             d = {"fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2]}
         intr = Intrinsics.from_dict({**d, "origin": f"--intrinsics {Path(path).name}"})
-    except (OSError, ValueError, KeyError, TypeError) as err:
+    except (OSError, ValueError, KeyError, TypeError, OverflowError) as err:
         raise UsageError(
             f"cannot read intrinsics from {path}: expected JSON with fx, fy, cx, cy ({err})"
         ) from err
-    if not (intr.fx > 0 and intr.fy > 0):
-        raise UsageError(f"intrinsics in {path} must have positive fx and fy")
-    return intr
+    return check_intrinsics(intr, f"intrinsics in {path}")

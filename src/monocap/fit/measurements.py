@@ -109,18 +109,37 @@ def _f64(a) -> np.ndarray:
 def from_detect(rec: Mapping[str, np.ndarray]) -> Measurements:
     """Measurements from a detect record (the fields of ``DETECT_FIELDS``; absent ones skip).
 
-    ``feet_xy`` (2, 3, 2) and ``feet_conf`` (2, 3) are left then right foot.
+    ``feet_xy`` (2, 3, 2) and ``feet_conf`` (2, 3) are left then right foot. Confidences are
+    clipped to [0, 1] (NaN: 0); a record whose fields are not arrays of the documented
+    shapes raises FrameError (a damaged or foreign file: that frame fails, not the run).
     """
+    try:
+        return _from_detect(rec)
+    except (ValueError, TypeError, IndexError) as err:
+        raise FrameError(f"unusable detect record: {err}") from err
+
+
+def _conf(a) -> np.ndarray:
+    return np.clip(np.nan_to_num(_f64(a), nan=0.0, posinf=0.0, neginf=0.0), 0.0, 1.0)
+
+
+def _from_detect(rec: Mapping[str, np.ndarray]) -> Measurements:
     kps: dict[str, Keypoints2D] = {}
     pofs: dict[str, Orientations] = {}
     for prefix, group in _DETECT_KEYPOINTS.items():
         if f"{prefix}_xy" in rec and f"{prefix}_conf" in rec:
-            kps[group] = Keypoints2D(_f64(rec[f"{prefix}_xy"]), _f64(rec[f"{prefix}_conf"]))
+            kps[group] = Keypoints2D(_f64(rec[f"{prefix}_xy"]), _conf(rec[f"{prefix}_conf"]))
     for prefix, group in _DETECT_PARTS.items():
         if f"{prefix}_dir" in rec and f"{prefix}_dir_conf" in rec:
-            pofs[group] = Orientations(_f64(rec[f"{prefix}_dir"]), _f64(rec[f"{prefix}_dir_conf"]))
+            dirs, conf = _f64(rec[f"{prefix}_dir"]), _conf(rec[f"{prefix}_dir_conf"])
+            if dirs.ndim == 2 and conf.shape == dirs.shape[:1]:
+                bad = ~np.all(np.isfinite(dirs), axis=1)  # a broken vector is no measurement
+                dirs, conf = np.where(bad[:, None], 0.0, dirs), np.where(bad, 0.0, conf)
+            pofs[group] = Orientations(dirs, conf)
     if "feet_xy" in rec and "feet_conf" in rec:
-        xy, conf = _f64(rec["feet_xy"]), _f64(rec["feet_conf"])
+        xy, conf = _f64(rec["feet_xy"]), _conf(rec["feet_conf"])
+        if xy.shape != (2, 3, 2) or conf.shape != (2, 3):
+            raise ValueError(f"feet: expected (2, 3, 2) and (2, 3), got {xy.shape}, {conf.shape}")
         kps[Group.L_foot] = Keypoints2D(xy[0], conf[0])
         kps[Group.R_foot] = Keypoints2D(xy[1], conf[1])
     try:

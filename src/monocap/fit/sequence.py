@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from monocap.errors import StageInputMissing
+from monocap.errors import FrameError, StageInputMissing
 from monocap.fit.frame import FitSettings
 from monocap.fit.measurements import DETECT_FIELDS, from_detect, has_person
 from monocap.fit.model import KeypointModel
-from monocap.fit.shape import estimate_shape, spread_frames
+from monocap.fit.shape import check_phi, estimate_shape, spread_frames
 from monocap.fit.stage import SequenceShape, read_shape, shape_path, write_shape
-from monocap.stage import StageContext
+from monocap.stage import FRAME_FAILURES, StageContext
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +58,11 @@ def prepare_shape(
         rec = ctx.load("detect", i, DETECT_FIELDS)
         if rec is None:
             continue
-        m = from_detect(rec)
+        try:
+            m = from_detect(rec)
+        except FrameError as err:
+            log.warning("shape: frame %d left out: %s", i, err)
+            continue
         if has_person(m):
             meas[i] = m
             conf[i] = m.total_confidence()
@@ -69,13 +73,20 @@ def prepare_shape(
         write_shape(out, shape, model.model.name)
         return read_shape(out, n_shape)
     cam = ctx.meta.camera
-    est = estimate_shape(
-        model,
-        {i: meas[i] for i in chosen},
-        (cam.fx, cam.fy, cam.cx, cam.cy),
-        ctx.meta.image_size,
-        settings,
-    )
+    try:
+        est = estimate_shape(
+            model,
+            {i: meas[i] for i in chosen},
+            (cam.fx, cam.fy, cam.cx, cam.cy),
+            ctx.meta.image_size,
+            settings,
+        )
+        check_phi(est.phi, n_shape, "the estimated shape")
+    except FRAME_FAILURES as err:
+        log.warning("shape estimation failed (%s): using the model's mean shape", err)
+        shape = SequenceShape(np.zeros(n_shape), "mean shape (estimation failed)", ())
+        write_shape(out, shape, model.model.name)
+        return read_shape(out, n_shape)
     shape = SequenceShape(est.phi, f"estimated on {len(chosen)} frames", est.frames)
     write_shape(out, shape, model.model.name, est)
     # Read back: every run, fresh or resumed, then fits with the file's (float32) phi.

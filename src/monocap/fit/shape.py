@@ -22,6 +22,7 @@ from monocap.fit.measurements import Measurements
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem
 from monocap.fit.solver import stacked
+from monocap.stage import FRAME_FAILURES
 
 log = logging.getLogger(__name__)
 
@@ -93,20 +94,33 @@ def estimate_shape(
     done = 0
     for done in range(1, rounds + 1):
         problems = []
+        kept: list[int] = []
         for k, i in enumerate(order):
             # Phi is free per frame in the first round, so poses start from a fair shape.
-            fit, prob, _ = fit_measurements(
-                model,
-                frames[i],
-                intrinsics,
-                image_size,
-                phi,
-                settings,
-                previous=poses[k],
-                free_shape=done == 1,
-            )
+            try:
+                fit, prob, _ = fit_measurements(
+                    model,
+                    frames[i],
+                    intrinsics,
+                    image_size,
+                    phi,
+                    settings,
+                    previous=poses[k],
+                    free_shape=done == 1,
+                )
+            except FRAME_FAILURES as err:
+                # One unusable frame must not stop the sequence: the others set the shape.
+                log.warning("shape: frame %d left out: %s", i, err)
+                continue
             poses[k] = fit.params
             problems.append(prob)
+            kept.append(k)
+        if len(kept) < len(order):
+            order = [order[k] for k in kept]
+            poses = [poses[k] for k in kept]
+        if not order:
+            log.warning("shape: no chosen frame could be fitted; using the mean shape")
+            return ShapeEstimate(np.zeros(model.model.n_shape), (), float("nan"), done)
         if done == 1:
             phi = np.mean([p.phi for p in poses], axis=0)
         new_phi, cost = _phi_step(
@@ -120,9 +134,27 @@ def estimate_shape(
     return ShapeEstimate(phi, tuple(order), cost, done)
 
 
+# Shape coefficients are in standard deviations of the body model's population (phi ~
+# N(0, I)); past this a body is no human shape, and a file holding it is broken.
+PHI_LIMIT = 50.0
+
+
 def check_phi(phi: np.ndarray, n_shape: int, where: str) -> np.ndarray:
-    """``phi`` as (S,) float64, or ValueError naming ``where`` when its size is wrong."""
-    phi = np.asarray(phi, dtype=np.float64).reshape(-1)
+    """``phi`` as (S,) float64; ValueError naming ``where`` when its size or values are wrong.
+
+    Values must be finite and within +-PHI_LIMIT (standard deviations).
+    """
+    try:
+        phi = np.asarray(phi, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where}: shape coefficients are not numbers") from err
     if len(phi) != n_shape:
         raise ValueError(f"{where}: shape has {len(phi)} components, the model {n_shape}")
+    if not np.all(np.isfinite(phi)):
+        raise ValueError(f"{where}: shape coefficients are not finite (NaN or inf)")
+    if np.max(np.abs(phi), initial=0.0) > PHI_LIMIT:
+        raise ValueError(
+            f"{where}: shape coefficient {np.max(np.abs(phi)):.3g} is out of range "
+            f"(|phi| <= {PHI_LIMIT:g} standard deviations)"
+        )
     return phi
