@@ -10,6 +10,7 @@ from __future__ import annotations
 import glob as globlib
 import hashlib
 import logging
+import math
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
@@ -20,9 +21,12 @@ import cv2
 import numpy as np
 
 from monocap.errors import FrameError, NoFrames, SourceNotFound, SourceUnreadable, UsageError
+from monocap.io.imagefile import DEFAULT_MAX_PIXELS, header_size, truncation
 
 log = logging.getLogger(__name__)
 
+# A video claiming more frames than this is counted by decoding (see workdir.MAX_FRAMES).
+MAX_FRAMES = 10_000_000
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 _GLOB_CHARS = re.compile(r"[*?\[]")
 
@@ -64,7 +68,7 @@ def select(count: int, start: int = 0, end: int | None = None, step: int = 1) ->
         raise UsageError(f"--step must be >= 1, not {step}")
     if start < 0 or (end is not None and end < 0):
         raise UsageError("--start and --end must be >= 0")
-    chosen = list(range(count))[start:end:step]
+    chosen = list(range(count)[start:end:step])  # the range is cut before it is a list
     if not chosen:
         raise NoFrames(
             f"the frame selection start={start} end={end} step={step} is empty "
@@ -105,16 +109,27 @@ class FrameSource(ABC):
 
 
 class ImageFolderSource(FrameSource):
-    """Images named by a directory or a glob, in natural sort order."""
+    """Images named by a directory or a glob, in natural sort order.
 
-    def __init__(self, files: Sequence[Path], label: str, fps: float = 0.0) -> None:
+    Every image is checked before it is decoded (its header's size against ``max_pixels``)
+    and after (cut short, or another size than the sequence's first frame: a FrameError).
+    """
+
+    def __init__(
+        self,
+        files: Sequence[Path],
+        label: str,
+        fps: float = 0.0,
+        max_pixels: int = DEFAULT_MAX_PIXELS,
+    ) -> None:
         self.files = list(files)
-        first = None
+        self.max_pixels = int(max_pixels)
+        size = None
         for path in self.files:
-            first = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if first is not None:
+            size = self._size_of(path)
+            if size is not None:
                 break
-        if first is None:
+        if size is None:
             raise NoFrames(f"none of the {len(self.files)} images in {label} can be read")
         digest = hashlib.sha256()
         for path in self.files:
@@ -125,9 +140,31 @@ class ImageFolderSource(FrameSource):
             path=label,
             frame_count=len(self.files),
             fps=float(fps),
-            image_size=(int(first.shape[1]), int(first.shape[0])),
+            image_size=size,
             fingerprint=digest.hexdigest()[:16],
         )
+
+    def _size_of(self, path: Path) -> tuple[int, int] | None:
+        """(W, H) of a readable image (decoding only when the header says nothing)."""
+        try:
+            data = path.read_bytes()
+        except OSError:
+            return None
+        if truncation(data) is not None:
+            return None
+        size = header_size(data)
+        if size is not None:
+            _check_pixels(size, path.name, self.max_pixels)  # before the decode, not after
+        image = self._decode(path, data)
+        if image is None:
+            return None
+        return int(image.shape[1]), int(image.shape[0])
+
+    def _decode(self, path: Path, data: bytes) -> np.ndarray | None:
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is not None:
+            _check_pixels((image.shape[1], image.shape[0]), path.name, self.max_pixels)
+        return image
 
     def frame_name(self, index: int) -> str:
         return self.files[index].name
@@ -135,34 +172,72 @@ class ImageFolderSource(FrameSource):
     def frame_fingerprint(self, index: int) -> str:
         return f"{self.files[index].name}:{_file_digest(self.files[index])}"
 
+    def read(self, index: int) -> Frame | FrameError:
+        """Frame ``index``, or a FrameError saying why it cannot be used."""
+        path = self.files[index]
+        try:
+            data = path.read_bytes()
+        except OSError as err:
+            return FrameError(f"cannot read image {path.name}: {err.strerror or err}")
+        cut = truncation(data)
+        if cut is not None:
+            return FrameError(f"image {path.name}: {cut}")
+        size = header_size(data)
+        try:
+            if size is not None:
+                _check_pixels(size, path.name, self.max_pixels)
+            image = self._decode(path, data)
+        except UsageError as err:
+            return FrameError(str(err))
+        if image is None:
+            return FrameError(f"cannot read image {path.name}")
+        got = (int(image.shape[1]), int(image.shape[0]))
+        if got != self.info.image_size:
+            w, h = self.info.image_size
+            return FrameError(
+                f"image {path.name} is {got[0]}x{got[1]}, the sequence {w}x{h} "
+                "(one camera per sequence: give frames of one size)"
+            )
+        t = index / self.info.fps if self.info.fps > 0 else 0.0
+        return Frame(index=index, name=path.name, time=t, image=image)
+
     def iter_frames(self, indices: Sequence[int]) -> Iterator[Frame | FrameError]:
         for index in sorted(indices):
-            path = self.files[index]
-            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if image is None:
-                yield FrameError(f"cannot read image {path.name}")
-                continue
-            t = index / self.info.fps if self.info.fps > 0 else 0.0
-            yield Frame(index=index, name=path.name, time=t, image=image)
+            yield self.read(index)
+
+
+def _check_pixels(size: tuple[int, int], name: str, max_pixels: int) -> None:
+    w, h = size
+    if w * h > max_pixels:
+        raise UsageError(
+            f"image {name} is {w}x{h} ({w * h / 1e6:.0f} MP), over the limit of "
+            f"{max_pixels / 1e6:g} MP; raise it with --max-pixels if that is right"
+        )
 
 
 class VideoSource(FrameSource):
     """A video file decoded by OpenCV, streamed; skipped frames are grabbed, not decoded."""
 
-    def __init__(self, path: Path, fps: float | None = None) -> None:
+    def __init__(
+        self, path: Path, fps: float | None = None, max_pixels: int = DEFAULT_MAX_PIXELS
+    ) -> None:
         self.path = path
         cap = cv2.VideoCapture(str(path))
         try:
             if not cap.isOpened():
                 raise SourceUnreadable(f"cannot open video {path}")
+            w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+            _check_pixels((w, h), path.name, max_pixels)
             ok, first = cap.read()
             if not ok or first is None:
                 raise SourceUnreadable(f"cannot decode any frame of video {path}")
             fps = float(fps or cap.get(cv2.CAP_PROP_FPS) or 0.0)
+            if not (math.isfinite(fps) and 0 <= fps < 1e6):
+                fps = 0.0  # a container's nonsense rate: unknown, as for images
             count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         finally:
             cap.release()
-        if count <= 0:
+        if count <= 0 or count > MAX_FRAMES:
             count = self._count_by_decoding(path)
         self.info = SourceInfo(
             kind="video",
@@ -211,8 +286,19 @@ class VideoSource(FrameSource):
             cap.release()
 
 
-def open_source(spec: str | Path, fps: float | None = None) -> FrameSource:
-    """Open SOURCE: a video file, a directory of images, or a glob pattern of images."""
+def open_source(
+    spec: str | Path, fps: float | None = None, max_pixels: int | None = None
+) -> FrameSource:
+    """Open SOURCE: a video file, a directory of images, or a glob pattern of images.
+
+    ``fps`` must be positive when given; frames above ``max_pixels`` (default
+    DEFAULT_MAX_PIXELS) are refused before they are decoded.
+    """
+    if fps is not None and not (math.isfinite(fps) and 0 < fps < 1e6):
+        raise UsageError(f"--fps must be a positive number, not {fps}")
+    limit = DEFAULT_MAX_PIXELS if max_pixels is None else int(max_pixels)
+    if limit < 1:
+        raise UsageError(f"--max-pixels must be positive, not {max_pixels}")
     text = str(spec)
     path = Path(text).expanduser()
     if path.is_dir():
@@ -220,16 +306,16 @@ def open_source(spec: str | Path, fps: float | None = None) -> FrameSource:
         if not files:
             raise NoFrames(f"no images ({', '.join(IMAGE_SUFFIXES)}) in directory {path}")
         files.sort(key=lambda p: natural_key(p.name))
-        return ImageFolderSource(files, str(path), fps or 0.0)
+        return ImageFolderSource(files, str(path), fps or 0.0, limit)
     if path.is_file():
         if path.suffix.lower() in IMAGE_SUFFIXES:
-            return ImageFolderSource([path], str(path), fps or 0.0)
-        return VideoSource(path, fps)
+            return ImageFolderSource([path], str(path), fps or 0.0, limit)
+        return VideoSource(path, fps, limit)
     if _GLOB_CHARS.search(text):
         matches = [Path(m) for m in globlib.glob(str(path))]
         files = [p for p in matches if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
         if not files:
             raise NoFrames(f"the pattern {text} matches no images")
         files.sort(key=lambda p: natural_key(str(p)))
-        return ImageFolderSource(files, text, fps or 0.0)
+        return ImageFolderSource(files, text, fps or 0.0, limit)
     raise SourceNotFound(f"no such file or directory: {text}")

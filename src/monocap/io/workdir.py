@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 
 from monocap import __version__
-from monocap.camera import Intrinsics
+from monocap.camera import Intrinsics, check_intrinsics
 from monocap.errors import PermissionDenied, StageInputMissing, UsageError, WorkDirMismatch
+from monocap.io.imagefile import DEFAULT_MAX_PIXELS
 from monocap.io.npz import from_json_field, read_npz, write_json_atomic, write_npz
-from monocap.io.sources import SourceInfo, select
+from monocap.io.sources import MAX_FRAMES, SourceInfo, select
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +56,12 @@ class Meta:
         return int(w), int(h)
 
     @property
+    def max_pixels(self) -> int:
+        """The pixel limit to reopen the source with: its frames were accepted at this size."""
+        w, h = self.image_size
+        return max(DEFAULT_MAX_PIXELS, w * h)
+
+    @property
     def fps(self) -> float:
         return float(self.source["fps"])
 
@@ -79,6 +86,8 @@ class Meta:
 
     @staticmethod
     def from_json(d: dict[str, Any]) -> Meta:
+        """Parse meta.json's object; ValueError naming the field when it is malformed."""
+        check_meta(d)
         return Meta(
             source=d["source"],
             camera=Intrinsics.from_dict(d["camera"]),
@@ -87,6 +96,62 @@ class Meta:
             failures=d.get("failures", {}),
             schema_version=int(d.get("schema_version", 0)),
         )
+
+
+# Bounds of meta.json's numbers: a longer source or a bigger frame is a broken file (at
+# 30 fps, MAX_FRAMES is 3.9 days; MAX_SIDE is a 64k-pixel side).
+MAX_SIDE = 65_536
+
+
+def _int(value: Any, name: str, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{name} must be an integer, not {value!r}")
+    if value < low or (high is not None and value > high):
+        raise ValueError(f"{name} = {value} is out of range [{low}, {high}]")
+    return value
+
+
+def check_meta(d: Any) -> None:
+    """ValueError naming the first malformed field of a meta.json object (docs/format.md)."""
+    if not isinstance(d, dict):
+        raise ValueError("meta.json must hold a JSON object")
+    for key in ("source", "camera", "frames"):
+        if not isinstance(d.get(key), dict):
+            raise ValueError(f"{key} must be an object")
+    src, frames = d["source"], d["frames"]
+    if src.get("kind") not in ("video", "images"):
+        raise ValueError(f"source.kind must be 'video' or 'images', not {src.get('kind')!r}")
+    for key in ("path", "fingerprint"):
+        if not isinstance(src.get(key), str) or not src[key]:
+            raise ValueError(f"source.{key} must be a non-empty string")
+    _int(src.get("frame_count"), "source.frame_count", 1, MAX_FRAMES)
+    fps = src.get("fps")
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 <= fps < 1e6:
+        raise ValueError(f"source.fps must be a number >= 0, not {fps!r}")
+    size = src.get("image_size")
+    if not isinstance(size, list) or len(size) != 2:
+        raise ValueError(f"source.image_size must be [W, H], not {size!r}")
+    for v, name in zip(size, ("W", "H"), strict=True):
+        _int(v, f"source.image_size {name}", 1, MAX_SIDE)
+    _int(frames.get("start"), "frames.start", 0)
+    if frames.get("end") is not None:
+        _int(frames["end"], "frames.end", 0)
+    _int(frames.get("step"), "frames.step", 1)
+    cam = d["camera"]
+    for key in ("fx", "fy", "cx", "cy"):
+        v = cam.get(key)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ValueError(f"camera.{key} must be a number, not {v!r}")
+    try:
+        check_intrinsics(Intrinsics.from_dict(cam), "camera")
+    except UsageError as err:
+        raise ValueError(str(err)) from err
+    for key in ("versions", "failures"):
+        if not isinstance(d.get(key, {}), dict):
+            raise ValueError(f"{key} must be an object")
+    if not all(isinstance(v, dict) for v in d.get("failures", {}).values()):
+        raise ValueError("failures must map each stage to an object")
+    _int(d.get("schema_version", 0), "schema_version", 0)
 
 
 def source_record(info: SourceInfo) -> dict[str, Any]:
@@ -136,7 +201,7 @@ class WorkDir:
             return Meta.from_json(json.loads(self.meta_path.read_text()))
         except PermissionError as err:
             raise PermissionDenied(f"permission denied: {self.meta_path}") from err
-        except (ValueError, KeyError, TypeError) as err:
+        except (ValueError, KeyError, TypeError, RecursionError) as err:
             raise WorkDirMismatch(f"{self.meta_path} is corrupt or not monocap's: {err}") from err
 
     def write_meta(self, meta: Meta) -> None:
@@ -155,6 +220,8 @@ class WorkDir:
         ``camera`` None keeps the recorded camera (or the caller's default on creation is
         passed explicitly). Returns the meta now on disk.
         """
+        if self.root.exists() and not self.root.is_dir():
+            raise UsageError(f"--out {self.root}: is a file, not a folder for the work directory")
         if self.has_meta():
             meta = self.read_meta()
             same = meta.source.get("fingerprint") == info.fingerprint

@@ -11,7 +11,7 @@ from monocap import skeleton
 from monocap.errors import UsageError
 from monocap.pipeline.context import context_for_source, frames_to_run
 from monocap.pipeline.summary import StageSummary
-from monocap.stage import run_stage
+from monocap.stage import Shard, run_stage
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,7 @@ def detect(
 
     t0 = time.perf_counter()
     o = options or DetectOptions()
+    Shard.parse(shard)  # a bad shard fails before meta.json is written
     body = _plugin(o.body_net, o.body_card, len(skeleton.BODY_KEYPOINTS), len(skeleton.BODY_PARTS))
     hand = _plugin(o.hand_net, o.hand_card, len(skeleton.HAND_KEYPOINTS), len(skeleton.HAND_PARTS))
     nets = DefaultNetworks.open(o.models_dir)

@@ -10,7 +10,7 @@ from pathlib import Path
 from monocap.errors import UsageError
 from monocap.pipeline.context import context_for_work, frames_to_run, model_label
 from monocap.pipeline.summary import StageSummary
-from monocap.stage import run_stage
+from monocap.stage import Shard, run_stage
 
 
 class Projection(str, Enum):
@@ -95,6 +95,7 @@ def fit(
 
     t0 = time.perf_counter()
     o = options or FitOptions()
+    Shard.parse(shard)  # a bad shard fails before shape.npz is written
     ctx = context_for_work(Path(work))
     detected_frames(ctx)  # fail early, and clearly, without detections
     body = KeypointModel(load_body_model(o.model, o.model_dir))
