@@ -77,6 +77,14 @@ ModelsDirOpt = Annotated[
     Path | None,
     typer.Option(help="Where `monocap models fetch` put the networks.", show_default=False),
 ]
+MaxPixelsOpt = Annotated[
+    int | None,
+    typer.Option(
+        help="Refuse frames larger than this many pixels (default 50 million) before "
+        "decoding them.",
+        show_default=False,
+    ),
+]
 FpsOpt = Annotated[
     float | None,
     typer.Option(help="Frame rate of an image sequence (videos know theirs).", show_default=False),

@@ -13,6 +13,7 @@ from monocap.cli.common import (
     ForceOpt,
     FpsOpt,
     IntrinsicsOpt,
+    MaxPixelsOpt,
     ModelsDirOpt,
     OutOpt,
     QuietOpt,
@@ -63,6 +64,7 @@ def detect_options(
     hand_net: NetOpt = None,
     hand_card: CardOpt = None,
     debug_vis: DebugVisOpt = False,
+    max_pixels: MaxPixelsOpt = None,
 ) -> DetectOptions:
     """The options of detect (and run): one parameter per field of DetectOptions."""
     return DetectOptions(
@@ -78,6 +80,7 @@ def detect_options(
         hand_net=hand_net,
         hand_card=hand_card,
         debug_vis=debug_vis,
+        max_pixels=max_pixels,
     )
 
 

@@ -49,7 +49,7 @@ def source_frames(meta: Meta) -> Callable[[int], str] | None:
     stale: no recorded frame fingerprint can match.
     """
     try:
-        src = open_source(meta.source["path"], fps=meta.fps or None)
+        src = open_source(meta.source["path"], fps=meta.fps or None, max_pixels=meta.max_pixels)
     except MonocapError:
         return None
     if src.info.fingerprint != meta.source.get("fingerprint"):

@@ -70,7 +70,7 @@ class NetworkCard:
                 l_channels=tuple(int(c) for c in d["L"]["channels"]),
                 output_layout=str(d.get("output_layout", "NCHW")).upper(),
             )
-        except (KeyError, TypeError, ValueError) as err:
+        except (KeyError, TypeError, ValueError, OverflowError) as err:
             raise UsageError(f"network card: missing or bad field ({err!r})") from err
         problems = []
         if card.layout not in ("NCHW", "NHWC") or card.output_layout not in ("NCHW", "NHWC"):
@@ -83,8 +83,12 @@ class NetworkCard:
             problems.append(f"S needs {keypoints} channels, not {len(card.s_channels)}")
         if len(card.l_channels) != 3 * parts:
             problems.append(f"L needs {3 * parts} channels, not {len(card.l_channels)}")
-        if card.input_size < 8:
-            problems.append("input_size must be at least 8")
+        if not MIN_INPUT_SIZE <= card.input_size <= MAX_INPUT_SIZE:
+            problems.append(f"input_size must be {MIN_INPUT_SIZE} to {MAX_INPUT_SIZE} pixels")
+        if min(card.s_channels + card.l_channels, default=0) < 0:
+            problems.append("channel indices must be >= 0")
+        if not all(np.isfinite(card.mean + card.std)):
+            problems.append("mean and std must be finite")
         if problems:
             raise UsageError("network card: " + "; ".join(problems))
         return card
@@ -93,11 +97,53 @@ class NetworkCard:
     def load(path: Path, keypoints: int, parts: int) -> NetworkCard:
         try:
             d = json.loads(Path(path).read_text())
-        except (OSError, ValueError) as err:
+        except (OSError, ValueError, RecursionError) as err:
             raise UsageError(f"cannot read network card {path}: {err}") from err
         if not isinstance(d, dict):
             raise UsageError(f"network card {path} must be a JSON object")
         return NetworkCard.from_dict(d, keypoints, parts)
+
+    def check_model(self, inputs, outputs, where: str) -> None:
+        """UsageError unless the network's real ``inputs``/``outputs`` (TensorSpec tuples of
+        an OnnxModel: name, shape with None for open axes) are what this card says."""
+        problems = []
+        by_name = {t.name: t for t in inputs}
+        if len(inputs) != 1 or self.input not in by_name:
+            problems.append(
+                f"the card's input {self.input!r}, the network's {sorted(by_name)} (needs one)"
+            )
+        else:
+            shape = by_name[self.input].shape
+            n = self.input_size
+            want = (1, 3, n, n) if self.layout == "NCHW" else (1, n, n, 3)
+            if len(shape) != 4 or any(
+                d is not None and d != w for d, w in zip(shape, want, strict=False)
+            ):
+                problems.append(f"input {self.input!r} has shape {shape}, the card means {want}")
+        outs = {t.name: t for t in outputs}
+        for label, name, chans in (
+            ("S", self.s_output, self.s_channels),
+            ("L", self.l_output, self.l_channels),
+        ):
+            if name not in outs:
+                problems.append(f"{label} output {name!r} is not one of {sorted(outs)}")
+                continue
+            shape = outs[name].shape
+            if len(shape) not in (3, 4):
+                problems.append(f"{label} output {name!r} has shape {shape}, not maps")
+                continue
+            axis = (1 if len(shape) == 4 else 0) if self.output_layout == "NCHW" else -1
+            have = shape[axis]
+            if have is not None and max(chans) >= have:
+                problems.append(
+                    f"{label} asks for channel {max(chans)} of {name!r}, which has {have}"
+                )
+        if problems:
+            raise UsageError(f"network card does not fit {where}: " + "; ".join(problems))
+
+
+# Crop sizes a plug-in network may ask for: smaller is no image, larger no crop of a person.
+MIN_INPUT_SIZE, MAX_INPUT_SIZE = 8, 4096
 
 
 def card_input(crop_bgr: np.ndarray, card: NetworkCard) -> np.ndarray:
@@ -111,6 +157,8 @@ def card_input(crop_bgr: np.ndarray, card: NetworkCard) -> np.ndarray:
 def _channels(out: np.ndarray, layout: str, pick: tuple[int, ...]) -> np.ndarray:
     a = np.asarray(out, np.float32)
     a = a[0] if a.ndim == 4 else a
+    if a.ndim != 3:
+        raise BadModelFile(f"the network gave an output of shape {np.shape(out)}, not maps")
     if layout == "NHWC":
         a = a.transpose(2, 0, 1)
     if max(pick) >= a.shape[0]:

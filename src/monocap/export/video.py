@@ -202,7 +202,7 @@ def render_work(
     seq = load_sequence(work, pick_stage(work, stage), frames)
     check_model(model, seq)
     try:
-        src = open_source(meta.source["path"], fps=meta.fps or None)
+        src = open_source(meta.source["path"], fps=meta.fps or None, max_pixels=meta.max_pixels)
     except (SourceNotFound, SourceUnreadable, NoFrames) as err:
         raise type(err)(f"render draws over the work directory's source frames: {err}") from err
     if src.info.fingerprint != meta.source["fingerprint"]:

@@ -41,9 +41,13 @@ def context_for_source(
     intrinsics: Path | None = None,
     fps: float | None = None,
     force: bool = False,
+    max_pixels: int | None = None,
 ) -> StageContext:
-    """Open SOURCE and create or check the work directory ``out`` for it."""
-    src = open_source(str(source), fps=fps)
+    """Open SOURCE and create or check the work directory ``out`` for it.
+
+    ``max_pixels``: frames larger than this are refused before decoding (None: the default).
+    """
+    src = open_source(str(source), fps=fps, max_pixels=max_pixels)
     work = WorkDir(Path(out))
     camera = camera_from_options(focal, intrinsics, src.info.image_size)
     if camera is None and not work.has_meta():
@@ -60,7 +64,7 @@ def context_for_work(work_dir: Path, needs_frames: bool = False) -> StageContext
     if needs_frames:
         path = meta.source["path"]
         try:
-            src = open_source(path, fps=meta.fps or None)
+            src = open_source(path, fps=meta.fps or None, max_pixels=meta.max_pixels)
         except SourceUnreadable as err:
             raise SourceUnreadable(f"the work directory's source cannot be opened: {err}") from err
         if src.info.fingerprint != meta.source["fingerprint"]:

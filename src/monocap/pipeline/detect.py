@@ -36,6 +36,7 @@ class DetectOptions:
     hand_net: Path | None = None
     hand_card: Path | None = None
     debug_vis: bool = False
+    max_pixels: int | None = None
 
     def __post_init__(self) -> None:
         if self.step < 1:
@@ -54,7 +55,9 @@ def _plugin(net: Path | None, card: Path | None, keypoints: int, parts: int):
         return None
     parsed = NetworkCard.load(card, keypoints, parts)
     digest = hashlib.sha256(Path(net).read_bytes()).hexdigest()[:16]
-    return PlugIn(open_plugin_model(net, parsed.layout), parsed, f"{Path(net).name}:{digest}")
+    model = open_plugin_model(net, parsed.layout)
+    parsed.check_model(model.inputs, model.outputs, f"network {Path(net).name}")
+    return PlugIn(model, parsed, f"{Path(net).name}:{digest}")
 
 
 def detect(
@@ -80,7 +83,16 @@ def detect(
     hand = _plugin(o.hand_net, o.hand_card, len(skeleton.HAND_KEYPOINTS), len(skeleton.HAND_PARTS))
     nets = DefaultNetworks.open(o.models_dir)
     ctx = context_for_source(
-        str(source), Path(work), o.start, o.end, o.step, o.focal, o.intrinsics, o.fps, force
+        str(source),
+        Path(work),
+        o.start,
+        o.end,
+        o.step,
+        o.focal,
+        o.intrinsics,
+        o.fps,
+        force,
+        max_pixels=o.max_pixels,
     )
     stage = DetectStage(
         nets,
