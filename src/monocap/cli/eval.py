@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 
 from monocap.cli.errors import handle_errors
+from monocap.errors import BadGroundTruth
 
 
 class StageChoice(str, Enum):
@@ -72,6 +73,13 @@ def eval_command(
         return
     truth = load_ground_truth(gt)
     pred = load_predictions(work_dir, stage.value, truth.frames)
+    if not (pred.has_stage.any() or pred.has_det.any()):
+        # Scores of nothing would all be null: say why instead (wrong file, or frames offset).
+        f = truth.frames
+        raise BadGroundTruth(
+            f"{gt}: none of its {len(f)} frames ({int(f.min())}..{int(f.max())}) has a result "
+            f"in {work_dir}; is it the ground truth of this capture?"
+        )
     people = None
     if truth.source == "coco-wholebody":
         from monocap.evaluate.groundtruth import read_coco_people

@@ -21,6 +21,7 @@ import numpy as np
 from monocap.body import BodyModel, rest_joints
 from monocap.errors import BadGroundTruth, UsageError
 from monocap.evaluate.motion import Motion, posable_joints
+from monocap.io.paths import existing
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +51,9 @@ DEFAULT_JOINT_MAP: dict[str, str] = {
     "RightForeArm": "lowerarm01.R",
     "RightHand": "wrist.R",
 }
+
+
+CHANNEL_NAMES = frozenset(f"{a}{kind}" for a in "XYZ" for kind in ("position", "rotation"))
 
 
 @dataclass(frozen=True)
@@ -103,15 +107,35 @@ def parse_bvh(text: str) -> BvhData:
                 i += 4
             elif tok == "CHANNELS":
                 n = int(tokens[i + 1])
-                channels[stack[-1]] = tuple(tokens[i + 2 : i + 2 + n])
+                if not 0 <= n <= 6 or stack[-1] < 0:
+                    raise ValueError(f"CHANNELS {n} (0 to 6, in a joint)")
+                chans = tuple(tokens[i + 2 : i + 2 + n])
+                unknown = [c for c in chans if c not in CHANNEL_NAMES]
+                if unknown or len(chans) != n:
+                    raise ValueError(f"unknown channel {unknown[0] if unknown else '(missing)'}")
+                channels[stack[-1]] = chans
                 i += 2 + n
             else:
                 raise ValueError(f"unexpected token {tok!r}")
+        if not names or stack:
+            raise ValueError("no joints, or unbalanced braces")
+        if tokens[i + 1] != "Frames:" or tokens[i + 3 : i + 5] != ["Frame", "Time:"]:
+            raise ValueError("MOTION must start with 'Frames: N' and 'Frame Time: T'")
         n_frames = int(tokens[i + 2])
         frame_time = float(tokens[i + 5])
+        if n_frames < 1:
+            raise ValueError(f"Frames: {n_frames} (needs at least 1)")
+        if not (np.isfinite(frame_time) and frame_time > 0):
+            raise ValueError(f"Frame Time: {frame_time} (needs a positive number of seconds)")
         n_ch = sum(len(c) for c in channels)
-        values = np.asarray(tokens[i + 6 : i + 6 + n_frames * n_ch], dtype=np.float64)
-        values = values.reshape(n_frames, n_ch)
+        if len(tokens) - (i + 6) != n_frames * n_ch:
+            raise ValueError(
+                f"{n_frames} frames of {n_ch} channels need {n_frames * n_ch} values, "
+                f"the file has {len(tokens) - (i + 6)}"
+            )
+        values = np.asarray(tokens[i + 6 :], dtype=np.float64).reshape(n_frames, n_ch)
+        if not np.all(np.isfinite(values)):
+            raise ValueError("motion values must be finite numbers")
     except (IndexError, ValueError) as err:
         raise BadGroundTruth(f"not a readable BVH file ({err})") from err
     return BvhData(
@@ -177,9 +201,10 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def read_joint_map(path: Path | None) -> dict[str, str]:
     if path is None:
         return dict(DEFAULT_JOINT_MAP)
+    path = existing(path, "joint map")
     try:
         mapping = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, RecursionError) as err:
         raise UsageError(f"cannot read the joint map {path}: {err}") from err
     if not isinstance(mapping, dict) or not all(isinstance(v, str) for v in mapping.values()):
         raise UsageError(f"the joint map {path} must be a JSON object of joint names")
@@ -248,10 +273,13 @@ def load_bvh_motion(
     model: BodyModel, path: Path, joint_map: Path | None, n_frames: int, fps: float
 ) -> Motion:
     """Read a BVH file and retarget ``n_frames`` of it at ``fps`` (see :func:`retarget`)."""
+    path = existing(path, "BVH file")
     try:
         text = Path(path).read_text()
     except OSError as err:
         raise UsageError(f"cannot read the BVH file {path}: {err}") from err
+    except UnicodeDecodeError as err:
+        raise BadGroundTruth(f"{path}: not a BVH file (binary content)") from err
     try:
         bvh = parse_bvh(text)
     except BadGroundTruth as err:

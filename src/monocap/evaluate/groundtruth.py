@@ -329,9 +329,11 @@ def read_coco_people(path: Path) -> list:
         d = json.loads(Path(path).read_text())
         images = sorted(d["images"], key=lambda im: natural_key(str(im["file_name"])))
         anns = d["annotations"]
-    except (OSError, ValueError, KeyError, TypeError) as err:
+        position = {im["id"]: i for i, im in enumerate(images)}
+        if not isinstance(anns, list) or not all(isinstance(a, dict) for a in anns):
+            raise TypeError("annotations must be a list of objects")
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as err:
         raise BadGroundTruth(f"{path}: not a COCO-WholeBody JSON file ({err})") from err
-    position = {im["id"]: i for i, im in enumerate(images)}
     per_image: list[list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in images]
     for n, ann in enumerate(anns):
         f = position.get(ann.get("image_id"))
@@ -359,12 +361,24 @@ def read_coco_people(path: Path) -> list:
 
 def load_ground_truth(path: Path) -> GroundTruth:
     """Read any supported ground truth: a synth folder or its ``gt.npz``, a joints npz, or a
-    COCO-WholeBody ``.json``."""
+    COCO-WholeBody ``.json``. BadGroundTruth for anything malformed, whatever the reader
+    tripped on (every array is checked against the frame count, see :func:`check_truth`)."""
     path = Path(path)
     if path.is_dir():
         path = path / "gt.npz"
     if not path.is_file():
         raise SourceNotFound(f"ground truth not found: {path}")
+    try:
+        truth = _read_any(path)
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError) as err:
+        raise BadGroundTruth(
+            f"{path}: malformed ground truth ({type(err).__name__}: {err})"
+        ) from err
+    check_truth(truth, path)
+    return truth
+
+
+def _read_any(path: Path) -> GroundTruth:
     if path.suffix.lower() == ".json":
         return read_coco_wholebody(path)
     try:
@@ -374,3 +388,29 @@ def load_ground_truth(path: Path) -> GroundTruth:
     if "kind" in fields:
         return read_gt_npz(path)
     return read_joints_npz(path)
+
+
+def check_truth(truth: GroundTruth, path: Path) -> None:
+    """BadGroundTruth unless every array has the frame count F and the documented shape."""
+    n_f = len(truth.frames)
+    want = {
+        "frames": (truth.frames, (n_f,)),
+        "points_3d": (truth.points_3d, (n_f, K_STANDARD, 3)),
+        "points_2d": (truth.points_2d, (n_f, K_STANDARD, 2)),
+        "valid_3d": (truth.valid_3d, (n_f, K_STANDARD)),
+        "valid_2d": (truth.valid_2d, (n_f, K_STANDARD)),
+    }
+    if truth.visible is not None:
+        want["visible"] = (truth.visible, (n_f, K_STANDARD))
+    for name, (arr, shape) in want.items():
+        if np.shape(arr) != shape:
+            raise BadGroundTruth(
+                f"{path}: {name} has shape {np.shape(arr)}, expected {shape} ({n_f} frames)"
+            )
+    if n_f == 0:
+        raise BadGroundTruth(f"{path}: holds no frames")
+    if truth.frames.min() < 0 or len(np.unique(truth.frames)) != n_f:
+        raise BadGroundTruth(f"{path}: frame indices must be distinct and >= 0")
+    cam = truth.camera
+    if cam is not None and (np.shape(cam) != (4,) or not np.all(np.isfinite(cam))):
+        raise BadGroundTruth(f"{path}: camera must be 4 finite numbers fx, fy, cx, cy")
