@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from monocap.errors import UsageError
+from monocap.io.paths import existing
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,7 @@ def focal_intrinsics(focal: float, width: int, height: int) -> Intrinsics:
 
 def load_intrinsics(path: Path) -> Intrinsics:
     """Read ``{"fx":..,"fy":..,"cx":..,"cy":..}`` (or ``{"K": [[..],[..],[..]]}``) from JSON."""
+    path = existing(path, "intrinsics file")
     try:
         d = json.loads(Path(path).read_text())
         if not isinstance(d, dict):

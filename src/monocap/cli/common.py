@@ -54,8 +54,6 @@ IntrinsicsOpt = Annotated[
     Path | None,
     typer.Option(
         help="JSON file with fx, fy, cx, cy in pixels.",
-        exists=True,
-        dir_okay=False,
         show_default=False,
     ),
 ]

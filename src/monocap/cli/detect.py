@@ -31,8 +31,6 @@ from monocap.pipeline import detect as run_detect
 NetOpt = Annotated[
     Path | None,
     typer.Option(
-        exists=True,
-        dir_okay=False,
         show_default=False,
         help="ONNX network of the paper's kind (S and L maps); needs its card.",
     ),
@@ -40,8 +38,6 @@ NetOpt = Annotated[
 CardOpt = Annotated[
     Path | None,
     typer.Option(
-        exists=True,
-        dir_okay=False,
         show_default=False,
         help="JSON card of the plug-in network (docs/detect.md).",
     ),

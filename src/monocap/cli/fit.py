@@ -24,8 +24,6 @@ from monocap.pipeline import fit as run_fit
 ShapeOpt = Annotated[
     Path | None,
     typer.Option(
-        exists=True,
-        dir_okay=False,
         show_default=False,
         help="Reuse this shape (a shape.npz) instead of estimating one.",
     ),

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from monocap.cli.errors import handle_errors
-from monocap.errors import ModelsMissing
+from monocap.errors import BadModelFile, ModelsMissing
 
 models_app = typer.Typer(
     name="models",
@@ -81,16 +81,23 @@ def list_models(models_dir: ModelsDirOpt = None) -> None:
         raise ModelsMissing(f"no models in {folder}; {FETCH_HINT}")
     typer.echo(f"{folder} (converter {manifest.converter})")
     typer.echo(f"{'name':<28}{'input':<16}{'range':<12}{'status'}")
-    bad = 0
+    missing = corrupt = 0
     for entry in manifest.models:
         x = entry.inputs[0]
         lo, hi = x.value_range or (0.0, 1.0)
         problem = entry_problem(folder, entry)
-        bad += problem is not None
+        if problem is not None:
+            gone = not (folder / entry.file).is_file()
+            missing, corrupt = missing + gone, corrupt + (not gone)
         status = "ok" if problem is None else "BROKEN: " + problem
         typer.echo(f"{entry.name:<28}{_fmt_shape(x.shape):<16}{f'[{lo:g},{hi:g}]':<12}{status}")
-    if bad:
-        raise ModelsMissing(f"{bad} model file(s) missing or corrupt; rerun `monocap models fetch`")
+    # docs/cli.md: 10 for a corrupt file, 9 when files are only missing.
+    if corrupt:
+        raise BadModelFile(
+            f"{corrupt} model file(s) corrupt, {missing} missing; rerun `monocap models fetch`"
+        )
+    if missing:
+        raise ModelsMissing(f"{missing} model file(s) missing; rerun `monocap models fetch`")
 
 
 @models_app.command("info")

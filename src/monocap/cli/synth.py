@@ -16,6 +16,7 @@ import typer
 from monocap.cli.errors import handle_errors
 from monocap.errors import UsageError
 from monocap.io.output import check_video, frame_files
+from monocap.io.paths import existing
 
 log = logging.getLogger(__name__)
 
@@ -50,8 +51,6 @@ def synth(
     joint_map: Annotated[
         Path | None,
         typer.Option(
-            exists=True,
-            dir_okay=False,
             show_default=False,
             help="JSON {bvh joint: model joint} for a BVH motion (default: a map "
             "for CMU-style names).",
@@ -67,8 +66,6 @@ def synth(
     backgrounds: Annotated[
         Path | None,
         typer.Option(
-            exists=True,
-            file_okay=False,
             show_default=False,
             help="Folder of images to draw backgrounds from (default: procedural).",
         ),
@@ -115,7 +112,7 @@ def synth(
         motion=motion if procedural else suffix[1:],
         view=view,
         framing=framing,
-        backgrounds=backgrounds,
+        backgrounds=None if backgrounds is None else existing(backgrounds, "--backgrounds", True),
         noise=noise,
         travel=travel,
     )

@@ -32,6 +32,7 @@ from monocap.detect.geometry import Roi, apply_affine, crop_image
 from monocap.detect.measure import MAP_SIZE, map_to_image, resample_maps
 from monocap.detect.networks import Model
 from monocap.errors import BadModelFile, UsageError
+from monocap.io.paths import existing
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,7 @@ class NetworkCard:
 
     @staticmethod
     def load(path: Path, keypoints: int, parts: int) -> NetworkCard:
+        path = existing(path, "network card")
         try:
             d = json.loads(Path(path).read_text())
         except (OSError, ValueError, RecursionError) as err:

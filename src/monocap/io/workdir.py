@@ -25,7 +25,13 @@ import numpy as np
 
 from monocap import __version__
 from monocap.camera import Intrinsics, check_intrinsics
-from monocap.errors import PermissionDenied, StageInputMissing, UsageError, WorkDirMismatch
+from monocap.errors import (
+    PermissionDenied,
+    SourceNotFound,
+    StageInputMissing,
+    UsageError,
+    WorkDirMismatch,
+)
 from monocap.io.imagefile import DEFAULT_MAX_PIXELS
 from monocap.io.npz import from_json_field, read_npz, write_json_atomic, write_npz
 from monocap.io.sources import MAX_FRAMES, SourceInfo, select
@@ -134,7 +140,9 @@ def check_meta(d: Any) -> None:
     for v, name in zip(size, ("W", "H"), strict=True):
         _int(v, f"source.image_size {name}", 1, MAX_SIDE)
     _int(frames.get("start"), "frames.start", 0)
-    if frames.get("end") is not None:
+    if "end" not in frames:
+        raise ValueError("frames.end is missing (null selects up to the source's end)")
+    if frames["end"] is not None:
         _int(frames["end"], "frames.end", 0)
     _int(frames.get("step"), "frames.step", 1)
     cam = d["camera"]
@@ -192,6 +200,8 @@ class WorkDir:
 
     def read_meta(self) -> Meta:
         """Load meta.json; a missing or unreadable one is a user error."""
+        if not self.root.exists():
+            raise SourceNotFound(f"no such work directory: {self.root}")
         if not self.meta_path.is_file():
             raise StageInputMissing(
                 f"{self.root} is not a monocap work directory (no {META_NAME}); "

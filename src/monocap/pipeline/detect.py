@@ -9,6 +9,7 @@ from pathlib import Path
 
 from monocap import skeleton
 from monocap.errors import UsageError
+from monocap.io.paths import existing
 from monocap.pipeline.context import context_for_source, frames_to_run
 from monocap.pipeline.summary import StageSummary
 from monocap.stage import Shard, run_stage
@@ -53,6 +54,7 @@ def _plugin(net: Path | None, card: Path | None, keypoints: int, parts: int):
 
     if net is None or card is None:
         return None
+    net = existing(net, "network")
     parsed = NetworkCard.load(card, keypoints, parts)
     digest = hashlib.sha256(Path(net).read_bytes()).hexdigest()[:16]
     model = open_plugin_model(net, parsed.layout)
