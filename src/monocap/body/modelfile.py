@@ -12,6 +12,7 @@ import numpy as np
 
 from monocap.body.model import BodyModel, KeypointGroup, PriorBlock, validate
 from monocap.errors import BadModelFile, SourceNotFound
+from monocap.io.npz import read_npz
 from monocap.skeleton import KEYPOINT_GROUPS, Group
 
 FORMAT_VERSION = 1
@@ -81,14 +82,20 @@ def read_body_model(path: Path) -> BodyModel:
     if not path.is_file():
         raise SourceNotFound(f"body model file not found: {path}")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            version = int(data["format_version"])
-            if version != FORMAT_VERSION:
-                raise BadModelFile(
-                    f"{path}: body model format {version}, expected {FORMAT_VERSION}"
-                )
-            model = _from_arrays(data)
-    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
+        data = read_npz(path)  # refuses a non-zip file (np.load would call it a pickle)
+        version = int(data["format_version"])
+        if version != FORMAT_VERSION:
+            raise BadModelFile(f"{path}: body model format {version}, expected {FORMAT_VERSION}")
+        model = _from_arrays(data)
+    except (
+        KeyError,
+        ValueError,
+        TypeError,
+        IndexError,
+        OSError,
+        EOFError,
+        zipfile.BadZipFile,
+    ) as err:
         raise BadModelFile(f"{path}: not a readable monocap body model ({err})") from err
     validate(model, str(path))
     return model

@@ -220,6 +220,7 @@ def load_sequence(
             log.warning("%s frame %d lacks %s; treated as a gap", stage, i, ", ".join(missing))
             continue
         records.append((i, data))
+    records = _consistent(stage, records, required)
     got = {i for i, _ in records}
     gaps = tuple(i for i in wanted if i not in got)
     failed = {
@@ -240,6 +241,31 @@ def load_sequence(
         arrays=arrays,
         constants=constants,
     )
+
+
+def _consistent(
+    stage: str, records: list[tuple[int, dict[str, np.ndarray]]], required: tuple[str, ...]
+) -> list[tuple[int, dict[str, np.ndarray]]]:
+    """The records whose ``required`` fields are finite numbers of the usual shape (the
+    most common one); the others are damaged or foreign files, treated as gaps."""
+    shapes = {}
+    for name in required:
+        seen = [d[name].shape for _, d in records if d[name].dtype.kind in "fiu"]
+        shapes[name] = max(set(seen), key=seen.count) if seen else None
+    kept = []
+    for i, d in records:
+        bad = [
+            n
+            for n in required
+            if d[n].dtype.kind not in "fiu"
+            or d[n].shape != shapes[n]
+            or not np.isfinite(d[n]).all()
+        ]
+        if bad:
+            log.warning("%s frame %d has unusable %s; treated as a gap", stage, i, ", ".join(bad))
+            continue
+        kept.append((i, d))
+    return kept
 
 
 def _stack(datas: list[dict[str, np.ndarray]]) -> tuple[dict, dict]:

@@ -79,6 +79,11 @@ def read_npz(path: Path, fields: tuple[str, ...] | None = None) -> dict[str, np.
 
     Raises ``OSError`` / ``ValueError`` / ``zipfile.BadZipFile`` on a missing or corrupt file.
     """
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    # np.load takes any file that is not a zip or .npy for a pickle, and says so.
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):
+        raise ValueError(f"{Path(path).name} is not an .npz file (no zip header)")
     with np.load(path, allow_pickle=False) as data:
         names = data.files if fields is None else [f for f in fields if f in data.files]
         return {name: data[name] for name in names}

@@ -291,11 +291,11 @@ def open_source(
 ) -> FrameSource:
     """Open SOURCE: a video file, a directory of images, or a glob pattern of images.
 
-    ``fps`` must be positive when given; frames above ``max_pixels`` (default
+    ``fps`` must be finite and >= 0 when given (0: unknown); frames above ``max_pixels`` (default
     DEFAULT_MAX_PIXELS) are refused before they are decoded.
     """
-    if fps is not None and not (math.isfinite(fps) and 0 < fps < 1e6):
-        raise UsageError(f"--fps must be a positive number, not {fps}")
+    if fps is not None and not (math.isfinite(fps) and 0 <= fps < 1e6):
+        raise UsageError(f"--fps must be a positive number (0: unknown), not {fps}")
     limit = DEFAULT_MAX_PIXELS if max_pixels is None else int(max_pixels)
     if limit < 1:
         raise UsageError(f"--max-pixels must be positive, not {max_pixels}")
