@@ -92,6 +92,9 @@ def load_intrinsics(path: Path) -> Intrinsics:
         if "K" in d:
             k = np.asarray(d["K"], dtype=float).reshape(3, 3)
             d = {"fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2]}
+        for key in ("fx", "fy", "cx", "cy"):
+            if isinstance(d.get(key), bool) or not isinstance(d.get(key), int | float):
+                raise TypeError(f"{key} must be a number, not {d.get(key)!r}")
         intr = Intrinsics.from_dict({**d, "origin": f"--intrinsics {Path(path).name}"})
     except (OSError, ValueError, KeyError, TypeError, OverflowError) as err:
         raise UsageError(

@@ -67,3 +67,38 @@ def fit_work(fit_work_template: Path, tmp_path: Path) -> Path:
 def noisy_png() -> bytes:
     img = np.random.default_rng(0).integers(0, 255, (48, 64, 3), dtype=np.uint8)
     return cv2.imencode(".png", img)[1].tobytes()
+
+
+def _load(path: Path, name: str):
+    """A helper module of another test folder, by path (the test folders are no packages)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+EVAL_HELPERS = _load(Path(__file__).resolve().parents[1] / "evaluate" / "conftest.py", "fuzz_eval")
+GT_HELPERS = _load(
+    Path(__file__).resolve().parents[1] / "evaluate" / "test_groundtruth.py", "fuzz_gt"
+)
+
+
+@pytest.fixture(scope="session")
+def synth_sequence():
+    from monocap.body import load_body_model
+    from monocap.evaluate.synth import synthesize
+
+    return synthesize(load_body_model(), EVAL_HELPERS.SMALL)
+
+
+@pytest.fixture
+def eval_work(tmp_path: Path, synth_sequence) -> tuple[Path, Path]:
+    """(WORK with fit and detect results of the synthetic sequence, its synth folder)."""
+    from monocap.evaluate.groundtruth import write_gt
+
+    gt_dir = tmp_path / "synth"
+    gt_dir.mkdir()
+    write_gt(gt_dir, synth_sequence.gt)
+    return EVAL_HELPERS.make_work(tmp_path / "work", synth_sequence.gt), gt_dir

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import zipfile
 from collections.abc import Iterator
@@ -38,6 +39,11 @@ def invoke(*args: Any, command=app) -> Result:
     built = _COMMANDS[key][1]
     get = typer.testing._get_command
     typer.testing._get_command = lambda _app: built
+    # A handler an earlier run bound to its (now closed) captured stderr would print
+    # "--- Logging error ---" with a traceback; Python's last-resort handler writes to the
+    # current stderr instead (the monocap app sets up its own handler when it runs).
+    for handler in list(logging.root.handlers):
+        logging.root.removeHandler(handler)
     try:
         return runner.invoke(command, [str(a) for a in args])
     finally:
@@ -116,7 +122,7 @@ def json_leaf_paths(obj: Any, prefix: tuple = ()) -> Iterator[tuple]:
             yield from json_leaf_paths(v, (*prefix, k))
     elif isinstance(obj, list) and obj and not isinstance(obj[0], dict | list):
         yield prefix
-        for i in range(len(obj)):
+        for i in sorted({0, len(obj) - 1}):  # the first and the last stand for the others
             yield (*prefix, i)
     else:
         yield prefix

@@ -20,21 +20,27 @@ from .fuzzlib import (
 def test_every_field_of_meta_json(toy_work: Path):
     good = json.loads((toy_work / "meta.json").read_text())
     before = snapshot(toy_work, skip=("meta.json",))
-    accepted = refused = 0
+    accepted, refused = [], 0
     for what, bad in json_mutants(good, per_leaf=len(BAD_VALUES)):
         (toy_work / "meta.json").write_text(json.dumps(bad))
         res = invoke("status", toy_work)
         assert_no_traceback(res)
         if res.exit_code in (0, 12):
             # Accepted: only where the value is one the format allows (e.g. a version string).
-            accepted += 1
+            accepted.append(what)
         else:
             # 6: corrupt; 4: a well-formed selection that selects nothing.
             assert res.exit_code in (4, 6), (what, res.output)
             assert_clean_failure(res, res.exit_code)
             refused += 1
     assert snapshot(toy_work, skip=("meta.json",)) == before
-    assert refused > 5 * accepted  # nearly every bad value is refused, none crashes
+    # What may pass: values the format allows (a principal point at 0, no end, an older
+    # schema, a source path or fingerprint that just does not match, a missing label).
+    allowed = ("camera.cx", "camera.cy", "frames.", "schema_version", "source.fingerprint")
+    allowed += ("source.fps = 0", "source.path", "camera.origin = 'x'", "versions.monocap = 'x'")
+    allowed += ("camera.origin = Ellipsis", "versions.monocap = Ellipsis")
+    assert all(w.startswith(allowed) for w in accepted), accepted
+    assert refused > 5 * len(accepted)
 
 
 def test_frame_count_of_1e10_is_refused_at_once(toy_work: Path):

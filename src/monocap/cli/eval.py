@@ -73,7 +73,7 @@ def eval_command(
         return
     truth = load_ground_truth(gt)
     pred = load_predictions(work_dir, stage.value, truth.frames)
-    if not (pred.has_stage.any() or pred.has_det.any()):
+    if not (pred.has_stage.any() or pred.has_detect.any()):
         # Scores of nothing would all be null: say why instead (wrong file, or frames offset).
         f = truth.frames
         raise BadGroundTruth(

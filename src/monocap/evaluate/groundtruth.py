@@ -152,6 +152,7 @@ def read_gt_npz(path: Path) -> GroundTruth:
     try:
         d = read_npz(path)
         groups = [str(g) for g in d["keypoint_groups"]]
+        _check_layout(d, groups)
         p3, have = standard_from_groups(d["keypoints"], groups, d["keypoint_starts"])
         p2, _ = standard_from_groups(d["keypoints_2d"], groups, d["keypoint_starts"])
         frames = np.asarray(d["frames"], np.int64)
@@ -175,6 +176,23 @@ def read_gt_npz(path: Path) -> GroundTruth:
     valid3 = have & np.isfinite(p3).all(axis=-1)
     vis = None if visible is None else visible & valid3
     return GroundTruth(frames, p3, p2, valid3, valid3 & in_image, "gt.npz", camera, vis)
+
+
+def _check_layout(d: dict[str, np.ndarray], groups: list[str]) -> None:
+    """ValueError unless a gt.npz's points are floats laid out as ``keypoint_starts`` says."""
+    for key in ("keypoints", "keypoints_2d", "camera"):
+        if d[key].dtype.kind != "f":
+            raise ValueError(f"{key} must be floating point, not {d[key].dtype}")
+    starts = d["keypoint_starts"]
+    n_k = d["keypoints"].shape[1] if d["keypoints"].ndim == 3 else -1
+    if (
+        starts.dtype.kind not in "iu"
+        or starts.shape != (len(groups) + 1,)
+        or starts[0] != 0
+        or np.any(np.diff(starts) < 0)
+        or starts[-1] != n_k
+    ):
+        raise ValueError(f"keypoint_starts {starts.tolist()} do not cut the {n_k} keypoints")
 
 
 # ------------------------------------------------------------------------ joints npz
@@ -392,6 +410,8 @@ def _read_any(path: Path) -> GroundTruth:
 
 def check_truth(truth: GroundTruth, path: Path) -> None:
     """BadGroundTruth unless every array has the frame count F and the documented shape."""
+    if np.ndim(truth.frames) != 1:
+        raise BadGroundTruth(f"{path}: frames must be a list of frame indices")
     n_f = len(truth.frames)
     want = {
         "frames": (truth.frames, (n_f,)),
@@ -412,5 +432,16 @@ def check_truth(truth: GroundTruth, path: Path) -> None:
     if truth.frames.min() < 0 or len(np.unique(truth.frames)) != n_f:
         raise BadGroundTruth(f"{path}: frame indices must be distinct and >= 0")
     cam = truth.camera
-    if cam is not None and (np.shape(cam) != (4,) or not np.all(np.isfinite(cam))):
-        raise BadGroundTruth(f"{path}: camera must be 4 finite numbers fx, fy, cx, cy")
+    if cam is not None and (
+        np.shape(cam) != (4,) or not np.all(np.abs(cam) < 1e7) or not np.all(cam[:2] > 0)
+    ):
+        raise BadGroundTruth(f"{path}: camera must be fx, fy > 0 and cx, cy, all below 1e7 px")
+    if not (truth.valid_3d.any() or truth.valid_2d.any()):
+        raise BadGroundTruth(f"{path}: holds no usable point (all unlabelled, NaN or inf)")
+    # Beyond these a point is no measurement of a person in front of a camera.
+    far_3d = np.abs(np.where(truth.valid_3d[..., None], truth.points_3d, 0.0)).max() > 1e4
+    far_2d = np.abs(np.where(truth.valid_2d[..., None], truth.points_2d, 0.0)).max() > 1e7
+    if far_3d or far_2d:
+        raise BadGroundTruth(
+            f"{path}: points out of range (3D beyond 10 km or 2D beyond 1e7 pixels)"
+        )

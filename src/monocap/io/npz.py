@@ -13,6 +13,7 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -77,16 +78,20 @@ def write_npz(path: Path, arrays: Mapping[str, Any], compress: bool = True) -> N
 def read_npz(path: Path, fields: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
     """Load an npz into a dict (all fields, or only ``fields``), never unpickling.
 
-    Raises ``OSError`` / ``ValueError`` / ``zipfile.BadZipFile`` on a missing or corrupt file.
+    Raises ``OSError`` on a missing or unreadable file, ``ValueError`` on a corrupt one.
     """
     with open(path, "rb") as fh:
         magic = fh.read(4)
     # np.load takes any file that is not a zip or .npy for a pickle, and says so.
     if magic not in (b"PK\x03\x04", b"PK\x05\x06"):
         raise ValueError(f"{Path(path).name} is not an .npz file (no zip header)")
-    with np.load(path, allow_pickle=False) as data:
-        names = data.files if fields is None else [f for f in fields if f in data.files]
-        return {name: data[name] for name in names}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            names = data.files if fields is None else [f for f in fields if f in data.files]
+            return {name: data[name] for name in names}
+    except (zipfile.BadZipFile, EOFError, zlib.error) as err:
+        # One exception type for every damaged file, so each reader's ValueError covers it.
+        raise ValueError(f"{Path(path).name} is a damaged .npz file ({err})") from err
 
 
 def json_field(value: Any) -> np.ndarray:

@@ -154,9 +154,13 @@ def check_meta(d: Any) -> None:
         check_intrinsics(Intrinsics.from_dict(cam), "camera")
     except UsageError as err:
         raise ValueError(str(err)) from err
+    if not isinstance(cam.get("origin", ""), str):
+        raise ValueError("camera.origin must be a string")
     for key in ("versions", "failures"):
         if not isinstance(d.get(key, {}), dict):
             raise ValueError(f"{key} must be an object")
+    if not all(isinstance(v, str) for v in d.get("versions", {}).values()):
+        raise ValueError("versions must map names to version strings")
     if not all(isinstance(v, dict) for v in d.get("failures", {}).values()):
         raise ValueError("failures must map each stage to an object")
     _int(d.get("schema_version", 0), "schema_version", 0)
