@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from monocap.cli.app import app
-from monocap.refine.synthetic import make_work
+from synthetic_work import make_work
 
 runner = CliRunner()
 

@@ -47,7 +47,7 @@ def toy_work(toy_work_template: Path, tmp_path: Path) -> Path:
 @pytest.fixture(scope="session")
 def fit_work_template(tmp_path_factory) -> Path:
     """A synthetic capture (frames, meta.json, detect and fit results) of 6 frames."""
-    from monocap.refine.synthetic import make_work
+    from synthetic_work import make_work
 
     root = tmp_path_factory.mktemp("fitwork")
     make_work(root, n=6, size=(240, 180), focal=240.0)
