@@ -52,8 +52,7 @@ def invoke(*args: Any, command=app) -> Result:
 
 def assert_clean_failure(res: Result, code: int, *words: str) -> str:
     """The documented failure: exit ``code``, one error line naming ``words``, no traceback."""
-    assert isinstance(res.exception, SystemExit | None), _why(res)
-    assert "Traceback" not in res.output, _why(res)
+    assert_no_traceback(res)
     assert res.exit_code == code, _why(res)
     errors = [ln for ln in res.output.splitlines() if ln.startswith("monocap: error: ")]
     assert len(errors) == 1, _why(res)
@@ -63,8 +62,10 @@ def assert_clean_failure(res: Result, code: int, *words: str) -> str:
 
 
 def assert_no_traceback(res: Result) -> None:
+    """No traceback, and no bug either (exit 70: ``monocap: internal error``)."""
     assert isinstance(res.exception, SystemExit | None), _why(res)
     assert "Traceback" not in res.output, _why(res)
+    assert res.exit_code != 70 and "internal error" not in res.output, _why(res)
 
 
 def _why(res: Result) -> str:

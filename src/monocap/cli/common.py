@@ -16,6 +16,7 @@ from typing import Annotated, Any
 
 import typer
 
+from monocap.errors import FrameError
 from monocap.pipeline.context import context_for_source, context_for_work, frames_to_run
 from monocap.pipeline.summary import StageSummary
 from monocap.stage import Stage, StageContext, StageReport, run_stage
@@ -112,7 +113,17 @@ def finish(summary: StageSummary, quiet: bool) -> None:
     if not quiet:
         typer.echo(summary_line(summary, summary.directory), err=True)
     if summary.all_failed:
-        raise typer.Exit(code=13)
+        raise all_failed_error(summary)
+
+
+def all_failed_error(summary: StageSummary) -> FrameError:
+    """Exit 13 with its one line: no frame could be processed, and the first reason."""
+    first = min(summary.failed)
+    return FrameError(
+        f"{summary.stage}: none of the {len(summary.failed)} frames could be processed "
+        f"(frame {first}: {summary.failed[first]}; every reason is in "
+        f"{summary.directory}/NNNNNN.failed.json)"
+    )
 
 
 def with_options(**builders: Callable[..., Any]) -> Callable[[Callable], Callable]:

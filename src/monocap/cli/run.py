@@ -12,7 +12,15 @@ from typing import Annotated
 
 import typer
 
-from monocap.cli.common import ForceOpt, OutOpt, QuietOpt, SourceArg, summary_line, with_options
+from monocap.cli.common import (
+    ForceOpt,
+    OutOpt,
+    QuietOpt,
+    SourceArg,
+    all_failed_error,
+    summary_line,
+    with_options,
+)
 from monocap.cli.detect import detect_options
 from monocap.cli.errors import handle_errors
 from monocap.cli.fit import fit_options
@@ -55,7 +63,7 @@ def run(
     if not quiet:
         _print_table(summary, source, out)
     if summary.stages[-1].all_failed:
-        raise typer.Exit(code=13)
+        raise all_failed_error(summary.stages[-1])
 
 
 def _print_table(summary: RunSummary, source: str, out: Path) -> None:
