@@ -190,3 +190,19 @@ def test_upper_body_option_and_force_reestimates_shape(setup, tmp_path):
     assert res.exit_code == 0, res.output
     assert list(read_npz(work / "fit" / "shape.npz")["frames"]) == [0, 2, 4]
     assert not bool(read_npz(work / "fit" / "000002.npz")["upper_body_only"])
+
+
+def test_height_option_sets_the_stature_and_reestimates_the_shape(setup, tmp_path):
+    from monocap.fit.stage import stature_text
+
+    work = _work(setup, tmp_path)
+    assert _fit(work, setup["model"]).exit_code == 0
+    first = read_npz(work / "fit" / "shape.npz")
+    assert np.isnan(first["height_m"]) and 1.0 < float(first["stature_m"]) < 2.2
+    assert "estimated" in stature_text(work)
+    res = _fit(work, setup["model"], "--height", "1.52")
+    assert res.exit_code == 0, res.output
+    shape = read_npz(work / "fit" / "shape.npz")
+    assert float(shape["height_m"]) == 1.52 and abs(float(shape["stature_m"]) - 1.52) < 1e-3
+    assert stature_text(work) == "1.52 m (--height 1.52)"
+    assert _fit(work, setup["model"], "--height", "7").exit_code == 2

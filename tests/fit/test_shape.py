@@ -9,6 +9,7 @@ from monocap.body import rest_joints
 from monocap.fit import synthetic
 from monocap.fit.frame import FitSettings
 from monocap.fit.shape import estimate_shape, spread_frames
+from monocap.fit.stature import shape_centre
 from monocap.fit.terms import Weights
 
 
@@ -61,5 +62,7 @@ def test_default_shape_prior_holds_noisy_shapes_near_the_mean(human, km):
         )
     strong = estimate_shape(km, frames, INTR, SIZE, FitSettings())
     weak = estimate_shape(km, frames, INTR, SIZE, FitSettings(weights=Weights(shape=1.0)))
-    assert np.abs(strong.phi).max() < 0.5
-    assert np.abs(strong.phi).max() < np.abs(weak.phi).max()
+    # Near the prior's centre: the template moved to an adult's mean stature (fit.stature).
+    centre = shape_centre(human)
+    assert np.abs(strong.phi - centre).max() < 0.5
+    assert np.abs(strong.phi - centre).max() < np.abs(weak.phi - centre).max()

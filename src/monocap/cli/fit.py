@@ -62,6 +62,16 @@ PosePriorOpt = Annotated[
     ),
 ]
 
+HeightOpt = Annotated[
+    float | None,
+    typer.Option(
+        show_default=False,
+        help="The subject's height (stature, soles to top of head) in metres, when known: "
+        "the shape is estimated at that height, which fixes the person's size and so "
+        "their distance (default: a prior centred on 1.70 m).",
+    ),
+]
+
 
 def fit_options(
     shape: ShapeOpt = None,
@@ -70,6 +80,7 @@ def fit_options(
     shape_frames: ShapeFramesOpt = 8,
     shape_weight: ShapeWeightOpt = 1000.0,
     pose_prior: PosePriorOpt = PosePrior.anatomical,
+    height: HeightOpt = None,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
 ) -> FitOptions:
@@ -81,6 +92,7 @@ def fit_options(
         shape_frames=shape_frames,
         shape_weight=shape_weight,
         pose_prior=pose_prior,
+        height=height,
         model=model,
         model_dir=model_dir,
     )

@@ -33,6 +33,7 @@ def report(
     from monocap.cli.common import context_for_work
     from monocap.cli.status import stage_status
     from monocap.export.sequence import pick_stage
+    from monocap.fit.stage import stature_text
     from monocap.io.npz import write_bytes_atomic
     from monocap.io.output import refuse_own_paths
     from monocap.viz.plots import quality_plot, trajectory_plot
@@ -80,6 +81,7 @@ def report(
             ("frames", f"{len(selected)} selected of {meta.frame_count}"),
             ("camera", f"fx {meta.camera.fx:.1f}, fy {meta.camera.fy:.1f} ({meta.camera.origin})"),
             ("results from", stage or "detect only"),
+            ("stature", stature_text(work.root) or "not fitted"),
             ("versions", ", ".join(f"{k} {v}" for k, v in sorted(meta.versions.items()))),
         ]
         sections = ()

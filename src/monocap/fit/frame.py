@@ -15,6 +15,7 @@ from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem, build_problem
 from monocap.fit.pose_prior import POSE_PRIORS, with_pose_prior
 from monocap.fit.solver import FrameFit, default_stages, fit_frame
+from monocap.fit.stature import HEIGHT_RANGE_M, shape_centre
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +39,7 @@ class FitSettings:
     weights: terms.Weights = field(default_factory=terms.Weights)
     max_nfev: int = 100
     pose_prior: str = "anatomical"  # monocap.fit.pose_prior.POSE_PRIORS
+    height: float | None = None  # the subject's stature when known, metres (fit.stature)
 
     def __post_init__(self) -> None:
         if self.projection not in projection.MODES:
@@ -46,6 +48,9 @@ class FitSettings:
             raise ValueError("upper_body must be auto, on or off")
         if self.pose_prior not in POSE_PRIORS:
             raise ValueError(f"pose_prior must be one of {POSE_PRIORS}")
+        lo, hi = HEIGHT_RANGE_M
+        if self.height is not None and not lo <= self.height <= hi:
+            raise ValueError(f"height must be between {lo} and {hi} m, not {self.height}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -83,6 +88,7 @@ def fit_measurements(
         settings.upper_body,
     )
     problem = with_pose_prior(problem, model.model, settings.pose_prior)
+    problem = replace(problem, shape_mean=shape_centre(model.model, settings.height))
     stages = tuple(
         replace(s, max_nfev=settings.max_nfev)
         for s in default_stages(tuple(model.model.joint_groups), shape=free_shape)

@@ -88,6 +88,8 @@ class FrameProblem:
     # The learned pose prior (monocap.fit.pose_prior) and its joints, when in use.
     mixture: PoseMixture | None = None
     mixture_joints: tuple[int, ...] = ()
+    # The centre of R^phi (S,) (monocap.fit.stature.shape_centre); None: phi = 0.
+    shape_mean: np.ndarray | None = None
 
 
 def _weight_2d(group: str, w: terms.Weights) -> float:
@@ -195,7 +197,9 @@ def frame_residuals(
         )
     phi, sigma = np.asarray(params.phi, float), np.asarray(params.sigma, float)
     if want(Term.shape):
-        out.append(terms.l2(Term.shape, phi, block_selection(layout, "phi", len(phi)), w.shape))
+        centre = 0.0 if problem.shape_mean is None else problem.shape_mean
+        d_phi = block_selection(layout, "phi", len(phi))
+        out.append(terms.l2(Term.shape, phi - centre, d_phi, w.shape))
     if want(Term.expression):
         out.append(
             terms.l2(

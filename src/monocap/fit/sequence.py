@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,8 @@ from monocap.fit.measurements import DETECT_FIELDS, from_detect, has_person
 from monocap.fit.model import KeypointModel
 from monocap.fit.shape import check_phi, estimate_shape, spread_frames
 from monocap.fit.stage import SequenceShape, read_shape, shape_path, write_shape
+from monocap.fit.stature import shape_centre, stature
+from monocap.io.npz import read_npz
 from monocap.stage import FRAME_FAILURES, StageContext
 
 log = logging.getLogger(__name__)
@@ -27,6 +30,25 @@ def detected_frames(ctx: StageContext) -> list[int]:
     if not frames:
         raise StageInputMissing(f"{ctx.work.root} has no detect results: run monocap detect")
     return frames
+
+
+def _stature(
+    model: KeypointModel, shape: SequenceShape, settings: FitSettings
+) -> tuple[float, float | None]:
+    """The shape's stature (metres) and the height asked for, for ``shape.npz``."""
+    return stature(model.model, shape.phi), settings.height
+
+
+def _same_height(path: Path, height: float | None) -> bool:
+    """Whether the shape file was estimated for this ``--height`` (a file from before the
+    field existed counts as estimated without one)."""
+    try:
+        got = float(read_npz(path, ("height_m",)).get("height_m", np.nan))
+    except (OSError, ValueError, zipfile.BadZipFile):
+        return True  # read_shape reports what is wrong with it
+    if height is None:
+        return bool(np.isnan(got))
+    return bool(abs(got - height) < 1e-6)
 
 
 def prepare_shape(
@@ -47,9 +69,9 @@ def prepare_shape(
     if shape_file is not None:
         given = read_shape(shape_file, n_shape)
         shape = SequenceShape(given.phi, f"--shape {Path(shape_file).name}", given.frames)
-        write_shape(out, shape, model.model.name)
+        write_shape(out, shape, model.model.name, None, *_stature(model, shape, settings))
         return read_shape(out, n_shape)
-    if out.is_file() and not force:
+    if out.is_file() and not force and _same_height(out, settings.height):
         return read_shape(out, n_shape)
     frames = detected_frames(ctx)
     conf: dict[int, float] = {}
@@ -68,9 +90,10 @@ def prepare_shape(
             conf[i] = m.total_confidence()
     chosen = spread_frames(conf, n_frames)
     if not chosen:
-        log.warning("no frame shows a person: using the model's mean shape")
-        shape = SequenceShape(np.zeros(n_shape), "mean shape (no person seen)", ())
-        write_shape(out, shape, model.model.name)
+        log.warning("no frame shows a person: using the prior's centre shape")
+        centre = np.array(shape_centre(model.model, settings.height))
+        shape = SequenceShape(centre, "prior centre (no person seen)", ())
+        write_shape(out, shape, model.model.name, None, *_stature(model, shape, settings))
         return read_shape(out, n_shape)
     cam = ctx.meta.camera
     try:
@@ -83,11 +106,12 @@ def prepare_shape(
         )
         check_phi(est.phi, n_shape, "the estimated shape")
     except FRAME_FAILURES as err:
-        log.warning("shape estimation failed (%s): using the model's mean shape", err)
-        shape = SequenceShape(np.zeros(n_shape), "mean shape (estimation failed)", ())
-        write_shape(out, shape, model.model.name)
+        log.warning("shape estimation failed (%s): using the prior's centre shape", err)
+        centre = np.array(shape_centre(model.model, settings.height))
+        shape = SequenceShape(centre, "prior centre (estimation failed)", ())
+        write_shape(out, shape, model.model.name, None, *_stature(model, shape, settings))
         return read_shape(out, n_shape)
     shape = SequenceShape(est.phi, f"estimated on {len(chosen)} frames", est.frames)
-    write_shape(out, shape, model.model.name, est)
+    write_shape(out, shape, model.model.name, est, *_stature(model, shape, settings))
     # Read back: every run, fresh or resumed, then fits with the file's (float32) phi.
     return read_shape(out, n_shape)

@@ -5,6 +5,8 @@ blocks and each block gives its most confidently seen frame. Shape and poses are
 solved jointly by alternation, which converges to the same minimum as one big problem
 at a fraction of its cost: fit each frame with phi fixed, then solve phi alone against
 all chosen frames' terms at once (R^phi counted once, not once per frame), and repeat.
+R^phi is centred on an adult of mean stature, or on ``--height`` with a stature term
+(:mod:`monocap.fit.stature`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,14 @@ from monocap.fit.measurements import Measurements
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem
 from monocap.fit.solver import stacked
+from monocap.fit.stature import (
+    HEIGHT_WEIGHT,
+    shape_centre,
+    stature,
+    stature_axis,
+    stature_gradient,
+    with_stature,
+)
 from monocap.stage import FRAME_FAILURES
 
 log = logging.getLogger(__name__)
@@ -54,13 +64,20 @@ def _phi_step(
     phi: np.ndarray,
     weight: float,
     max_nfev: int,
+    height: float | None = None,
 ) -> tuple[np.ndarray, float]:
-    """Solve phi alone against every frame's terms, poses held fixed."""
+    """Solve phi alone against every frame's terms, poses held fixed; R^phi about the
+    adult (or ``height``) centre, and with ``height`` its stature term (fit.stature)."""
     layout = model.layout((), translation=False, shape=True)
     n_s = len(phi)
+    centre = shape_centre(model.model, height)
 
     def fun_jac(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        rs, js = [np.sqrt(weight) * x], [np.sqrt(weight) * np.eye(n_s)]
+        rs, js = [np.sqrt(weight) * (x - centre)], [np.sqrt(weight) * np.eye(n_s)]
+        if height is not None:
+            s = np.sqrt(HEIGHT_WEIGHT)
+            rs.append(np.array([s * (stature(model.model, x) - height)]))
+            js.append(s * stature_gradient(model.model, x)[None, :])
         for prob, pose in zip(problems, poses, strict=True):
             p = pose.replace(phi=x)
             # The frame's own copy of R^phi is dropped: the sequence counts it once.
@@ -86,9 +103,10 @@ def estimate_shape(
 ) -> ShapeEstimate:
     """Shape shared by ``frames`` (index -> measurements), by alternation (module docs)."""
     if model.model.n_shape == 0 or not frames:
-        return ShapeEstimate(np.zeros(model.model.n_shape), tuple(sorted(frames)), 0.0, 0)
+        phi = np.array(shape_centre(model.model, settings.height))
+        return ShapeEstimate(phi, tuple(sorted(frames)), 0.0, 0)
     order = sorted(frames)
-    phi = np.zeros(model.model.n_shape)
+    phi = np.array(shape_centre(model.model, settings.height))
     poses: list[BodyParams | None] = [None] * len(order)
     cost = float("nan")
     done = 0
@@ -124,13 +142,15 @@ def estimate_shape(
         if done == 1:
             phi = np.mean([p.phi for p in poses], axis=0)
         new_phi, cost = _phi_step(
-            model, problems, poses, phi, settings.weights.shape, settings.max_nfev
+            model, problems, poses, phi, settings.weights.shape, settings.max_nfev, settings.height
         )
         moved = float(np.max(np.abs(new_phi - phi)))
         phi = new_phi
         log.info("shape round %d: cost %.4g, phi moved %.3g", done, cost, moved)
         if moved < 1e-3:
             break
+    if settings.height is not None:  # exactly the given stature (the term leaves ~1 mm)
+        phi = with_stature(model.model, phi, settings.height, stature_axis(model.model))
     return ShapeEstimate(phi, tuple(order), cost, done)
 
 

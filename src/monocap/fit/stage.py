@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,9 +49,15 @@ def shape_path(work_root: Path) -> Path:
 
 
 def write_shape(
-    path: Path, shape: SequenceShape, model_name: str, estimate: ShapeEstimate | None = None
+    path: Path,
+    shape: SequenceShape,
+    model_name: str,
+    estimate: ShapeEstimate | None = None,
+    stature_m: float = float("nan"),
+    height_m: float | None = None,
 ) -> None:
-    """``shape.npz``: phi, the frames it was estimated on, origin, model (docs/fit.md)."""
+    """``shape.npz``: phi, the frames it was estimated on, origin, model, the shape's
+    stature and the ``--height`` asked for (NaN: none) (docs/format.md)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     write_npz(
         path,
@@ -62,6 +69,8 @@ def write_shape(
             "model": np.asarray(model_name),
             "cost": np.float64(np.nan if estimate is None else estimate.cost),
             "rounds": np.int64(0 if estimate is None else estimate.rounds),
+            "stature_m": np.float64(stature_m),
+            "height_m": np.float64(np.nan if height_m is None else height_m),
         },
     )
 
@@ -79,6 +88,21 @@ def read_shape(path: Path, n_shape: int) -> SequenceShape:
     frames = tuple(int(i) for i in data.get("frames", np.zeros(0, np.int64)))
     origin = str(data["origin"]) if "origin" in data else f"file {path.name}"
     return SequenceShape(phi, origin, frames)
+
+
+def stature_text(work_root: Path) -> str | None:
+    """The sequence's fitted stature as one line for reports, e.g. ``1.72 m (estimated)``
+    or ``1.80 m (--height 1.80)``; None without a shape file that records it."""
+    try:
+        data = read_npz(shape_path(work_root), ("stature_m", "height_m"))
+    except (OSError, ValueError, zipfile.BadZipFile):
+        return None
+    got = float(data.get("stature_m", np.nan))
+    if np.isnan(got):
+        return None
+    asked = float(data.get("height_m", np.nan))
+    how = "estimated, prior centred on 1.70 m" if np.isnan(asked) else f"--height {asked:.2f}"
+    return f"{got:.2f} m ({how})"
 
 
 def _params_from(previous: dict[str, np.ndarray] | None, model: KeypointModel) -> BodyParams | None:

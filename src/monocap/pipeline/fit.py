@@ -43,7 +43,8 @@ class FitOptions:
 
     One field per CLI option, same name (``--shape-frames`` is ``shape_frames``); docs/fit.md
     says what each does. ``model`` is ``"default"``, ``"adam"`` (with ``model_dir``) or a
-    model ``.npz``; ``shape`` a ``shape.npz`` to reuse instead of estimating one.
+    model ``.npz``; ``shape`` a ``shape.npz`` to reuse instead of estimating one; ``height``
+    the subject's stature in metres when known (the shape is estimated at that stature).
     """
 
     shape: Path | None = None
@@ -52,6 +53,7 @@ class FitOptions:
     shape_frames: int = 8
     shape_weight: float = 1000.0
     pose_prior: PosePrior = PosePrior.anatomical
+    height: float | None = None
     model: str = "default"
     model_dir: Path | None = None
 
@@ -71,6 +73,11 @@ class FitOptions:
             raise UsageError(f"--shape-frames must be at least 1, not {self.shape_frames}")
         if not self.shape_weight >= 0:
             raise UsageError(f"--shape-weight must be >= 0, not {self.shape_weight}")
+        from monocap.fit.stature import HEIGHT_RANGE_M
+
+        lo, hi = HEIGHT_RANGE_M
+        if self.height is not None and not lo <= self.height <= hi:
+            raise UsageError(f"--height must be between {lo} and {hi} metres, not {self.height}")
 
 
 def fit(
@@ -104,6 +111,7 @@ def fit(
         upper_body=o.upper_body.value,
         weights=Weights(shape=o.shape_weight),
         pose_prior=o.pose_prior.value,
+        height=o.height,
     )
     seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
     stage = FitStage(body, model_label(o.model), seq_shape, settings)
