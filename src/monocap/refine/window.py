@@ -38,12 +38,13 @@ from monocap.body import BodyParams
 from monocap.body.keypoints import JacobianPlan, ParamLayout, points_and_jacobian
 from monocap.fit import projection, terms
 from monocap.fit.model import KeypointModel
+from monocap.fit.names import Term
 from monocap.fit.objective import FrameProblem, frame_residuals
 from monocap.refine import so3
 from monocap.refine.pairs import PairFlow
 
 CM = 100.0  # metres -> centimetres: root and its acceleration
-DATA_TERMS = frozenset({"body_2d", "L_foot_2d", "R_foot_2d", "body_pof"})
+DATA_TERMS = frozenset({Term.body_2d, Term.L_foot_2d, Term.R_foot_2d, Term.body_pof})
 
 
 @dataclass(frozen=True)
