@@ -42,6 +42,26 @@ def run_refine(work: Path, force: bool, extra: list[str]) -> float:
     return time.perf_counter() - t0
 
 
+def snaps(work: Path, stage: str, frames: np.ndarray, hand_joints: list[int]) -> dict:
+    """Largest frame-to-frame change of the expression weights and of the finger rotations
+    (rad, norm over the part), and frames whose expression is exactly zero: the signature of
+    a part lost and snapped to neutral."""
+    w = WorkDir(work)
+    sig, fing = [], []
+    for f in frames:
+        rec = w.read_frame(stage, int(f), ("sigma", "theta"))
+        if rec is None:
+            continue
+        sig.append(np.asarray(rec["sigma"], float))
+        fing.append(np.asarray(rec["theta"], float)[hand_joints].reshape(-1))
+    sig, fing = np.array(sig), np.array(fing)
+    return {
+        "expr_jump": float(np.linalg.norm(np.diff(sig, axis=0), axis=1).max()),
+        "expr_zero_frames": int((np.abs(sig).max(axis=1) == 0).sum()),
+        "finger_jump": float(np.linalg.norm(np.diff(fing, axis=0), axis=1).max()),
+    }
+
+
 def compare(folder: Path) -> dict:
     work = folder / "work"
     meta = WorkDir(work).read_meta()
@@ -54,6 +74,11 @@ def compare(folder: Path) -> dict:
         "refine": load_predictions(work, "refine", frames),
     }
     out: dict = {"frames": len(frames), "fps": meta.fps}
+    from monocap.body import load_body_model
+
+    m = load_body_model()
+    hands = [j for g in ("L_hand", "R_hand") for j in m.joint_groups[g]]
+    out["parts"] = {st: snaps(work, st, frames, hands) for st in ("fit", "refine")}
     gt_path = folder / "seq" / "gt.npz"
     gt = load_ground_truth(gt_path) if gt_path.is_file() else None
     for name, pred in preds.items():
@@ -89,6 +114,8 @@ def main() -> None:
         print("  " + " ".join(f"{k:>15}" for k in ["stage", *keys]))
         for st in STAGES:
             print("  " + " ".join([f"{st:>15}", *(f"{res[st][k]:15.1f}" for k in keys)]))
+        for st, v in res["parts"].items():
+            print(f"  {st}: " + ", ".join(f"{k} {x:.3g}" for k, x in v.items()))
     if a.json:
         a.json.write_text(json.dumps(results, indent=1))
 

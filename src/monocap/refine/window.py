@@ -223,7 +223,9 @@ class WindowSolver:
             jac[:, lay.t_slice] = sw * np.eye(3)
             blocks.add((f,), sw * (params[f].t - wp.base[f].t), [jac])
         for f, pair in enumerate(wp.pairs):
-            if pair is None or not len(pair.ids) or not (wp.solve[f] or wp.solve[f + 1]):
+            if w.tex <= 0 or pair is None or not len(pair.ids):
+                continue
+            if not (wp.solve[f] or wp.solve[f + 1]):
                 continue
             lin_a, lin_b = wp.vertices[f], wp.vertices[f + 1]
             if lin_a is None or lin_b is None:
