@@ -60,6 +60,25 @@ def monocap(*args: str) -> None:
         raise SystemExit(f"{' '.join(args)} failed ({res.returncode}):\n{res.stderr[-2000:]}")
 
 
+def butterworth_eval(work: Path, clip: Path) -> dict:
+    """fit's keypoints through the 6 Hz Butterworth baseline refine is measured against
+    (:func:`monocap.refine.baseline.butterworth`, zero-phase, 4th order), scored like a
+    stage in the same run: what ``monocap eval WORK --gt CLIP --in-image-only`` gives."""
+    import numpy as np
+
+    from monocap.evaluate.groundtruth import load_ground_truth
+    from monocap.evaluate.predictions import load_predictions
+    from monocap.evaluate.score import evaluate
+    from monocap.evaluate.selfcheck_work import filtered
+    from monocap.io.workdir import WorkDir
+
+    meta = WorkDir(work).read_meta()
+    truth = load_ground_truth(clip)
+    cam = np.array([meta.camera.fx, meta.camera.fy, meta.camera.cx, meta.camera.cy])
+    pred = filtered(load_predictions(work, "fit", truth.frames), cam, meta.fps)
+    return evaluate(truth, pred, in_image_only=True).to_json()
+
+
 def run_sequence(seq: Sequence, root: Path, frames: int, refine: bool, oracle: bool) -> dict:
     """Synthesise, capture and score one sequence; returns its timings and eval.json files."""
     clip, work = root / seq.name / "clip", root / seq.name / "work"
@@ -100,6 +119,7 @@ def run_sequence(seq: Sequence, root: Path, frames: int, refine: bool, oracle: b
     times["fit"] = time.perf_counter() - t0
     monocap("eval", str(work), "--gt", str(clip), "--in-image-only", "-q")
     out = {"fit": json.loads((work / "eval.json").read_text())}
+    out["fit+butterworth"] = butterworth_eval(work, clip)
     if refine:
         t0 = time.perf_counter()
         monocap("refine", str(work), "--force", "-q")
@@ -228,7 +248,9 @@ def summary(results: dict[str, dict]) -> list[str]:
 def document(results: dict[str, dict], frames: int, seconds: float) -> list[str]:
     """docs/accuracy.md as lines."""
     stages = [
-        s for s in ("fit", "refine", "fit-true-shape") if any(s in r for r in results.values())
+        s
+        for s in ("fit", "fit+butterworth", "refine", "fit-true-shape")
+        if any(s in r for r in results.values())
     ]
     lines = [
         "# Accuracy on synthetic sequences",
@@ -258,6 +280,7 @@ def document(results: dict[str, dict], frames: int, seconds: float) -> list[str]
     for stage in stages:
         title = {
             "fit": "before refine (fit)",
+            "fit+butterworth": "fit through the 6 Hz Butterworth baseline",
             "refine": "after refine",
             "fit-true-shape": "fit given the true shape (diagnostic)",
         }[stage]
