@@ -62,9 +62,9 @@ def _stage(root: Path, n_frames: int) -> dict:
     ctx = StageContext(work, meta, open_source(meta.source["path"], fps=25.0))
     st = RefineStage(km, "default", selected=meta.selected())
     st._build()  # the per-model tables and the network, outside the timing
-    parts: dict[str, list[float]] = {k: [] for k in ("read", "view", "flow", "solve")}
+    parts: dict[str, list[float]] = {k: [] for k in ("read+view", "view", "flow", "solve")}
     timed = {
-        "read": (stage.RefineStage, "_read_images"),
+        "read+view": (stage.RefineStage, "_make_views"),
         "view": (stage, "make_view"),
         "flow": (stage, "pair_flow"),
         "solve": (window.WindowSolver, "solve"),
@@ -147,7 +147,7 @@ def run() -> list[str]:
         "|---|---:|",
         f"| whole stage, CPU ms per frame | {r['ms_per_frame']:.0f} |",
         f"| whole stage, wall-clock ms per frame | {r['wall_ms_per_frame']:.0f} |",
-        f"| reading the frames, ms | {s['read']:.1f} |",
+        f"| reading (decoding) the frames, ms | {s['read+view'] - s['view']:.1f} |",
         f"| views (skin, crop, rasterise, segment), ms | {s['view']:.1f} |",
         f"| synthetic image + Farneback flow (forward + backward), ms | {s['flow']:.1f} |",
         f"| window solve (sparse LM), ms | {s['solve']:.1f} |",

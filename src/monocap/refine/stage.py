@@ -123,7 +123,6 @@ class RefineStage:
         self.position = {i: p for p, i in enumerate(self.selected)}
         self.models_dir = models_dir
         self._built = False
-        self._images: dict[int, np.ndarray] = {}
         self._views: dict[int, FrameView | None] = {}
         self._frames: dict[int, _Frame | None] = {}
         self._lins: dict[int, VertexLinearisation] = {}
@@ -208,23 +207,19 @@ class RefineStage:
             conf[group] = min(max(c, 0.0), 1.0)
         return _Frame(params_of(fit), problem, conf)
 
-    def _read_images(self, ctx: StageContext, indices: list[int]) -> None:
-        missing = [i for i in indices if i not in self._images]
-        if not missing:
+    def _make_views(self, ctx: StageContext, indices: list[int], frames: list) -> None:
+        """Views of the window's frames, reading each frame once and keeping only its view
+        (a crop of at most 256 px): memory does not grow with the video's resolution."""
+        todo = {i: f for i, f in zip(indices, frames, strict=True) if i not in self._views}
+        if not todo:
             return
         if ctx.source is None:
             raise FrameError("refine needs the source frames")
-        for item in ctx.source.iter_frames(missing):
-            if isinstance(item, Frame):
-                self._images[item.index] = item.image
-
-    def _view(self, index: int, frame: _Frame) -> FrameView | None:
-        if index not in self._views:
-            image = self._images.get(index)
-            view = None
-            if image is not None:
-                view = make_view(
-                    image,
+        for item in ctx.source.iter_frames(sorted(todo)):
+            if isinstance(item, Frame) and todo.get(item.index) is not None:
+                frame = todo[item.index]
+                self._views[item.index] = make_view(
+                    item.image,
                     self.kmodel.model,
                     frame.fit,
                     frame.problem.intrinsics,
@@ -232,13 +227,13 @@ class RefineStage:
                     self.refine_settings.pairs,
                     self.segmenter,
                 )
-            self._views[index] = view
-        return self._views[index]
+        for i in todo:
+            self._views.setdefault(i, None)  # unreadable frame or no fit: no view
 
     def _pair(self, a: int, fa: _Frame, b: int, fb: _Frame) -> PairFlow | None:
         if a not in self._pairs:
             s = self.refine_settings
-            va, vb = self._view(a, fa), self._view(b, fb)
+            va, vb = self._views.get(a), self._views.get(b)
             pair = None
             if va is not None and vb is not None:
                 pair = pair_flow(va, vb, self.kmodel.model, s.pairs)
@@ -255,7 +250,7 @@ class RefineStage:
         return self._pairs[a]
 
     def _forget_before(self, index: int) -> None:
-        for store in (self._images, self._views, self._frames, self._lins, self._pairs):
+        for store in (self._views, self._frames, self._lins, self._pairs):
             for old in [i for i in store if i < index]:
                 del store[old]
 
@@ -294,8 +289,8 @@ class RefineStage:
         lo, hi = ch.window(chunk, len(self.selected))
         idx = self.selected[lo:hi]
         self._forget_before(idx[0])
-        self._read_images(ctx, idx)
         frames = [self._load(ctx, i) for i in idx]
+        self._make_views(ctx, idx, frames)
         n = len(idx)
         pairs: list[PairFlow | None] = [None] * max(n - 1, 0)
         joined = np.zeros(max(n - 1, 0), bool)
