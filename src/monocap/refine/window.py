@@ -53,13 +53,13 @@ class WindowWeights:
 
     keypoints: float = 1.0  # body and feet 2D, per keypoint (reference px^2), as the fit
     robust_px: float = 8.0  # pseudo-Huber scale of the 2D terms, reference px
-    pof: float = 2500.0  # the fit's 22500 over 9: the detector's POFs are 10-15 deg off
-    prior: float = 50.0
+    pof: float = 22500.0  # the fit's (2500 gave 3 mm worse PA-MPJPE on validation)
+    prior: float = 200.0  # the fit's
     root: float = 0.05  # per cm^2 of translation from the fit's
     tex: float = 18.0  # the mean over a pair's vertices counts like this many keypoints
     tex_robust_px: float = 3.0
-    accel_rot: float = 2.0e5  # per rad^2 of second difference at 30 fps
-    accel_root: float = 30.0  # per cm^2 of second difference at 30 fps
+    accel_rot: float = 6.0e5  # per rad^2 of second difference at 30 fps
+    accel_root: float = 90.0  # per cm^2 of second difference at 30 fps
     max_iter: int = 12
     ftol: float = 1e-4
 
