@@ -101,7 +101,8 @@ def make_work(
         crop[r.mask] = np.clip(r.rgb[r.mask], 0, 255).astype(np.uint8)
         if cut_at is not None and f == cut_at:
             img = np.ascontiguousarray(np.flipud(np.fliplr(img)))  # a cut: another view
-        cv2.imwrite(str(frames_dir / f"{f:04d}.{ext}"), img, [cv2.IMWRITE_JPEG_QUALITY, 95])
+        params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext == "jpg" else []
+        cv2.imwrite(str(frames_dir / f"{f:04d}.{ext}"), img, params)
         theta = p.theta.copy()
         theta[body] += rng.normal(0, 0.035, (len(body), 3))
         fits.append(BodyParams(theta, p.t + rng.normal(0, 0.01, 3), p.phi, p.sigma))

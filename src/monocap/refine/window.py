@@ -53,8 +53,11 @@ class WindowWeights:
 
     keypoints: float = 1.0  # body and feet 2D, per keypoint (reference px^2), as the fit
     robust_px: float = 8.0  # pseudo-Huber scale of the 2D terms, reference px
-    pof: float = 22500.0  # the fit's (2500 gave 3 mm worse PA-MPJPE on validation)
-    prior: float = 200.0  # the fit's
+    # A third of the fit's POF weight, half its prior's: on the validation sequences the
+    # fit's own 22500 gave 1.8 mm better PA-MPJPE but 10 % more 2D distance, and on the
+    # evidence sequence (tests/refine, 5-degree POF noise) 5 mm worse MPJPE than the fit.
+    pof: float = 7500.0
+    prior: float = 100.0
     root: float = 0.05  # per cm^2 of translation from the fit's
     tex: float = 18.0  # the mean over a pair's vertices counts like this many keypoints
     tex_robust_px: float = 3.0
