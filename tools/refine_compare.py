@@ -6,9 +6,13 @@ results yet (``--force`` reruns it, in a child process so the timing is its own)
 and written as JSON with ``--json``: per sequence and stage, with ground truth the body's
 acceleration error, MPJPE, PA-MPJPE (mm) and root error (mm), and without it (every
 sequence) the median 2D distance of the body keypoints to the detections (px) and the body's
-root-relative acceleration (mm/frame^2), the figures of ``monocap eval WORK``.
+root-relative acceleration (mm/frame^2), the figures of ``monocap eval WORK``; and for fit
+and refine the largest frame-to-frame jump of the expression weights and of the finger
+rotations (a part lost and snapped to neutral shows there). ``--tables`` prints the Markdown
+tables of docs/refine.md from the folders' ``compare.json``.
 
     python tools/refine_compare.py build/refine-eval/test-* --json out.json
+    python tools/refine_compare.py build/refine-eval/test-* --tables
 """
 
 from __future__ import annotations
@@ -96,13 +100,58 @@ def compare(folder: Path) -> dict:
     return out
 
 
+def tables(results: dict[str, dict]) -> list[str]:
+    """Markdown tables of :func:`compare` results: with ground truth, then without."""
+    synth = {k: v for k, v in results.items() if "accel_error_mm" in v["fit"]}
+    lines = [
+        "| sequence | accel error (fit / Butterworth / refine), mm/frame^2 | MPJPE, mm | "
+        "PA-MPJPE, mm | root error, mm |",
+        "|---|---|---|---|---|",
+    ]
+    keys = ("accel_error_mm", "mpjpe_mm", "pa_mpjpe_mm", "root_error_mm")
+    for name, r in [*synth.items(), ("**mean**", None)]:
+        if r is None:
+            if not synth:
+                break
+            r = {
+                st: {k: float(np.mean([v[st][k] for v in synth.values()])) for k in keys}
+                for st in STAGES
+            }
+        cells = [" / ".join(f"{r[st][k]:.1f}" for st in STAGES) for k in keys]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "| sequence | frames | median 2D distance to detections (fit / Butterworth / refine), px "
+        "| body acceleration, mm/frame^2 | refine / fit |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        d = [r[st]["median_2d_px"] for st in STAGES]
+        a = [r[st]["accel_mm"] for st in STAGES]
+        lines.append(
+            f"| {name} | {r['frames']} | "
+            + " / ".join(f"{v:.1f}" for v in d)
+            + " | "
+            + " / ".join(f"{v:.1f}" for v in a)
+            + f" | 2D x{d[2] / d[0]:.2f}, accel x{a[2] / a[0]:.2f} |"
+        )
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", type=Path)
     ap.add_argument("--force", action="store_true", help="rerun refine")
     ap.add_argument("--json", type=Path, help="write the figures here")
     ap.add_argument("--refine-args", default="", help="extra arguments for monocap refine")
+    ap.add_argument(
+        "--tables", action="store_true", help="only print Markdown tables of FOLDER/compare.json"
+    )
     a = ap.parse_args()
+    if a.tables:
+        res = {f.name: json.loads((f / "compare.json").read_text()) for f in a.folders}
+        print("\n".join(tables({k: v[k] for v in res.values() for k in v})))
+        return
     results = {}
     for folder in a.folders:
         secs = run_refine(folder / "work", a.force, a.refine_args.split())
