@@ -7,8 +7,8 @@ one thread for numpy's BLAS, OpenCV and onnxruntime, so the number is what one c
 times are the process's CPU time (``time.process_time``), which a busy machine inflates less
 than the wall clock, reported beside it.
 Reported: milliseconds per frame of the whole stage (driver, file I/O and all) and of its
-parts, peak memory at two sequence lengths (flat in the length: one window is held at a
-time), and the body keypoints' acceleration error, MPJPE and PA-MPJPE of the fit, of the
+parts, peak memory at two sequence lengths that both hold full windows (flat in the length:
+one window is held at a time), and the body keypoints' acceleration error, MPJPE and PA-MPJPE of the fit, of the
 fit through the 6 Hz Butterworth baseline (:mod:`monocap.refine.baseline`) and of refine.
 """
 
@@ -26,23 +26,26 @@ from pathlib import Path
 import numpy as np
 
 N_FRAMES = 48
-LONG = 96  # the second length, for the memory figure
 SIZE = (1920, 1080)
+# Memory at two lengths that both hold full windows (chunk 32 + 2 x 8 context), at 640x360:
+# the views are 256 px crops whatever the resolution, so the size only saves render time.
+MEMORY_RUNS = ((96, (640, 360)), (192, (640, 360)))
 PF = ("theta", "t", "phi", "sigma")
 
 
-def _make(root: Path, n_frames: int) -> dict:
+def _make(root: Path, n_frames: int, size: tuple[int, int]) -> dict:
     """Write the sequence (frames, detect, fit) and its truth; a process of its own, so the
     stage's process measures the stage's memory alone."""
     from tests.synthetic_work import make_work
 
-    _, truths, fits, _ = make_work(root, n=n_frames, size=SIZE, focal=1500.0, ext="jpg")
+    focal = 1500.0 * size[0] / 1920
+    _, truths, fits, _ = make_work(root, n=n_frames, size=size, focal=focal, ext="jpg")
     for name, ps in (("truth", truths), ("fits", fits)):
         np.savez(root / f"{name}.npz", **{k: np.stack([getattr(p, k) for p in ps]) for k in PF})
     return {}
 
 
-def _stage(root: Path, n_frames: int) -> dict:
+def _stage(root: Path, n_frames: int, size: tuple[int, int]) -> dict:
     import cv2
 
     cv2.setNumThreads(1)
@@ -110,7 +113,7 @@ def _stage(root: Path, n_frames: int) -> dict:
     }
 
 
-def _run_child(n_frames: int) -> dict:
+def _run_child(n_frames: int, size: tuple[int, int] = SIZE) -> dict:
     env = {
         **os.environ,
         "OMP_NUM_THREADS": "1",
@@ -120,7 +123,15 @@ def _run_child(n_frames: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for mode in ("make", "stage"):
             out = subprocess.run(
-                [sys.executable, "-m", "bench.refine", mode, tmp, str(n_frames)],
+                [
+                    sys.executable,
+                    "-m",
+                    "bench.refine",
+                    mode,
+                    tmp,
+                    str(n_frames),
+                    "x".join(map(str, size)),
+                ],
                 env=env,
                 check=True,
                 capture_output=True,
@@ -131,7 +142,7 @@ def _run_child(n_frames: int) -> dict:
 
 def run() -> list[str]:
     r = _run_child(N_FRAMES)
-    long = _run_child(LONG)
+    mem = [_run_child(n, size)["peak_rss_mb"] for n, size in MEMORY_RUNS]
     s = r["ms_parts"]
     stages = ("fit", "butterworth", "refine")
 
@@ -151,8 +162,8 @@ def run() -> list[str]:
         f"| views (skin, crop, rasterise, segment), ms | {s['view']:.1f} |",
         f"| synthetic image + Farneback flow (forward + backward), ms | {s['flow']:.1f} |",
         f"| window solve (sparse LM), ms | {s['solve']:.1f} |",
-        f"| peak memory of the stage's process, {N_FRAMES} -> {LONG} frames (MB) | "
-        f"{r['peak_rss_mb']:.0f} -> {long['peak_rss_mb']:.0f} |",
+        f"| peak memory of the stage's process, {MEMORY_RUNS[0][0]} -> {MEMORY_RUNS[1][0]} "
+        f"frames at 640x360 (MB) | {mem[0]:.0f} -> {mem[1]:.0f} |",
         "",
         "| body keypoints | fit | fit + Butterworth 6 Hz | refine |",
         "|---|---:|---:|---:|",
@@ -164,4 +175,5 @@ def run() -> list[str]:
 
 if __name__ == "__main__":
     mode = {"make": _make, "stage": _stage}[sys.argv[1]]
-    print(json.dumps(mode(Path(sys.argv[2]), int(sys.argv[3]))))
+    w, h = (int(v) for v in sys.argv[4].split("x"))
+    print(json.dumps(mode(Path(sys.argv[2]), int(sys.argv[3]), (w, h))))
