@@ -8,8 +8,9 @@ times are the process's CPU time (``time.process_time``), which a busy machine i
 than the wall clock, reported beside it.
 Reported: milliseconds per frame of the whole stage (driver, file I/O and all) and of its
 parts, peak memory at two sequence lengths that both hold full windows (flat in the length:
-one window is held at a time), and the body keypoints' acceleration error, MPJPE and PA-MPJPE of the fit, of the
-fit through the 6 Hz Butterworth baseline (:mod:`monocap.refine.baseline`) and of refine.
+one window is held at a time), and the body keypoints' acceleration error, MPJPE and
+PA-MPJPE of the fit, of the fit through the 6 Hz Butterworth baseline
+(:mod:`monocap.refine.baseline`) and of refine.
 """
 
 from __future__ import annotations
