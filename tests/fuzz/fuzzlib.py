@@ -191,3 +191,17 @@ def is_zip(data: bytes) -> bool:
 
 def finite(x: Any) -> bool:
     return isinstance(x, int | float) and math.isfinite(x)
+
+
+def png_header_only(w: int, h: int) -> bytes:
+    """A small PNG whose header claims W x H pixels (its data holds one row)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = zlib.crc32(kind + data) & 0xFFFFFFFF
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
+
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    idat = zlib.compress(b"\0" * (1 + 3 * w))
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")

@@ -19,6 +19,7 @@ import numpy as np
 
 from monocap.body import BodyModel, rest_vertices
 from monocap.errors import NoFrames, SourceUnreadable
+from monocap.io.imagefile import DEFAULT_MAX_PIXELS, header_size
 from monocap.render.texture import rasterize_uv
 
 log = logging.getLogger(__name__)
@@ -191,6 +192,10 @@ def image_background(path: Path, size: tuple[int, int], rng: np.random.Generator
     if not files:
         raise NoFrames(f"no images in the background folder {path}")
     choice = files[int(rng.integers(len(files)))]
+    size_px = header_size(choice.read_bytes()[:65536])
+    if size_px is not None and size_px[0] * size_px[1] > DEFAULT_MAX_PIXELS:
+        # Checked before decoding: a small PNG can claim gigabytes of pixels.
+        raise SourceUnreadable(f"background image {choice} is {size_px[0]}x{size_px[1]}: too big")
     img = cv2.imread(str(choice), cv2.IMREAD_COLOR)
     if img is None:
         raise SourceUnreadable(f"cannot read background image {choice}")
