@@ -107,13 +107,32 @@ def test_detect_records_broken_field_by_field_fail_only_their_frame(fit_work: Pa
         assert wd.frame_path("detect", i).read_bytes() == good[i]
 
 
+def test_detect_records_with_extreme_numbers(fit_work: Path):
+    """Finite but absurd values: fit goes on (frames fail or fit), and never crashes."""
+    wd = WorkDir(fit_work)
+    rec = wd.read_frame("detect", 1)
+    extreme = {
+        1: {"body_xy": np.full((18, 2), 1e15, np.float32)},
+        2: {"body_dir": np.full((17, 3), 1e30, np.float32)},
+        3: {"body_conf": np.full(18, np.inf, np.float32), "face_xy": np.full((30, 2), -1e12)},
+        4: {"body_xy": rec["body_xy"] + np.float32(1e7)},
+    }
+    for i, change in extreme.items():
+        write_npz_plain(wd.frame_path("detect", i), {**wd.read_frame("detect", i), **change})
+    res = invoke("fit", fit_work, "-q", "--force")
+    assert_no_traceback(res)
+    assert res.exit_code == 0, res.output
+    assert {0, 5} <= set(wd.frame_indices("fit"))
+    shape = np.load(fit_work / "fit" / "shape.npz")["phi"]
+    assert np.all(np.abs(shape) <= 50)
+
+
 def test_every_detect_record_broken_is_exit_13(fit_work: Path):
     wd = WorkDir(fit_work)
     for i in range(6):
         wd.frame_path("detect", i).write_bytes(b"garbage")
     res = invoke("fit", fit_work, "-q", "--force")
-    assert_no_traceback(res)
-    assert res.exit_code in (11, 13), res.output
+    assert_clean_failure(res, 13, "none of the 6 frames")
 
 
 def test_fit_records_broken_for_export(fit_work: Path, tmp_path: Path):

@@ -133,7 +133,11 @@ def _from_detect(rec: Mapping[str, np.ndarray]) -> Measurements:
         if f"{prefix}_dir" in rec and f"{prefix}_dir_conf" in rec:
             dirs, conf = _f64(rec[f"{prefix}_dir"]), _conf(rec[f"{prefix}_dir_conf"])
             if dirs.ndim == 2 and conf.shape == dirs.shape[:1]:
-                bad = ~np.all(np.isfinite(dirs), axis=1)  # a broken vector is no measurement
+                # A broken vector is no measurement: not finite, or far from unit length.
+                with np.errstate(over="ignore", invalid="ignore"):
+                    norm = np.linalg.norm(dirs, axis=1)
+                bad = ~np.all(np.isfinite(dirs), axis=1) | ~((norm > 0.5) & (norm < 2.0))
+                bad &= conf > 0
                 dirs, conf = np.where(bad[:, None], 0.0, dirs), np.where(bad, 0.0, conf)
             pofs[group] = Orientations(dirs, conf)
     if "feet_xy" in rec and "feet_conf" in rec:

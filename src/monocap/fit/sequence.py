@@ -96,6 +96,7 @@ def prepare_shape(
         write_shape(out, shape, model.model.name, None, *_stature(model, shape, settings))
         return read_shape(out, n_shape)
     cam = ctx.meta.camera
+    why = None
     try:
         est = estimate_shape(
             model,
@@ -104,9 +105,15 @@ def prepare_shape(
             ctx.meta.image_size,
             settings,
         )
-        check_phi(est.phi, n_shape, "the estimated shape")
     except FRAME_FAILURES as err:
-        log.warning("shape estimation failed (%s): using the prior's centre shape", err)
+        why = str(err)
+    else:
+        try:
+            check_phi(est.phi, n_shape, "the estimated shape")
+        except ValueError as err:  # wild detections pulled it out of any human shape
+            why = str(err)
+    if why is not None:
+        log.warning("shape estimation failed (%s): using the prior's centre shape", why)
         centre = np.array(shape_centre(model.model, settings.height))
         shape = SequenceShape(centre, "prior centre (estimation failed)", ())
         write_shape(out, shape, model.model.name, None, *_stature(model, shape, settings))
