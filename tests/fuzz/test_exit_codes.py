@@ -142,3 +142,13 @@ def test_a_missing_work_directory_is_exit_3(cmd: str, tmp_path: Path):
     if cmd in ("export", "render"):
         args += ["--to", tmp_path / "x.json" if cmd == "export" else tmp_path / "x.avi"]
     assert_clean_failure(invoke(*args), 3)
+
+
+@pytest.mark.parametrize(
+    "option",
+    ["plot --gt", "eval --gt", "fit --shape", "synth --joint-map", "synth --backgrounds"],
+)
+def test_a_missing_path_option_is_exit_3(option: str, fit_work: Path, tmp_path: Path):
+    cmd, flag = option.split()
+    target = fit_work if cmd != "synth" else tmp_path / "out"
+    assert_clean_failure(invoke(cmd, target, flag, tmp_path / "missing"), 3, "not found")

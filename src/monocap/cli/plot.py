@@ -24,8 +24,6 @@ def plot(
     gt: Annotated[
         Path | None,
         typer.Option(
-            exists=True,
-            dir_okay=False,
             help="Ground truth to draw as well (gt.npz or a joints npz, docs/eval.md).",
             show_default=False,
         ),

@@ -100,6 +100,8 @@ def synth(
     from monocap.evaluate.groundtruth import write_frames, write_gt
     from monocap.evaluate.synth import SynthSettings, ground_truth, prepare, render_frames
 
+    if joint_map is not None:
+        existing(joint_map, "joint map")  # checked even where no BVH will read it
     w, h = _size(size)
     suffix = Path(motion).suffix.lower()
     procedural = suffix not in (".bvh", ".npz")
