@@ -125,3 +125,22 @@ def test_coco_json_broken(eval_work, tmp_path: Path, synth_sequence):
             assert_clean_failure(res, 15), what
             refused += 1
     assert refused > len(cases) // 3
+
+
+def test_out_of_date_results_are_not_scored(eval_work):
+    from monocap.io.npz import json_field, write_npz
+    from monocap.io.workdir import WorkDir
+
+    work, gt_dir = eval_work
+    wd = WorkDir(work)
+    for i in wd.frame_indices("fit"):  # each made from a detect result that is gone now
+        rec = wd.read_frame("fit", i)
+        rec.update(
+            schema_version=np.int64(1),
+            fingerprint=np.asarray("f" * 32),
+            upstream=json_field({f"detect/{i:06d}": "0" * 32}),
+        )
+        write_npz(wd.frame_path("fit", i), rec)
+    for p in (work / "detect").glob("*.npz"):
+        p.unlink()
+    assert_clean_failure(_eval(work, gt_dir), 15, "none of its")

@@ -15,7 +15,7 @@ import numpy as np
 
 from monocap.errors import StageInputMissing
 from monocap.evaluate.groundtruth import K_STANDARD, SLICES, standard_from_groups
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import Freshness, WorkDir
 from monocap.skeleton import KEYPOINT_GROUPS
 
 log = logging.getLogger(__name__)
@@ -90,8 +90,12 @@ def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predicti
     dc = np.zeros((n, K_STANDARD))
     has_det = np.zeros(n, bool)
     presence = np.zeros(n)
+    fresh = Freshness(work)
     for i, f in enumerate(frames):
         rec = work.read_frame(stage, int(f), STAGE_FIELDS)
+        if rec is not None and not fresh.current(stage, int(f)):
+            log.warning("%s frame %d is out of date (its inputs changed); not scored", stage, f)
+            rec = None
         if rec is not None and "keypoints" in rec:
             pts, have = standard_from_groups(
                 rec["keypoints"], [str(g) for g in rec["keypoint_groups"]], rec["keypoint_starts"]
