@@ -29,7 +29,7 @@ from monocap.io.background import BackgroundWriter
 from monocap.io.npz import json_field
 from monocap.io.prefetch import prefetch
 from monocap.io.sources import Frame, FrameSource
-from monocap.io.workdir import SCHEMA_VERSION, Meta, WorkDir, valid_frame
+from monocap.io.workdir import SCHEMA_VERSION, Freshness, Meta, WorkDir, valid_frame
 
 log = logging.getLogger(__name__)
 
@@ -51,13 +51,18 @@ class StageContext:
     # clear: run_stage records what a frame's fingerprint read, so `status` can tell later
     # whether those inputs are still the ones the result was made from.
     reads: dict[tuple[str, int], str] = field(default_factory=dict, compare=False, repr=False)
+    # (stage, index) -> whether that result is current (io.workdir.Freshness), asked once.
+    checked: dict[tuple[str, int], bool] = field(default_factory=dict, compare=False, repr=False)
 
     def load(
         self, stage: str, index: int, fields: tuple[str, ...] | None = None
     ) -> dict[str, np.ndarray] | None:
-        """Another stage's result for frame ``index`` (None when absent or unreadable)."""
+        """Another stage's result for frame ``index``: None when absent, unreadable, or out
+        of date (made from results that changed since: a later stage must not build on it)."""
         data = self.work.read_frame(stage, index, fields)
-        if data is not None and "fingerprint" in data:
+        if data is None or not Freshness(self.work, known=self.checked).current(stage, index):
+            return None
+        if "fingerprint" in data:
             self.reads[(stage, index)] = str(data["fingerprint"])
         return data
 

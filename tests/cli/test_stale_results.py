@@ -119,3 +119,36 @@ def test_status_ignores_folders_that_are_no_stage(image_dir: Path, tmp_path: Pat
     (work / "plots" / "x.png").write_bytes(b"png")
     res = runner.invoke(app, ["status", str(work)])
     assert res.exit_code == 0 and "plots" not in res.output
+
+
+class Tripler(Doubler):
+    """A third stage: reads double's result (like refine reads fit)."""
+
+    name = "triple"
+
+    def input_fingerprint(self, ctx, index: int) -> str:
+        rec = ctx.load("double", index, ("fingerprint",))
+        return "missing" if rec is None else str(rec["fingerprint"])
+
+    def process(self, ctx, index, image, previous):
+        rec = ctx.load("double", index)
+        if rec is None:
+            from monocap.errors import FrameError
+
+            raise FrameError("no current double result")
+        return {"triple": 1.5 * rec["double"]}
+
+
+def test_a_later_stage_does_not_build_on_an_out_of_date_result(image_dir: Path, tmp_path: Path):
+    work = tmp_path / "work"
+    assert toy_run(image_dir, work).exit_code == 0
+    wd = WorkDir(work)
+    ctx = StageContext(work=wd, meta=wd.read_meta())
+    assert run_stage(Doubler(), ctx, ctx.meta.selected(), progress=False).computed == 12
+    # toy's frame 4 changes; double is not rerun, so its frame 4 is out of date ...
+    cv2.imwrite(str(image_dir / "f5.png"), np.full((48, 64, 3), 99, np.uint8))
+    assert toy_run(image_dir, work, "--force").exit_code == 0
+    ctx = StageContext(work=wd, meta=wd.read_meta())
+    rep = run_stage(Tripler(), ctx, ctx.meta.selected(), progress=False)
+    # ... and triple refuses to use it, rather than pass the old capture on.
+    assert list(rep.failed) == [4] and rep.computed == 11

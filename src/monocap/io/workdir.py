@@ -349,11 +349,17 @@ class Freshness:
     changed is not caught here (only the stage knows its settings); rerunning it is.
     """
 
-    def __init__(self, work: WorkDir, source_frame_of: Callable[[int], str] | None = None) -> None:
-        """``source_frame_of(index) -> str`` gives the source frame's fingerprint now."""
+    def __init__(
+        self,
+        work: WorkDir,
+        source_frame_of: Callable[[int], str] | None = None,
+        known: dict[tuple[str, int], bool] | None = None,
+    ) -> None:
+        """``source_frame_of(index) -> str`` gives the source frame's fingerprint now;
+        ``known`` is a cache of answers to share between checkers of one run."""
         self.work = work
         self.source_frame_of = source_frame_of
-        self._known: dict[tuple[str, int], bool] = {}
+        self._known: dict[tuple[str, int], bool] = {} if known is None else known
 
     def current(self, stage: str, index: int) -> bool:
         key = (stage, index)
