@@ -137,8 +137,9 @@ def estimate_shape(
             order = [order[k] for k in kept]
             poses = [poses[k] for k in kept]
         if not order:
-            log.warning("shape: no chosen frame could be fitted; using the mean shape")
-            return ShapeEstimate(np.zeros(model.model.n_shape), (), float("nan"), done)
+            log.warning("shape: no chosen frame could be fitted; using the prior's centre")
+            centre = np.array(shape_centre(model.model, settings.height))
+            return ShapeEstimate(centre, (), float("nan"), done)
         if done == 1:
             phi = np.mean([p.phi for p in poses], axis=0)
         new_phi, cost = _phi_step(
