@@ -92,8 +92,9 @@ def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predicti
     presence = np.zeros(n)
     fresh = Freshness(work)
     for i, f in enumerate(frames):
-        rec = work.read_frame(stage, int(f), STAGE_FIELDS)
-        if rec is not None and not fresh.current(stage, int(f)):
+        rec = work.read_frame(stage, int(f), (*STAGE_FIELDS, "fingerprint"))
+        # A stage's record (it has a fingerprint) is scored only while it is current.
+        if rec is not None and "fingerprint" in rec and not fresh.current(stage, int(f)):
             log.warning("%s frame %d is out of date (its inputs changed); not scored", stage, f)
             rec = None
         if rec is not None and "keypoints" in rec:
