@@ -92,7 +92,13 @@ def _work(
 
 
 def _fit(work: Path, model: Path, *extra: str):
-    return runner.invoke(app, ["fit", str(work), "--model", str(model), "--quiet", *extra])
+    # The synthetic detections carry near-exact POFs of the small test model, which the
+    # lifter (trained on the default model's keypoints) can only blur: test_pof_source.py
+    # tests the lifter's path.
+    return runner.invoke(
+        app,
+        ["fit", str(work), "--model", str(model), "--quiet", "--pof-source", "mediapipe", *extra],
+    )
 
 
 def test_fit_writes_every_frame_and_resumes(setup, tmp_path):
@@ -115,7 +121,9 @@ def test_fit_writes_every_frame_and_resumes(setup, tmp_path):
         a, b = km.joints(truth), out["joints"]
         assert np.linalg.norm((a - a[0]) - (b - b[0]), axis=1).mean() < 0.03
     before = {p.name: p.read_bytes() for p in (work / "fit").iterdir()}
-    res = runner.invoke(app, ["fit", str(work), "--model", str(setup["model"])])
+    res = runner.invoke(
+        app, ["fit", str(work), "--model", str(setup["model"]), "--pof-source", "mediapipe"]
+    )
     assert res.exit_code == 0 and "0 computed, 6 already done" in res.output
     assert {p.name: p.read_bytes() for p in (work / "fit").iterdir()} == before
 
@@ -131,7 +139,9 @@ def test_given_shape_is_used_and_changes_fingerprints(setup, tmp_path):
     np.testing.assert_allclose(read_npz(work / "fit" / "000003.npz")["phi"], [0.5, 0, 0, 0])
     write_npz(other, {"phi": np.array([0.2, 0.0, 0.0, 0.0], np.float32)})
     res = runner.invoke(
-        app, ["fit", str(work), "--model", str(setup["model"]), "--shape", str(other)]
+        app,
+        ["fit", str(work), "--model", str(setup["model"]), "--shape", str(other)]
+        + ["--pof-source", "mediapipe"],
     )
     assert "6 computed, 0 already done" in res.output
 
@@ -151,7 +161,9 @@ def test_bad_shape_file_and_missing_detections(setup, tmp_path):
 
 def test_frames_without_person_or_detection_fail_alone(setup, tmp_path):
     work = _work(setup, tmp_path, drop=(2,), no_person=(4,))
-    res = runner.invoke(app, ["fit", str(work), "--model", str(setup["model"])])
+    res = runner.invoke(
+        app, ["fit", str(work), "--model", str(setup["model"]), "--pof-source", "mediapipe"]
+    )
     assert res.exit_code == 0, res.output
     assert "4 computed" in res.output and "2 failed" in res.output
     assert (work / "fit" / "000002.failed.json").is_file()

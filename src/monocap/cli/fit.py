@@ -18,7 +18,7 @@ from monocap.cli.common import (
     with_options,
 )
 from monocap.cli.errors import handle_errors
-from monocap.pipeline import FitOptions, PosePrior, Projection, UpperBody
+from monocap.pipeline import FitOptions, PofSource, PosePrior, Projection, UpperBody
 from monocap.pipeline import fit as run_fit
 
 ShapeOpt = Annotated[
@@ -53,6 +53,17 @@ ShapeWeightOpt = Annotated[
         "lower it (e.g. 1) for a network whose POFs are accurate."
     ),
 ]
+PofSourceOpt = Annotated[
+    PofSource,
+    typer.Option(
+        help="Body part directions for the POF term: the 2D-to-3D lifter (a window of 2D "
+        "keypoints, docs/lifter.md), MediaPipe's world landmarks, or both weighted by "
+        "their confidences."
+    ),
+]
+LifterWeightOpt = Annotated[
+    float, typer.Option(help="Factor on the lifter's confidences against MediaPipe's.")
+]
 
 PosePriorOpt = Annotated[
     PosePrior,
@@ -81,6 +92,8 @@ def fit_options(
     shape_weight: ShapeWeightOpt = 1000.0,
     pose_prior: PosePriorOpt = PosePrior.anatomical,
     height: HeightOpt = None,
+    pof_source: PofSourceOpt = FitOptions.pof_source,
+    lifter_weight: LifterWeightOpt = 1.0,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
 ) -> FitOptions:
@@ -93,6 +106,8 @@ def fit_options(
         shape_weight=shape_weight,
         pose_prior=pose_prior,
         height=height,
+        pof_source=pof_source,
+        lifter_weight=lifter_weight,
         model=model,
         model_dir=model_dir,
     )

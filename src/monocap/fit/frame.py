@@ -13,6 +13,7 @@ from monocap.fit.init import initial_params
 from monocap.fit.measurements import Measurements
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem, build_problem
+from monocap.fit.pof_source import DEFAULT_POF_SOURCE, POF_SOURCES
 from monocap.fit.pose_prior import POSE_PRIORS, with_pose_prior
 from monocap.fit.solver import FrameFit, default_stages, fit_frame
 from monocap.fit.stature import HEIGHT_RANGE_M, shape_centre
@@ -40,8 +41,16 @@ class FitSettings:
     max_nfev: int = 100
     pose_prior: str = "anatomical"  # monocap.fit.pose_prior.POSE_PRIORS
     height: float | None = None  # the subject's stature when known, metres (fit.stature)
+    # Where the body's POF targets come from (monocap.fit.pof_source), and the factor on the
+    # lifter's confidences against MediaPipe's.
+    pof_source: str = DEFAULT_POF_SOURCE
+    lifter_weight: float = 1.0
 
     def __post_init__(self) -> None:
+        if self.pof_source not in POF_SOURCES:
+            raise ValueError(f"pof_source must be one of {POF_SOURCES}")
+        if not self.lifter_weight >= 0:
+            raise ValueError("lifter_weight must be >= 0")
         if self.projection not in projection.MODES:
             raise ValueError(f"projection must be one of {projection.MODES}")
         if self.upper_body not in ("auto", "on", "off"):

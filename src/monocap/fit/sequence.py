@@ -13,7 +13,14 @@ from monocap.fit.frame import FitSettings
 from monocap.fit.measurements import DETECT_FIELDS, from_detect, has_person
 from monocap.fit.model import KeypointModel
 from monocap.fit.shape import check_phi, estimate_shape, spread_frames
-from monocap.fit.stage import SequenceShape, read_shape, shape_path, write_shape
+from monocap.fit.stage import (
+    SequenceShape,
+    lifted_measurements,
+    read_shape,
+    shape_path,
+    window_lifter,
+    write_shape,
+)
 from monocap.fit.stature import shape_centre, stature
 from monocap.io.npz import read_npz
 from monocap.stage import FRAME_FAILURES, StageContext
@@ -89,6 +96,9 @@ def prepare_shape(
             meas[i] = m
             conf[i] = m.total_confidence()
     chosen = spread_frames(conf, n_frames)
+    lifter = window_lifter(settings)
+    for i in chosen:
+        meas[i] = lifted_measurements(lifter, settings, ctx, i, meas[i])
     if not chosen:
         log.warning("no frame shows a person: using the prior's centre shape")
         centre = np.array(shape_centre(model.model, settings.height))

@@ -19,8 +19,9 @@ import numpy as np
 from monocap.body.model import BodyParams
 from monocap.errors import BadModelFile, FrameError, SourceNotFound
 from monocap.fit.frame import FitSettings, fit_measurements
-from monocap.fit.measurements import DETECT_FIELDS, from_detect, has_person
+from monocap.fit.measurements import DETECT_FIELDS, Measurements, from_detect, has_person
 from monocap.fit.model import KeypointModel, model_digest
+from monocap.fit.pof_source import PofSource, WindowLifter, apply_source, load_lifter
 from monocap.fit.shape import ShapeEstimate, check_phi
 from monocap.io.npz import read_npz, write_npz
 from monocap.io.workdir import SCHEMA_VERSION
@@ -140,20 +141,28 @@ class FitStage:
         self.model_digest = model_digest(model.model)
         self.shape = shape
         self.fit_settings = FitSettings() if fit_settings is None else fit_settings
+        self.lifter = window_lifter(self.fit_settings)
 
     def settings(self) -> dict[str, Any]:
-        return {
+        out = {
             "model": self.model_name,
             "model_digest": self.model_digest,
             "fit": self.fit_settings.to_dict(),
         }
+        if self.lifter is not None:
+            out["lifter_digest"] = self.lifter.digest
+        return out
 
     def input_fingerprint(self, ctx: StageContext, index: int) -> str:
         det = ctx.load("detect", index, ("fingerprint",))
         det_fp = "missing" if det is None else str(det["fingerprint"])
         cam = ctx.meta.camera
         camera = f"{cam.fx},{cam.fy},{cam.cx},{cam.cy}"
-        return f"detect={det_fp}|shape={self.shape.digest}|camera={camera}"
+        out = f"detect={det_fp}|shape={self.shape.digest}|camera={camera}"
+        if self.lifter is not None:
+            # The lifter reads the neighbouring frames' detections too.
+            out += f"|window={self.lifter.fingerprint(ctx, index)}"
+        return out
 
     def process(
         self,
@@ -168,6 +177,7 @@ class FitStage:
         meas = from_detect(rec)
         if not has_person(meas):
             raise FrameError("no person detected in this frame")
+        meas = lifted_measurements(self.lifter, self.fit_settings, ctx, index, meas)
         cam = ctx.meta.camera
         intr = (cam.fx, cam.fy, cam.cx, cam.cy)
         start = _params_from(previous, self.model)
@@ -185,6 +195,26 @@ class FitStage:
             previous_cost=cost,
         )
         return frame_record(self.model, fit, problem, warm)
+
+
+def window_lifter(settings: FitSettings) -> WindowLifter | None:
+    """The lifter over the work directory's detections, unless the POFs are MediaPipe's."""
+    if settings.pof_source == PofSource.mediapipe.value:
+        return None
+    return WindowLifter(load_lifter(), settings.lifter_weight)
+
+
+def lifted_measurements(
+    lifter: WindowLifter | None,
+    settings: FitSettings,
+    ctx: StageContext,
+    index: int,
+    meas: Measurements,
+) -> Measurements:
+    """Frame ``index``'s measurements with the body POFs of ``settings.pof_source``."""
+    if lifter is None:
+        return meas
+    return apply_source(meas, lifter.orientations(ctx, index), settings.pof_source)
 
 
 def frame_record(model: KeypointModel, fit, problem, warm: bool) -> dict[str, np.ndarray]:

@@ -18,7 +18,7 @@ functions, so a call here writes byte-identical files to the command's. docs/api
 """
 
 from monocap.pipeline.detect import DetectOptions, detect
-from monocap.pipeline.fit import FitOptions, PosePrior, Projection, UpperBody, fit
+from monocap.pipeline.fit import FitOptions, PofSource, PosePrior, Projection, UpperBody, fit
 from monocap.pipeline.refine import RefineOptions, refine
 from monocap.pipeline.run import run
 from monocap.pipeline.summary import RunSummary, StageSummary
@@ -26,6 +26,7 @@ from monocap.pipeline.summary import RunSummary, StageSummary
 __all__ = [
     "DetectOptions",
     "FitOptions",
+    "PofSource",
     "PosePrior",
     "Projection",
     "RefineOptions",

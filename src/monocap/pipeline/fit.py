@@ -8,9 +8,12 @@ from enum import Enum
 from pathlib import Path
 
 from monocap.errors import UsageError
+from monocap.fit.pof_source import DEFAULT_POF_SOURCE, PofSource
 from monocap.pipeline.context import context_for_work, frames_to_run, model_label
 from monocap.pipeline.summary import StageSummary
 from monocap.stage import Shard, run_stage
+
+__all__ = ["FitOptions", "PofSource", "PosePrior", "Projection", "UpperBody", "fit"]
 
 
 class Projection(str, Enum):
@@ -54,6 +57,8 @@ class FitOptions:
     shape_weight: float = 1000.0
     pose_prior: PosePrior = PosePrior.anatomical
     height: float | None = None
+    pof_source: PofSource = PofSource(DEFAULT_POF_SOURCE)
+    lifter_weight: float = 1.0
     model: str = "default"
     model_dir: Path | None = None
 
@@ -63,6 +68,7 @@ class FitOptions:
             ("projection", Projection),
             ("upper_body", UpperBody),
             ("pose_prior", PosePrior),
+            ("pof_source", PofSource),
         ):
             try:
                 object.__setattr__(self, name, kind(getattr(self, name)))
@@ -78,6 +84,8 @@ class FitOptions:
         lo, hi = HEIGHT_RANGE_M
         if self.height is not None and not lo <= self.height <= hi:
             raise UsageError(f"--height must be between {lo} and {hi} metres, not {self.height}")
+        if not self.lifter_weight >= 0:
+            raise UsageError(f"--lifter-weight must be >= 0, not {self.lifter_weight}")
 
 
 def fit(
@@ -112,6 +120,8 @@ def fit(
         weights=Weights(shape=o.shape_weight),
         pose_prior=o.pose_prior.value,
         height=o.height,
+        pof_source=o.pof_source.value,
+        lifter_weight=o.lifter_weight,
     )
     seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
     stage = FitStage(body, model_label(o.model), seq_shape, settings)

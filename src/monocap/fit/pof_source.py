@@ -1,0 +1,175 @@
+"""Where the body's POF targets come from: MediaPipe, the lifter, or both (``--pof-source``).
+
+The paper's POF term for one part is ``w c (1 - P_hat . P)``. With two measurements of the
+same part, MediaPipe's ``(d_m, c_m)`` and the lifter's ``(d_l, c_l)``, the sum of their terms is
+
+    c_m (1 - d_m . P) + c_l (1 - d_l . P) = const + |v| (1 - (v / |v|) . P),
+    v = c_m d_m + c_l d_l,
+
+so fusing "both" is exact as one measurement with direction ``v / |v|`` and confidence
+``|v|`` (:func:`fuse`): two sources that agree add their confidences, two that disagree
+partly cancel. The lifter's confidences are scaled by ``lifter_weight`` first.
+
+The lifter needs a window of frames around the one fitted: :class:`WindowLifter` reads the
+detections of the neighbouring *selected* frames of the work directory (missing ones are
+masked), so a frame's fit still depends only on detect results, and a shard can be fitted
+alone; their detect fingerprints enter the frame's fingerprint (:meth:`WindowLifter.fingerprint`).
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import logging
+from collections import OrderedDict
+from dataclasses import replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from monocap.fit.measurements import Measurements, Orientations
+from monocap.lift import normalise as nz
+from monocap.lift.runtime import Lifter
+from monocap.stage import StageContext
+
+log = logging.getLogger(__name__)
+
+
+class PofSource(str, enum.Enum):
+    """Which directions enter the body's POF term."""
+
+    lifter = "lifter"
+    mediapipe = "mediapipe"
+    both = "both"
+
+
+POF_SOURCES: tuple[str, ...] = tuple(s.value for s in PofSource)
+# Chosen on VALIDATION sequences (docs/fit.md, "POF sources").
+DEFAULT_POF_SOURCE = PofSource.both.value
+# The detect fields the lifter reads from every frame of its window.
+LIFT_FIELDS: tuple[str, ...] = ("body_xy", "body_conf", "feet_xy", "feet_conf")
+_CACHE_FRAMES = 64
+
+
+def fuse(a: Orientations | None, b: Orientations | None) -> Orientations | None:
+    """The one measurement equal to the sum of two parts' POF terms (module docstring).
+
+    ``a``, ``b``: ``dirs (P, 3)``, ``conf (P,)`` (either may be None); rows with a non-finite
+    or zero direction, or a non-positive confidence, count as absent.
+    """
+    if a is None or b is None:
+        return a if b is None else b
+    total = np.zeros_like(np.asarray(a.dirs, np.float64))
+    for o in (a, b):
+        d = np.asarray(o.dirs, np.float64)
+        c = np.asarray(o.conf, np.float64)
+        ok = np.isfinite(d).all(axis=1) & np.isfinite(c) & (c > 0)
+        total += np.where(ok[:, None], c[:, None] * nz.unit(np.nan_to_num(d)), 0.0)
+    norm = np.linalg.norm(total, axis=1)
+    dirs = np.where(norm[:, None] > 1e-9, total / np.maximum(norm, 1e-9)[:, None], 0.0)
+    return Orientations(dirs, np.where(norm > 1e-9, norm, 0.0))
+
+
+def window_inputs(
+    records: list[dict[str, np.ndarray] | None],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The lifter's inputs from T detect records (None or lacking the body: masked).
+
+    Returns uv ``(T, K, 2)`` pixels (NaN where missing) and conf ``(T, K)``.
+    """
+    t = len(records)
+    uv = np.full((t, nz.N_KEYPOINTS, 2), np.nan)
+    conf = np.zeros((t, nz.N_KEYPOINTS))
+    for i, rec in enumerate(records):
+        if rec is None or any(f not in rec for f in LIFT_FIELDS):
+            continue
+        uv[i], conf[i] = nz.stack_keypoints(
+            rec["body_xy"], rec["body_conf"], rec["feet_xy"], rec["feet_conf"]
+        )
+    return uv, conf
+
+
+@lru_cache(maxsize=4)
+def load_lifter(path: str | None = None) -> Lifter:
+    """The lifter network (the shipped one for None), loaded once per process."""
+    return Lifter(None if path is None else Path(path))
+
+
+def file_digest(path: Path) -> str:
+    """16 hex digits of a file's content (the network enters the fit's fingerprint)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+class WindowLifter:
+    """The lifter over a work directory's detections, with a small cache of read frames."""
+
+    def __init__(self, lifter: Lifter, lifter_weight: float = 1.0) -> None:
+        self.lifter = lifter
+        self.lifter_weight = float(lifter_weight)
+        self.digest = file_digest(lifter.path)
+        self._records: OrderedDict[int, dict[str, np.ndarray] | None] = OrderedDict()
+        self._fingerprints: dict[int, str] = {}
+        self._selected: tuple[int, ...] | None = None
+        self._position: dict[int, int] = {}
+
+    def neighbours(self, ctx: StageContext, index: int) -> list[int | None]:
+        """The T selected frame indices of ``index``'s window (None beyond the ends)."""
+        if self._selected is None:
+            self._selected = tuple(ctx.meta.selected())
+            self._position = {i: p for p, i in enumerate(self._selected)}
+        pos = self._position.get(index)
+        if pos is None:
+            return [index if o == 0 else None for o in self.lifter.offsets]
+        n = len(self._selected)
+        return [self._selected[pos + o] if 0 <= pos + o < n else None for o in self.lifter.offsets]
+
+    def fingerprint(self, ctx: StageContext, index: int) -> str:
+        """The detect fingerprints of the window's frames, joined ("-" for missing ones)."""
+        parts = []
+        for i in self.neighbours(ctx, index):
+            if i is None:
+                parts.append("-")
+                continue
+            fp = self._fingerprints.get(i)
+            if fp is None:
+                head = ctx.load("detect", i, ("fingerprint",))
+                fp = "missing" if head is None else str(head["fingerprint"])
+                self._fingerprints[i] = fp
+            parts.append(fp)
+        return ",".join(parts)
+
+    def _record(self, ctx: StageContext, index: int | None) -> dict[str, np.ndarray] | None:
+        if index is None:
+            return None
+        if index in self._records:
+            self._records.move_to_end(index)
+            return self._records[index]
+        rec = ctx.load("detect", index, LIFT_FIELDS)
+        self._records[index] = rec
+        if len(self._records) > _CACHE_FRAMES:
+            self._records.popitem(last=False)
+        return rec
+
+    def orientations(self, ctx: StageContext, index: int) -> Orientations | None:
+        """The lifter's body part directions for frame ``index`` (None: nothing to lift)."""
+        uv, conf = window_inputs([self._record(ctx, i) for i in self.neighbours(ctx, index)])
+        cam = ctx.meta.camera
+        lifted = self.lifter.lift(uv, conf, (cam.fx, cam.fy, cam.cx, cam.cy))
+        if lifted is None:
+            return None
+        return Orientations(lifted.directions, lifted.confidence * self.lifter_weight)
+
+
+def apply_source(meas: Measurements, lifted: Orientations | None, source: str) -> Measurements:
+    """``meas`` with its body POFs taken from ``source`` (a :class:`PofSource` value)."""
+    src = PofSource(source)
+    if src is PofSource.mediapipe:
+        return meas
+    pofs = dict(meas.pofs)
+    body = lifted if src is PofSource.lifter else fuse(meas.pofs.get("body"), lifted)
+    if body is None:
+        pofs.pop("body", None)
+    else:
+        pofs["body"] = body
+    return replace(meas, pofs=pofs)

@@ -1,0 +1,124 @@
+"""POF sources of the fit (--pof-source): the fusion rule and the lifter's window of frames."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from human import detect_record, random_pose
+
+from monocap.camera import Intrinsics
+from monocap.fit import synthetic
+from monocap.fit.frame import FitSettings
+from monocap.fit.measurements import Measurements, Orientations, from_detect
+from monocap.fit.pof_source import POF_SOURCES, apply_source, fuse, window_inputs
+from monocap.fit.stage import FitStage, SequenceShape
+from monocap.io.sources import open_source
+from monocap.io.workdir import WorkDir
+from monocap.lift import normalise as nz
+from monocap.stage import StageContext
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def test_fusing_equals_the_sum_of_both_terms():
+    rng = np.random.default_rng(0)
+    a = Orientations(_unit(rng.normal(size=(17, 3))), rng.uniform(0.1, 1, 17))
+    b = Orientations(_unit(rng.normal(size=(17, 3))), rng.uniform(0.1, 1, 17))
+    f = fuse(a, b)
+    # For every model direction P the two terms and the fused one differ by a constant.
+    diffs = []
+    for _ in range(5):
+        p = _unit(rng.normal(size=(17, 3)))
+        two = a.conf * (1 - np.sum(a.dirs * p, 1)) + b.conf * (1 - np.sum(b.dirs * p, 1))
+        one = f.conf * (1 - np.sum(f.dirs * p, 1))
+        diffs.append(two - one)
+    np.testing.assert_allclose(np.ptp(np.array(diffs), axis=0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(f.dirs, axis=1), 1.0)
+    # Agreeing sources add their confidences; a missing row leaves the other.
+    same = fuse(a, Orientations(a.dirs.copy(), a.conf.copy()))
+    np.testing.assert_allclose(same.conf, 2 * a.conf)
+    holes = Orientations(np.where(np.arange(17)[:, None] == 3, np.nan, b.dirs), b.conf)
+    got = fuse(a, holes)
+    np.testing.assert_allclose(got.dirs[3], a.dirs[3])
+    assert fuse(None, b) is b and fuse(a, None) is a
+
+
+def test_apply_source_picks_the_body_directions():
+    rng = np.random.default_rng(1)
+    mp = Orientations(_unit(rng.normal(size=(17, 3))), np.ones(17))
+    lift = Orientations(_unit(rng.normal(size=(17, 3))), np.full(17, 0.5))
+    hand = Orientations(_unit(rng.normal(size=(20, 3))), np.ones(20))
+    meas = Measurements({}, {"body": mp, "L_hand": hand})
+    assert apply_source(meas, lift, "mediapipe") is meas
+    only = apply_source(meas, lift, "lifter")
+    assert only.pofs["body"] is lift and only.pofs["L_hand"] is hand
+    both = apply_source(meas, lift, "both")
+    np.testing.assert_allclose(both.pofs["body"].dirs, fuse(mp, lift).dirs)
+    assert "body" not in apply_source(meas, None, "lifter").pofs
+    assert set(POF_SOURCES) == {"lifter", "mediapipe", "both"}
+    with pytest.raises(ValueError):
+        FitSettings(pof_source="openpose")
+
+
+def test_window_inputs_mask_missing_frames():
+    rec = {
+        "body_xy": np.ones((18, 2), np.float32),
+        "body_conf": np.ones(18, np.float32),
+        "feet_xy": np.ones((2, 3, 2), np.float32),
+        "feet_conf": np.ones((2, 3), np.float32),
+    }
+    uv, conf = window_inputs([None, rec, {"body_xy": rec["body_xy"]}])
+    assert uv.shape == (3, nz.N_KEYPOINTS, 2)
+    assert np.isnan(uv[0]).all() and not conf[0].any() and not conf[2].any()
+    assert conf[1].all() and np.isfinite(uv[1]).all()
+
+
+CAMERA = Intrinsics(400.0, 400.0, 160.0, 120.0, "test")
+
+
+@pytest.fixture()
+def work(tmp_path, human, km):
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i in range(12):
+        cv2.imwrite(str(frames / f"{i:03d}.png"), np.zeros((240, 320, 3), np.uint8))
+    wd = WorkDir(tmp_path / "work")
+    src = open_source(str(frames))
+    wd.init(src.info, CAMERA, {"start": 0, "end": None, "step": 1})
+    wd.stage_dir("detect").mkdir(parents=True)
+    truth = random_pose(human, 3, scale=0.2, depth=4.0)
+    intr = (CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy)
+    for i in range(12):
+        meas = synthetic.synthetic_measurements(km, truth, intr, np.random.default_rng(i))
+        wd.write_frame(
+            "detect",
+            i,
+            {**detect_record(meas), "fingerprint": f"det{i}", "schema_version": 1},
+        )
+    return wd
+
+
+def test_window_enters_the_fingerprint_and_the_measurements(work, km):
+    ctx = StageContext(work, work.read_meta())
+    shape = SequenceShape(np.zeros(km.model.n_shape), "test")
+    both = FitStage(km, "human", shape, FitSettings(pof_source="both"))
+    mp = FitStage(km, "human", shape, FitSettings(pof_source="mediapipe"))
+    half = both.lifter.lifter.window // 2
+    assert half >= 1
+    fp_both, fp_mp = both.input_fingerprint(ctx, 5), mp.input_fingerprint(ctx, 5)
+    assert "lifter_digest" in both.settings() and "lifter_digest" not in mp.settings()
+    rec = work.read_frame("detect", 5 + half)
+    work.write_frame("detect", 5 + half, {**rec, "fingerprint": "changed"})
+    fresh = FitStage(km, "human", shape, FitSettings(pof_source="both"))
+    assert fresh.input_fingerprint(ctx, 5) != fp_both
+    assert FitStage(km, "human", shape, FitSettings()).lifter is not None
+    assert mp.input_fingerprint(ctx, 5) == fp_mp
+    # The lifter's directions replace MediaPipe's for "lifter"; its ends are masked.
+    meas = from_detect(work.read_frame("detect", 0))
+    lifted = both.lifter.orientations(ctx, 0)
+    assert lifted is not None and lifted.dirs.shape == (17, 3)
+    np.testing.assert_allclose(np.linalg.norm(lifted.dirs, axis=1), 1.0, atol=1e-6)
+    assert apply_source(meas, lifted, "lifter").pofs["body"] is lifted

@@ -1,0 +1,293 @@
+"""Train the 2D-to-3D lifter (src/monocap/data/lifter.onnx) on CMU motion; seeded, CPU.
+
+Inputs: the posed CMU keypoints of ``tools/lifter_data.py`` (``--data``: train.npz for
+training, validation.npz to choose the weights; test.npz is never read here) and the
+detector's noise model of ``tools/detector_noise.py`` (``--noise``).
+
+Each training sample is drawn afresh: a piece, a centre frame and a playback rate (0.4-1.25
+CMU frames per video frame, i.e. 19-60 fps video; window frames are interpolated), an optional
+mirror image (x negated, left and right swapped), and a random camera: azimuth all round,
+elevation -10..40 degrees, distance 1.8-10 m (log-uniform), aimed near the person with a small
+roll. Projected to normalised image coordinates, the keypoints get the detector's noise:
+per-keypoint Gaussian errors in box units scaled to the measured medians (half of the
+variance shared by the window, half per frame), rarer large outliers, confidences drawn like
+the detector's, lower confidence with larger error, dropout of single keypoints, whole frames
+and the legs (upper-body shots), and left/right swaps. A quarter of the samples are exact.
+Then :func:`monocap.lift.normalise.normalise` (the runtime's own code) makes the inputs.
+
+The network (module :class:`Net`): the flattened window and log(box scale) through a linear
+layer, two residual blocks (Linear-LayerNorm-ReLU, width ``--width``), and heads for the P part
+directions (normalised in the graph), their confidences (sigmoid; trained to predict
+``exp(-angle^2 / 2 (20 deg)^2)`` of its own error) and the K root-relative keypoints (metres).
+Loss: mean keypoint distance (m) + (1 - cos) of the directions + 0.1 x the confidence BCE.
+AdamW, cosine learning rate over ``--steps``; the weights kept are those with the lowest
+validation error (noisy inputs), checked every ``--eval-every`` steps.
+
+Usage: ``python tools/train_lifter.py --data build/lifter-data --out src/monocap/data/lifter.onnx``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from lifter_samples import NoiseModel, Pieces, make_batch
+from torch import nn
+
+from monocap.lift import normalise as nz
+from monocap.lift.runtime import FORMAT, INPUTS, OUTPUTS
+
+log = logging.getLogger("train_lifter")
+
+K, P = nz.N_KEYPOINTS, nz.N_PARTS
+CONF_SIGMA = math.radians(20.0)
+
+
+# ----------------------------------------------------------------------------- network
+class Block(nn.Module):
+    def __init__(self, width: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(width, width),
+            nn.LayerNorm(width),
+            nn.ReLU(),
+            nn.Linear(width, width),
+            nn.LayerNorm(width),
+            nn.ReLU(),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.net(x)
+
+
+class Net(nn.Module):
+    """window (N, T, K, 3), log_scale (N, 1) -> directions, confidence, keypoints."""
+
+    def __init__(self, window: int, width: int, blocks: int) -> None:
+        super().__init__()
+        self.window = window
+        self.inp = nn.Sequential(
+            nn.Linear(window * K * 3 + 1, width), nn.LayerNorm(width), nn.ReLU()
+        )
+        self.blocks = nn.Sequential(*[Block(width) for _ in range(blocks)])
+        self.head = nn.Linear(width, P * 3 + P + K * 3)
+
+    def forward(self, window: torch.Tensor, log_scale: torch.Tensor):
+        x = torch.cat([window.reshape(window.shape[0], -1), log_scale], dim=1)
+        h = self.blocks(self.inp(x))
+        out = self.head(h)
+        n = out.shape[0]
+        dirs = out[:, : P * 3].reshape(n, P, 3)
+        dirs = dirs / torch.sqrt((dirs * dirs).sum(-1, keepdim=True) + 1e-9)
+        conf = torch.sigmoid(out[:, P * 3 : P * 4])
+        kps = out[:, P * 4 :].reshape(n, K, 3)
+        return dirs, conf, kps
+
+
+def losses(net: Net, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    dirs, conf, kps = net(batch["window"], batch["log_scale"])
+    ok = batch["ok"]
+    cos = (dirs * batch["dirs"]).sum(-1).clamp(-1, 1)
+    ang = torch.acos(cos.clamp(-0.999999, 0.999999)).detach()
+    conf_t = torch.exp(-(ang**2) / (2 * CONF_SIGMA**2))
+    bce = nn.functional.binary_cross_entropy(conf.clamp(1e-5, 1 - 1e-5), conf_t, reduction="none")
+    dist = torch.sqrt(((kps - batch["keypoints"]) ** 2).sum(-1) + 1e-12)
+    w = ok.float()
+    denom = w.sum().clamp(min=1.0)
+    return {
+        "mpjpe": (dist.mean(-1) * w).sum() / denom,
+        "dir": ((1 - cos).mean(-1) * w).sum() / denom,
+        "conf": (bce.mean(-1) * w).sum() / denom,
+        "angle_deg": (torch.rad2deg(ang).mean(-1) * w).sum() / denom,
+    }
+
+
+class BatchStream(torch.utils.data.IterableDataset):
+    """Endless training batches, drawn in a worker process (seeded: one worker, one order)."""
+
+    def __init__(self, pieces: Pieces, noise: NoiseModel, seed: int, n: int, window: int):
+        super().__init__()
+        self.pieces, self.noise, self.seed, self.n, self.window = pieces, noise, seed, n, window
+
+    def __iter__(self):
+        rng = np.random.default_rng([self.seed, 2])
+        while True:
+            yield to_torch(make_batch(self.pieces, self.noise, rng, self.n, self.window))
+
+
+def to_torch(batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in batch.items()}
+
+
+def evaluate(net: Net, batches: list[dict[str, torch.Tensor]]) -> dict[str, float]:
+    """Mean losses over fixed batches (no gradients)."""
+    net.eval()
+    acc: dict[str, float] = {}
+    with torch.no_grad():
+        for b in batches:
+            for k, v in losses(net, b).items():
+                acc[k] = acc.get(k, 0.0) + float(v) / len(batches)
+    net.train()
+    return acc
+
+
+# ----------------------------------------------------------------------------- export
+class Exported(nn.Module):
+    def __init__(self, net: Net) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, window: torch.Tensor, log_scale: torch.Tensor):
+        return self.net(window, log_scale)
+
+
+def export_onnx(net: Net, path: Path, provenance: dict) -> None:
+    import onnx
+
+    net.eval()
+    t = net.window
+    dummy = (torch.zeros(1, t, K, 3), torch.zeros(1, 1))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.onnx.export(
+        Exported(net),
+        dummy,
+        str(path),
+        input_names=list(INPUTS),
+        output_names=list(OUTPUTS),
+        dynamic_axes={name: {0: "N"} for name in INPUTS + OUTPUTS},
+        opset_version=17,
+        dynamo=False,
+    )
+    proto = onnx.load(str(path))
+    for key, value in (("format", FORMAT), ("provenance", json.dumps(provenance, sort_keys=True))):
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.save(proto, str(path))
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=Path("build/lifter-data"))
+    ap.add_argument("--noise", type=Path, default=Path(__file__).with_name("detector_noise.json"))
+    ap.add_argument("--out", type=Path, default=Path("src/monocap/data/lifter.onnx"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--window", type=int, default=9)
+    ap.add_argument("--width", type=int, default=512)
+    ap.add_argument("--blocks", type=int, default=2)
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--eval-every", type=int, default=500)
+    ap.add_argument(
+        "--threads", type=int, default=1, help="torch threads (1: fastest on a busy machine)"
+    )
+    ap.add_argument("--max-minutes", type=float, default=85.0, help="stop early past this")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    train = Pieces(args.data / "train.npz")
+    val = Pieces(args.data / "validation.npz")
+    noise = NoiseModel(args.noise)
+    vrng = np.random.default_rng([args.seed, 1])
+    val_noisy = [to_torch(make_batch(val, noise, vrng, 1024, args.window)) for _ in range(4)]
+    val_exact = [to_torch(make_batch(val, None, vrng, 1024, args.window)) for _ in range(2)]
+    net = Net(args.window, args.width, args.blocks)
+    opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, max_lr=args.lr, total_steps=args.steps, pct_start=0.05
+    )
+    log.info(
+        "train %d frames, validation %d; %d parameters",
+        train.n,
+        val.n,
+        sum(p.numel() for p in net.parameters()),
+    )
+    best, best_state, best_step, best_entry = math.inf, None, 0, None
+    t0 = time.time()
+    history = []
+    stream = iter(
+        torch.utils.data.DataLoader(
+            BatchStream(train, noise, args.seed, args.batch, args.window),
+            batch_size=None,
+            num_workers=1,
+            prefetch_factor=4,
+        )
+    )
+    for step in range(1, args.steps + 1):
+        batch = next(stream)
+        lo = losses(net, batch)
+        total = lo["mpjpe"] + lo["dir"] + 0.1 * lo["conf"]
+        opt.zero_grad()
+        total.backward()
+        opt.step()
+        sched.step()
+        if step % args.eval_every == 0 or step == args.steps:
+            vn, ve = evaluate(net, val_noisy), evaluate(net, val_exact)
+            score = vn["mpjpe"] + 0.1 * vn["dir"]
+            history.append({"step": step, "noisy": vn, "exact": ve})
+            log.info(
+                "step %d (%.1f min): train mpjpe %.1f mm; validation noisy %.1f mm %.1f deg, "
+                "exact %.1f mm %.1f deg",
+                step,
+                (time.time() - t0) / 60,
+                1000 * float(lo["mpjpe"].detach()),
+                1000 * vn["mpjpe"],
+                vn["angle_deg"],
+                1000 * ve["mpjpe"],
+                ve["angle_deg"],
+            )
+            if score < best:
+                best, best_step = score, step
+                best_state = {k: v.clone() for k, v in net.state_dict().items()}
+                best_entry = history[-1]
+        if (time.time() - t0) / 60 > args.max_minutes:
+            log.info("stopping at step %d: past --max-minutes", step)
+            break
+    if best_state is not None:
+        net.load_state_dict(best_state)
+    minutes = (time.time() - t0) / 60
+    provenance = {
+        "training_data": "CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), "
+        "posed through monocap's default body model by tools/lifter_data.py",
+        "split": "monocap.mocap.split: TRAIN subjects for training, VALIDATION subjects for "
+        "choosing the weights; TEST subjects never read",
+        "noise_model": str(args.noise),
+        "seed": args.seed,
+        "command": "python tools/train_lifter.py "
+        + " ".join(argv if argv is not None else sys.argv[1:]),
+        "commit": git_commit(),
+        "steps_run": step,
+        "best_step": best_step,
+        "minutes": round(minutes, 1),
+        "window": args.window,
+        "width": args.width,
+        "blocks": args.blocks,
+        "validation": best_entry,
+    }
+    export_onnx(net, args.out, provenance)
+    sidecar = args.out.with_suffix(".json")
+    sidecar.write_text(json.dumps({**provenance, "history": history}, indent=1) + "\n")
+    log.info("wrote %s (%.1f MB) after %.1f min", args.out, args.out.stat().st_size / 1e6, minutes)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
