@@ -70,6 +70,36 @@ def _run(km, truths, jacobian: str) -> tuple[list[float], list[float], int]:
     return times, errs, nfev
 
 
+def _lifter_ms(km, truths) -> float:
+    """Median CPU ms of one lifter window (monocap.lift: normalisation, network, rotation back)
+    on the sequence's projected body and foot keypoints, as fit runs it per frame."""
+    from monocap.lift import Lifter
+
+    lifter = Lifter()
+    sl = km.slices
+    rows = np.r_[sl["body"], sl["L_foot"], sl["R_foot"]]
+    uv = []
+    for truth in truths:
+        pts = km.keypoints(truth)[rows]
+        uv.append(
+            np.stack(
+                [
+                    INTR[0] * pts[:, 0] / pts[:, 2] + INTR[2],
+                    INTR[1] * pts[:, 1] / pts[:, 2] + INTR[3],
+                ],
+                -1,
+            )
+        )
+    uv = np.asarray(uv)
+    times = []
+    for k in range(len(truths) - lifter.window + 1):
+        win = uv[k : k + lifter.window]
+        t0 = time.process_time()
+        lifter.lift(win, np.ones(win.shape[:2]), INTR)
+        times.append(time.process_time() - t0)
+    return 1000 * float(np.median(times[1:]))
+
+
 def run() -> list[str]:
     model = load_body_model()
     km = KeypointModel(model)
@@ -92,6 +122,10 @@ def run() -> list[str]:
         f"| finite differences | {ms_f:.1f} | {n_f / len(t_f):.0f} | {1000 * np.mean(e_f):.1f} |",
         "",
         f"Analytic is {ms_f / ms_a:.1f}x faster than finite differences on the same objective.",
+        "",
+        f"The lifter (`--pof-source lifter` or `both`, docs/lifter.md) adds "
+        f"{_lifter_ms(km, truths):.2f} CPU ms per frame (one window: normalisation, network, "
+        "rotation back).",
     ]
 
 

@@ -8,6 +8,7 @@ kept per frame are the keypoints the fitter's 2D terms use: the 18 body keypoint
 foot keypoints (``point_set(model, ("body", "L_foot", "R_foot"))``), in the model's axes
 (x the subject's left at rest, y down, z back), metres.
 
+Shapes are drawn with adult statures (``random_shape``: about 1.70 +- 0.10 m).
 Glitches of the source (README of the data: joint jumps, a folded spine) cut a take into
 pieces at the bad frames; pieces shorter than ``MIN_PIECE`` frames are dropped.
 
@@ -34,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from monocap.body import BodyModel, lbs, load_body_model, point_set, rest_joints
+from monocap.body import BodyModel, lbs, load_body_model, point_set, rest_joints, rest_vertices
 from monocap.mocap.cmu import CMU_JOINTS
 from monocap.mocap.split import Split, split_of
 
@@ -69,6 +70,10 @@ MAX_STEP_M = 0.35  # a joint moving more than this in 1/24 s is a capture glitch
 MIN_SPINE_M = 0.4  # hip -> head shorter than this: the folded-spine glitch
 SHAPE_SD = 1.0  # phi is normalised to unit variance over the model's phenotypes
 SHAPE_CLIP = 2.5
+# N(0, 1) shapes span statures of 1.15-2.55 m (children to giants): shapes are drawn from it
+# and kept with a probability that makes the statures adult, about N(1.70 m, 0.10 m) within
+# 1.45-2.00 m (the mean of adult men and women; their spread).
+STATURE_MEAN, STATURE_SD, STATURE_RANGE = 1.70, 0.10, (1.45, 2.00)
 
 
 def quat_matrix(q: np.ndarray) -> np.ndarray:
@@ -169,6 +174,23 @@ def pose_points(model: BodyModel, pts, theta: np.ndarray, phi: np.ndarray) -> np
     return np.einsum("kq,fqa->fka", gather, c)
 
 
+def stature(model: BodyModel, phi: np.ndarray) -> float:
+    """Height (m) of the rest mesh of shape phi (S,): its extent along the vertical axis."""
+    v = rest_vertices(model, phi)
+    return float(v[:, 1].max() - v[:, 1].min())
+
+
+def random_shape(model: BodyModel, rng: np.random.Generator) -> np.ndarray:
+    """A shape phi (S,) of adult stature (see STATURE_MEAN), by rejection from N(0, 1)."""
+    while True:
+        phi = np.clip(rng.normal(0, SHAPE_SD, model.n_shape), -SHAPE_CLIP, SHAPE_CLIP)
+        h = stature(model, phi)
+        if not STATURE_RANGE[0] <= h <= STATURE_RANGE[1]:
+            continue
+        if rng.random() < np.exp(-0.5 * ((h - STATURE_MEAN) / STATURE_SD) ** 2):
+            return phi
+
+
 def good_pieces(positions: np.ndarray) -> list[tuple[int, int]]:
     """Frame ranges ``[a, b)`` of a CMU take ``(F, 21, 3)`` free of the known glitches."""
     f = len(positions)
@@ -221,7 +243,7 @@ def build_split(
             theta = retarget.theta(q, rest_rot)
             trans = (root_all[a:b] - root_all[a]) @ CMU_TO_MODEL.T
             for _ in range(shapes):
-                phi = np.clip(rng.normal(0, SHAPE_SD, model.n_shape), -SHAPE_CLIP, SHAPE_CLIP)
+                phi = random_shape(model, rng)
                 kp = pose_points(model, pts, theta, phi) + trans[:, None, :]
                 for pa, pb in pieces:
                     k = kp[pa:pb]

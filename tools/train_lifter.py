@@ -20,8 +20,9 @@ layer, two residual blocks (Linear-LayerNorm-ReLU, width ``--width``), and heads
 directions (normalised in the graph), their confidences (sigmoid; trained to predict
 ``exp(-angle^2 / 2 (20 deg)^2)`` of its own error) and the K root-relative keypoints (metres).
 Loss: mean keypoint distance (m) + (1 - cos) of the directions + 0.1 x the confidence BCE.
-AdamW, cosine learning rate over ``--steps``; the weights kept are those with the lowest
-validation error (noisy inputs), checked every ``--eval-every`` steps.
+AdamW, one-cycle learning rate over ``--steps``; an exponential moving average of the weights
+(``--ema``) is evaluated on the VALIDATION subjects every ``--eval-every`` steps and the one
+with the lowest error (noisy inputs) is kept (and exported to ``--checkpoint`` as it goes).
 
 Usage: ``python tools/train_lifter.py --data build/lifter-data --out src/monocap/data/lifter.onnx``
 """
@@ -29,6 +30,7 @@ Usage: ``python tools/train_lifter.py --data build/lifter-data --out src/monocap
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import logging
 import math
@@ -182,6 +184,28 @@ def git_commit() -> str:
         return "unknown"
 
 
+def provenance(args: argparse.Namespace, argv: list[str] | None) -> dict:
+    """What the network was trained from and how (stored in the ONNX metadata)."""
+    return {
+        "training_data": "CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), "
+        "posed through monocap's default body model by tools/lifter_data.py",
+        "split": "monocap.mocap.split: TRAIN subjects for training, VALIDATION subjects for "
+        "choosing the weights; TEST subjects never read",
+        "data": f"{args.data} from python tools/lifter_data.py CMU_DIR --shapes 2 --seed 0",
+        "noise_model": str(args.noise),
+        "seed": args.seed,
+        "command": "python tools/train_lifter.py "
+        + " ".join(argv if argv is not None else sys.argv[1:]),
+        "commit": git_commit(),
+        "window": args.window,
+        "width": args.width,
+        "blocks": args.blocks,
+        "steps": args.steps,
+        "batch": args.batch,
+        "ema": args.ema,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=Path("build/lifter-data"))
@@ -194,10 +218,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--steps", type=int, default=6000)
     ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--ema", type=float, default=0.998, help="weight average decay per step")
     ap.add_argument("--eval-every", type=int, default=500)
     ap.add_argument(
         "--threads", type=int, default=1, help="torch threads (1: fastest on a busy machine)"
     )
+    ap.add_argument("--checkpoint", type=Path, default=None, help="export the best so far here")
     ap.add_argument("--max-minutes", type=float, default=85.0, help="stop early past this")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -210,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
     val_noisy = [to_torch(make_batch(val, noise, vrng, 1024, args.window)) for _ in range(4)]
     val_exact = [to_torch(make_batch(val, None, vrng, 1024, args.window)) for _ in range(2)]
     net = Net(args.window, args.width, args.blocks)
+    # An exponential moving average of the weights is what is evaluated and shipped: it is
+    # good at any step (a run stopped by --max-minutes still gives a settled network).
+    ema = copy.deepcopy(net)
+    for p in ema.parameters():
+        p.requires_grad_(False)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, max_lr=args.lr, total_steps=args.steps, pct_start=0.05
@@ -239,8 +270,11 @@ def main(argv: list[str] | None = None) -> int:
         total.backward()
         opt.step()
         sched.step()
+        with torch.no_grad():
+            for e, p in zip(ema.parameters(), net.parameters(), strict=True):
+                e.lerp_(p, 1.0 - args.ema)
         if step % args.eval_every == 0 or step == args.steps:
-            vn, ve = evaluate(net, val_noisy), evaluate(net, val_exact)
+            vn, ve = evaluate(ema, val_noisy), evaluate(ema, val_exact)
             score = vn["mpjpe"] + 0.1 * vn["dir"]
             history.append({"step": step, "noisy": vn, "exact": ve})
             log.info(
@@ -256,35 +290,27 @@ def main(argv: list[str] | None = None) -> int:
             )
             if score < best:
                 best, best_step = score, step
-                best_state = {k: v.clone() for k, v in net.state_dict().items()}
+                best_state = {k: v.clone() for k, v in ema.state_dict().items()}
                 best_entry = history[-1]
+                if args.checkpoint is not None:
+                    # The best network so far, usable before the run ends.
+                    export_onnx(ema, args.checkpoint, {**provenance(args, argv), "step": step})
         if (time.time() - t0) / 60 > args.max_minutes:
             log.info("stopping at step %d: past --max-minutes", step)
             break
     if best_state is not None:
-        net.load_state_dict(best_state)
+        ema.load_state_dict(best_state)
     minutes = (time.time() - t0) / 60
-    provenance = {
-        "training_data": "CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), "
-        "posed through monocap's default body model by tools/lifter_data.py",
-        "split": "monocap.mocap.split: TRAIN subjects for training, VALIDATION subjects for "
-        "choosing the weights; TEST subjects never read",
-        "noise_model": str(args.noise),
-        "seed": args.seed,
-        "command": "python tools/train_lifter.py "
-        + " ".join(argv if argv is not None else sys.argv[1:]),
-        "commit": git_commit(),
+    prov = {
+        **provenance(args, argv),
         "steps_run": step,
         "best_step": best_step,
         "minutes": round(minutes, 1),
-        "window": args.window,
-        "width": args.width,
-        "blocks": args.blocks,
         "validation": best_entry,
     }
-    export_onnx(net, args.out, provenance)
+    export_onnx(ema, args.out, prov)
     sidecar = args.out.with_suffix(".json")
-    sidecar.write_text(json.dumps({**provenance, "history": history}, indent=1) + "\n")
+    sidecar.write_text(json.dumps({**prov, "history": history}, indent=1) + "\n")
     log.info("wrote %s (%.1f MB) after %.1f min", args.out, args.out.stat().st_size / 1e6, minutes)
     return 0
 

@@ -11,7 +11,13 @@ from monocap.camera import Intrinsics
 from monocap.fit import synthetic
 from monocap.fit.frame import FitSettings
 from monocap.fit.measurements import Measurements, Orientations, from_detect
-from monocap.fit.pof_source import POF_SOURCES, apply_source, fuse, window_inputs
+from monocap.fit.pof_source import (
+    DEFAULT_POF_SOURCE,
+    POF_SOURCES,
+    apply_source,
+    fuse,
+    window_inputs,
+)
 from monocap.fit.stage import FitStage, SequenceShape
 from monocap.io.sources import open_source
 from monocap.io.workdir import WorkDir
@@ -114,7 +120,8 @@ def test_window_enters_the_fingerprint_and_the_measurements(work, km):
     work.write_frame("detect", 5 + half, {**rec, "fingerprint": "changed"})
     fresh = FitStage(km, "human", shape, FitSettings(pof_source="both"))
     assert fresh.input_fingerprint(ctx, 5) != fp_both
-    assert FitStage(km, "human", shape, FitSettings()).lifter is not None
+    default = FitStage(km, "human", shape, FitSettings())
+    assert (default.lifter is None) == (DEFAULT_POF_SOURCE == "mediapipe")
     assert mp.input_fingerprint(ctx, 5) == fp_mp
     # The lifter's directions replace MediaPipe's for "lifter"; its ends are masked.
     meas = from_detect(work.read_frame("detect", 0))

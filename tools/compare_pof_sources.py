@@ -1,0 +1,95 @@
+"""Fit ``monocap synth`` sequences with each ``--pof-source`` and score them against gt.npz.
+
+Each FOLDER is a ``monocap synth`` output with the default detector's results in
+``FOLDER/work`` (``monocap detect FOLDER/frames --out FOLDER/work --intrinsics
+FOLDER/camera.json``). For every source (and lifter weight) the detections are linked into
+``FOLDER/fit-<source>[-w<weight>]/`` and fitted there, then scored with ``monocap eval``.
+Prints a Markdown table of body MPJPE / PA-MPJPE (mm) per sequence and their means, and
+writes it as JSON with ``--out``. Usage::
+
+    python tools/compare_pof_sources.py build/seq/t1 build/seq/t2 ... [--weights 1,2] [--out F]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+SOURCES = ("mediapipe", "lifter", "both")
+
+
+def prepare(folder: Path, name: str) -> Path:
+    """A work directory sharing FOLDER/work's meta.json and detections, without fit results."""
+    work = folder / name
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir()
+    shutil.copy2(folder / "work" / "meta.json", work / "meta.json")
+    (work / "detect").symlink_to((folder / "work" / "detect").resolve())
+    return work
+
+
+def run_one(folder: Path, source: str, weight: float, monocap: str) -> dict:
+    tag = f"fit-{source}" + ("" if weight == 1.0 or source == "mediapipe" else f"-w{weight:g}")
+    work = prepare(folder, tag)
+    cmd = [monocap, "fit", str(work), "--quiet", "--pof-source", source]
+    cmd += ["--lifter-weight", str(weight)]
+    subprocess.run(cmd, check=True)
+    subprocess.run(
+        [monocap, "eval", str(work), "--gt", str(folder)], check=True, capture_output=True
+    )
+    body = json.loads((work / "eval.json").read_text())["groups"]["body"]
+    return {
+        "sequence": folder.name,
+        "config": tag[4:],
+        "mpjpe_mm": round(body["mpjpe_mm"], 1),
+        "pa_mpjpe_mm": round(body["pa_mpjpe_mm"], 1),
+        "root_error_mm": round(body["root_error_mm"], 0),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("folders", nargs="+", type=Path)
+    ap.add_argument("--sources", default=",".join(SOURCES))
+    ap.add_argument("--weights", default="1", help="lifter weights to try, comma-separated")
+    ap.add_argument("--monocap", default=str(Path(sys.executable).with_name("monocap")))
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    rows = []
+    for folder in args.folders:
+        for source in args.sources.split(","):
+            weights = (
+                [1.0] if source == "mediapipe" else [float(w) for w in args.weights.split(",")]
+            )
+            for w in weights:
+                rows.append(run_one(folder, source, w, args.monocap))
+                print(json.dumps(rows[-1]), file=sys.stderr)
+    configs = list(dict.fromkeys(r["config"] for r in rows))
+    lines = ["| sequence | " + " | ".join(f"{c} MPJPE / PA" for c in configs) + " |"]
+    lines.append("|---|" + "---|" * len(configs))
+    for seq in dict.fromkeys(r["sequence"] for r in rows):
+        cells = []
+        for c in configs:
+            r = next(r for r in rows if r["sequence"] == seq and r["config"] == c)
+            cells.append(f"{r['mpjpe_mm']:.0f} / {r['pa_mpjpe_mm']:.0f}")
+        lines.append(f"| {seq} | " + " | ".join(cells) + " |")
+    means = []
+    for c in configs:
+        rs = [r for r in rows if r["config"] == c]
+        m = sum(r["mpjpe_mm"] for r in rs) / len(rs)
+        pa = sum(r["pa_mpjpe_mm"] for r in rs) / len(rs)
+        means.append(f"**{m:.0f} / {pa:.0f}**")
+    lines.append("| mean | " + " | ".join(means) + " |")
+    print("\n".join(lines))
+    if args.out is not None:
+        args.out.write_text(json.dumps({"rows": rows, "table": lines}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
