@@ -1,0 +1,120 @@
+"""Shared by the sections of tools/accuracy.py: running monocap, the result cache, formats.
+
+The cache keeps one JSON per sequence under ``WORK/cache/<section>/<name>.json`` with the
+key it was computed for: a digest of the sequence's specification, its input files (size
+and first/last MiB) and monocap's code and data (every file under ``src/monocap``) and the
+networks' manifest. A rerun recomputes only the sequences whose key changed, so after a
+change to fit every sequence is redone, and after a crash only the missing ones.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def monocap(*args: str) -> None:
+    """Run one monocap command, as a user would, failing loudly."""
+    cmd = [sys.executable, "-m", "monocap.cli.app", *args]
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env=env)
+    if res.returncode != 0:
+        raise SystemExit(f"{' '.join(args)} failed ({res.returncode}):\n{res.stderr[-2000:]}")
+
+
+def file_digest(path: Path) -> str:
+    """Size and the first and last MiB of a file, hashed (as monocap fingerprints sources)."""
+    h = hashlib.sha256()
+    size = path.stat().st_size
+    h.update(str(size).encode())
+    with open(path, "rb") as f:
+        h.update(f.read(1 << 20))
+        if size > 1 << 20:
+            f.seek(max(size - (1 << 20), 0))
+            h.update(f.read())
+    return h.hexdigest()[:16]
+
+
+def code_digest() -> str:
+    """Every file of src/monocap (code, body model, lifter) and the networks' manifest."""
+    h = hashlib.sha256()
+    for p in sorted((REPO / "src" / "monocap").rglob("*")):
+        if p.is_file() and "__pycache__" not in p.parts:
+            h.update(str(p.relative_to(REPO)).encode())
+            h.update(p.read_bytes())
+    from monocap.nets.store import resolve_models_dir
+
+    manifest = resolve_models_dir(None) / "manifest.json"
+    if manifest.is_file():
+        h.update(manifest.read_bytes())
+    return h.hexdigest()[:16]
+
+
+class Cache:
+    """Per-sequence results keyed by their inputs (module docstring)."""
+
+    def __init__(self, root: Path, enabled: bool = True) -> None:
+        self.root = root / "cache"
+        self.enabled = enabled
+        self.code = code_digest()
+
+    def key(self, spec: dict) -> str:
+        text = json.dumps({"spec": spec, "code": self.code}, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+    def files_key(self, paths: list[Path]) -> list[str]:
+        return [file_digest(p) for p in paths]
+
+    def _path(self, section: str, name: str) -> Path:
+        return self.root / section / f"{name}.json"
+
+    def get(self, section: str, name: str, spec: dict) -> dict | None:
+        """The stored result of this specification, or None."""
+        path = self._path(section, name)
+        if not self.enabled or not path.is_file():
+            return None
+        saved = json.loads(path.read_text())
+        return saved["result"] if saved.get("key") == self.key(spec) else None
+
+    def put(self, section: str, name: str, spec: dict, result: dict) -> None:
+        path = self._path(section, name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"key": self.key(spec), "spec": spec, "result": result}))
+        os.replace(tmp, path)
+
+
+def fmt(v, digits: int = 1, percent: bool = False) -> str:
+    """A number for a table: ``-`` when missing."""
+    if v is None or (isinstance(v, float) and v != v):
+        return "-"
+    return f"{100 * v:.0f}%" if percent else f"{v:.{digits}f}"
+
+
+def mean(values: list) -> float | None:
+    """Mean of the values that are not None (None when none is)."""
+    vals = [v for v in values if v is not None]
+    return sum(vals) / len(vals) if vals else None
+
+
+def capture(source: Path, work: Path, cache: Cache, *options: str) -> None:
+    """``monocap run SOURCE --out WORK OPTIONS``, unless WORK already holds a run of the
+    same source, options and code (``WORK/.accuracy-key``); shared by sections."""
+    key = cache.key({"source": str(source), "digest": _source_digest(source), "options": options})
+    marker = work / ".accuracy-key"
+    if marker.is_file() and marker.read_text() == key:
+        return
+    monocap("run", str(source), "--out", str(work), "--force", "-q", *options)
+    marker.write_text(key)
+
+
+def _source_digest(source: Path) -> list[str]:
+    if source.is_dir():
+        return [file_digest(p) for p in sorted(source.iterdir()) if p.is_file()]
+    return [file_digest(source)]

@@ -1,0 +1,169 @@
+"""Sequences with exact ground truth for tools/accuracy.py: ``monocap synth`` renders a
+motion, and the whole pipeline is scored against it.
+
+For each sequence, as a user would::
+
+    monocap synth SEQ --seed S --motion M --view V --framing FR --frames N [--size WxH]
+    monocap detect SEQ/frames --out WORK --intrinsics SEQ/camera.json --fps FPS
+    monocap fit WORK
+    monocap eval WORK --gt SEQ                      (fit, before refine)
+    monocap refine WORK
+    monocap eval WORK --gt SEQ --stage refine      (after refine)
+
+plus fit's keypoints through the Butterworth baseline, scored the same way, and (procedural
+sequences only) a diagnostic fit given the true shape. The procedural sequences
+(:data:`PROCEDURAL`) are the project's own motions; the unseen ones (tools/acc_unseen.py)
+are CMU test-subject clips retargeted onto the body model.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from acc_common import Cache, monocap
+
+
+@dataclass(frozen=True)
+class Sequence:
+    """One synthetic sequence: ``motion`` a procedural name or a retargeted clip's .npz."""
+
+    name: str
+    seed: int
+    motion: str
+    view: str
+    framing: str = "full"
+    size: str = "640x360"
+    frames: int = 30
+    fps: float = 30.0
+    travel: str = "keep"
+
+
+PROCEDURAL: tuple[Sequence, ...] = (
+    Sequence("gesture-front", 1, "gesture", "front"),
+    Sequence("walk-side", 2, "walk", "side"),
+    Sequence("turn-three-quarter", 3, "turn", "three-quarter"),
+    Sequence("gesture-back", 4, "gesture", "back"),
+    Sequence("face-upper", 5, "face", "front", "upper"),
+    Sequence("gesture-upper", 6, "gesture", "front", "upper"),
+)
+
+
+def butterworth_eval(work: Path, clip: Path) -> dict:
+    """fit's keypoints through :func:`monocap.refine.baseline.butterworth`, scored like a
+    stage (the baseline refine must beat)."""
+    from monocap.evaluate.groundtruth import load_ground_truth
+    from monocap.evaluate.predictions import load_predictions
+    from monocap.evaluate.score import evaluate
+    from monocap.evaluate.selfcheck_work import filtered
+    from monocap.io.workdir import WorkDir
+
+    truth = load_ground_truth(clip)
+    meta = WorkDir(work).read_meta()
+    pred = load_predictions(work, "fit", truth.frames)
+    cam = np.array([meta.camera.fx, meta.camera.fy, meta.camera.cx, meta.camera.cy])
+    return evaluate(truth, filtered(pred, cam, meta.fps), in_image_only=True).to_json()
+
+
+def heights(gt_path: Path, shape_path: Path) -> dict:
+    """Rest-pose height (m) of the true shape and of the shape fit estimated."""
+    from monocap.body import load_body_model, rest_vertices
+
+    model = load_body_model()
+    out = {}
+    for key, path in (("true", gt_path), ("fitted", shape_path)):
+        if path.is_file():
+            with np.load(path, allow_pickle=False) as d:
+                v = rest_vertices(model, d["phi"].astype(np.float64))
+            out[key] = float(v[:, 1].max() - v[:, 1].min())
+    return out
+
+
+def run_sequence(seq: Sequence, root: Path, oracle: bool) -> dict:
+    """Synthesise, capture and score one sequence; its timings and eval.json contents."""
+    clip, work = root / seq.name / "clip", root / seq.name / "work"
+    times = {}
+    t0 = time.perf_counter()
+    monocap(
+        "synth", str(clip), "--frames", str(seq.frames), "--seed", str(seq.seed),
+        "--motion", seq.motion, "--view", seq.view, "--framing", seq.framing,
+        "--size", seq.size, "--fps", f"{seq.fps:g}", "--travel", seq.travel, "--force",
+    )  # fmt: skip
+    times["synth"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    monocap(
+        "detect", str(clip / "frames"), "--out", str(work), "--intrinsics",
+        str(clip / "camera.json"), "--fps", f"{seq.fps:g}", "--force", "-q",
+    )  # fmt: skip
+    times["detect"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    monocap("fit", str(work), "--force", "-q")
+    times["fit"] = time.perf_counter() - t0
+    monocap("eval", str(work), "--gt", str(clip), "--in-image-only", "-q")
+    out = {"fit": json.loads((work / "eval.json").read_text())}
+    out["fit+butterworth"] = butterworth_eval(work, clip)
+    t0 = time.perf_counter()
+    monocap("refine", str(work), "--force", "-q")
+    times["refine"] = time.perf_counter() - t0
+    monocap("eval", str(work), "--gt", str(clip), "--stage", "refine", "--in-image-only", "-q")
+    out["refine"] = json.loads((work / "eval-refine.json").read_text())
+    out["seconds"] = times
+    out["height_m"] = heights(clip / "gt.npz", work / "fit" / "shape.npz")
+    if oracle:
+        # Diagnostic: the same detections fitted with the true shape (gt.npz has `phi`),
+        # which tells the share of the error that is the sequence shape's.
+        known = root / seq.name / "work-true-shape"
+        shutil.rmtree(known, ignore_errors=True)
+        known.mkdir(parents=True)
+        shutil.copy(work / "meta.json", known / "meta.json")
+        shutil.copytree(work / "detect", known / "detect")
+        monocap("fit", str(known), "--shape", str(clip / "gt.npz"), "-q")
+        monocap("eval", str(known), "--gt", str(clip), "--in-image-only", "-q")
+        out["fit-true-shape"] = json.loads((known / "eval.json").read_text())
+    return out
+
+
+def run_all(
+    section: str, seqs: list[Sequence], root: Path, cache: Cache, oracle: bool, extra: dict
+) -> dict[str, dict]:
+    """Every sequence, from the cache where its inputs are unchanged; ``extra`` adds to
+    each sequence's cache key (e.g. the motion file's digest)."""
+    import sys
+
+    results = {}
+    for seq in seqs:
+        spec = {**asdict(seq), "oracle": oracle, **extra.get(seq.name, {})}
+        hit = cache.get(section, seq.name, spec)
+        if hit is None:
+            print(f"{section}: {seq.name} ...", file=sys.stderr, flush=True)
+            hit = run_sequence(seq, root / section, oracle)
+            cache.put(section, seq.name, spec, hit)
+        results[seq.name] = hit
+    return results
+
+
+def contact_sheet(root: Path, names: list[str], path: Path) -> None:
+    """A JPEG of each clip's middle frame at 320 px wide, three to a row, for the doc."""
+    import cv2
+
+    tiles = []
+    for name in names:
+        frames = sorted((root / name / "clip" / "frames").glob("*.png"))
+        if not frames:
+            continue
+        img = cv2.imread(str(frames[len(frames) // 2]))
+        img = cv2.resize(img, (320, round(320 * img.shape[0] / img.shape[1])), cv2.INTER_AREA)
+        cv2.putText(
+            img, name, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA
+        )
+        tiles.append(img)
+    if not tiles:
+        return
+    while len(tiles) % 3:
+        tiles.append(np.zeros_like(tiles[0]))
+    rows = [np.hstack(tiles[i : i + 3]) for i in range(0, len(tiles), 3)]
+    cv2.imwrite(str(path), np.vstack(rows), [cv2.IMWRITE_JPEG_QUALITY, 85])
