@@ -52,7 +52,9 @@ $(BLENDER_VENV)/bin/monocap: pyproject.toml
 bench:
 	$(BIN)/python -m bench
 
-# docs/accuracy.md from synthetic sequences through the whole pipeline (a few minutes).
+# docs/accuracy.md and the README's figures: synthetic and unseen CMU sequences, the Pose2Sim
+# views, real clips and a labelled photo (about 20 min on 2 idle cores; cached per sequence,
+# sections with `python tools/accuracy.py --only pose2sim ...`).
 accuracy:
 	$(BIN)/python tools/accuracy.py
 

@@ -89,16 +89,40 @@ def run_sequence(seq: Sequence, root: Path, oracle: bool) -> dict:
     times = {}
     t0 = time.perf_counter()
     monocap(
-        "synth", str(clip), "--frames", str(seq.frames), "--seed", str(seq.seed),
-        "--motion", seq.motion, "--view", seq.view, "--framing", seq.framing,
-        "--size", seq.size, "--fps", f"{seq.fps:g}", "--travel", seq.travel, "--force",
-    )  # fmt: skip
+        "synth",
+        str(clip),
+        "--frames",
+        str(seq.frames),
+        "--seed",
+        str(seq.seed),
+        "--motion",
+        seq.motion,
+        "--view",
+        seq.view,
+        "--framing",
+        seq.framing,
+        "--size",
+        seq.size,
+        "--fps",
+        f"{seq.fps:g}",
+        "--travel",
+        seq.travel,
+        "--force",
+    )
     times["synth"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     monocap(
-        "detect", str(clip / "frames"), "--out", str(work), "--intrinsics",
-        str(clip / "camera.json"), "--fps", f"{seq.fps:g}", "--force", "-q",
-    )  # fmt: skip
+        "detect",
+        str(clip / "frames"),
+        "--out",
+        str(work),
+        "--intrinsics",
+        str(clip / "camera.json"),
+        "--fps",
+        f"{seq.fps:g}",
+        "--force",
+        "-q",
+    )
     times["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     monocap("fit", str(work), "--force", "-q")
