@@ -28,7 +28,7 @@ def _mean_body(results: dict, stage: str, key: str) -> float | None:
 def summary(saved: dict) -> list[str]:
     """The headline figures (also the README's block)."""
     out = []
-    for name, label in (("synthetic", "procedural synthetic"), ("unseen", "unseen CMU motions")):
+    for name, label in (("synthetic", "procedural synthetic"), ("unseen", "unseen CMU-motion")):
         res = _section(saved, name)
         if name == "unseen" and res:
             res = res["results"]

@@ -136,9 +136,11 @@ def retarget_segment(data: Path, name: str, start: int, out: Path) -> None:
     save_retargeted(out, retarget_clip(load_body_model(), seg))
 
 
-def sequences(data: Path, root: Path, cache: Cache) -> tuple[list[Sequence], dict, dict]:
-    """The unseen sequences (motion files retargeted when missing), the cache-key extras
-    and the segments chosen."""
+def sequences(
+    data: Path, root: Path, cache: Cache, names: list[str] | None = None
+) -> tuple[list[Sequence], dict, dict]:
+    """The unseen sequences (all, or those in ``names``; their motion files retargeted when
+    missing), the cache-key extras and the segments chosen."""
     from acc_common import file_digest
 
     spec = {"subjects": "test", "data": cache.files_key(sorted(data.glob("[0-9]*.npz")))}
@@ -152,12 +154,15 @@ def sequences(data: Path, root: Path, cache: Cache) -> tuple[list[Sequence], dic
         if kind not in segments:
             continue
         name, start = segments[kind]
+        label = f"{kind}-{view}-{size.split('x')[1]}p"
+        if names and label not in names:
+            continue
         motion = root / "unseen-motions" / f"{name}_{start}-{cache.code}.npz"
         if not motion.is_file():
             print(f"unseen: retargeting {name} from frame {start} ...", file=sys.stderr)
             retarget_segment(data, name, start, motion)
         seq = Sequence(
-            f"{kind}-{view}-{size.split('x')[1]}p",
+            label,
             100 + i,
             str(motion),
             view,

@@ -53,8 +53,7 @@ def run_section(name: str, data: Path, root: Path, cache: Cache, args) -> dict |
         cmu = data / "cmu-mocap"
         if not cmu.is_dir():
             return None
-        seqs, extra, segments = sequences(cmu, root, cache)
-        seqs = [s for s in seqs if not args.sequences or s.name in args.sequences]
+        seqs, extra, segments = sequences(cmu, root, cache, args.sequences)
         return {
             "segments": segments,
             "sequences": {s.name: extra[s.name] for s in seqs},

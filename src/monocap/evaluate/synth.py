@@ -219,11 +219,12 @@ def root_position(scene: Scene, motion: Motion, f: int) -> np.ndarray:
 
 
 def pan_angles(scene: Scene, motion: Motion, n_frames: int) -> np.ndarray:
-    """Camera yaw ``(F,)`` radians that keeps the root at frame 0's bearing (``travel=pan``):
-    the camera turns about its own vertical (y) axis as the root moves sideways."""
+    """Camera yaw ``(F,)`` radians that keeps the root at the bearing the scene placed the
+    person at (``travel=pan``; a motion's root path need not start there): the camera turns
+    about its own vertical (y) axis as the root moves sideways."""
     roots = np.array([root_position(scene, motion, f) for f in range(n_frames)])
-    bearing = np.arctan2(roots[:, 0], roots[:, 2])
-    return np.unwrap(bearing - bearing[0])
+    bearing = np.unwrap(np.arctan2(roots[:, 0], roots[:, 2]))
+    return bearing - np.arctan2(scene.anchor[0], scene.anchor[2])
 
 
 def frame_params(
