@@ -233,10 +233,16 @@ def document(saved: dict) -> list[str]:
         lines += [*p2s_doc(p2s), "", f"Run {_ran(saved, 'pose2sim')}.", ""]
     real = _section(saved, "real")
     if real:
-        from acc_real import document as real_doc
+        from acc_real import document_clips
 
-        lines += [*real_doc(real["clips"], real["coco"]), "", f"Run {_ran(saved, 'real')}.", ""]
-    missing = [s for s in ("synthetic", "unseen", "pose2sim", "real") if not _section(saved, s)]
+        lines += [*document_clips(real["clips"]), "", f"Run {_ran(saved, 'real')}.", ""]
+    coco = _section(saved, "coco")
+    if coco:
+        from acc_real import document_coco
+
+        lines += [*document_coco(coco), "", f"Run {_ran(saved, 'coco')}.", ""]
+    sections = ("synthetic", "unseen", "pose2sim", "real", "coco")
+    missing = [s for s in sections if not _section(saved, s)]
     if missing:
         lines += [f"Sections not run or without their data here: {', '.join(missing)}.", ""]
     lines += [
@@ -276,13 +282,20 @@ def update_readme(path: Path, block: list[str]) -> None:
     path.write_text(head + "\n".join(block) + tail)
 
 
-def contact_sheets(saved: dict, root: Path, docs: Path) -> None:
+def contact_sheets(saved: dict, roots: list[Path], docs: Path) -> None:
+    """The contact sheets of the synthetic and unseen sequences, from the first of
+    ``roots`` (work folders) that holds each section's clips."""
     from acc_synthetic import contact_sheet
 
-    if _section(saved, "synthetic"):
-        contact_sheet(
-            root / "synthetic", list(_section(saved, "synthetic")), docs / "accuracy_frames.jpg"
-        )
-    if _section(saved, "unseen"):
-        names = list(_section(saved, "unseen")["results"])
-        contact_sheet(root / "unseen", names, docs / "accuracy_unseen_frames.jpg")
+    for section, image in (
+        ("synthetic", "accuracy_frames.jpg"),
+        ("unseen", "accuracy_unseen_frames.jpg"),
+    ):
+        res = _section(saved, section)
+        if not res:
+            continue
+        names = list(res["results"] if section == "unseen" else res)
+        for root in roots:
+            if all((root / section / n / "clip" / "frames").is_dir() for n in names):
+                contact_sheet(root / section, names, docs / image)
+                break

@@ -170,7 +170,10 @@ def run(data: Path, root: Path, cache: Cache) -> dict | None:
         }
         scores["fit+butterworth"] = butterworth_scores(works[v], gt_path)
         out["scores"][v] = {
-            s: {k: r["groups"]["body"][k] for k in ("mpjpe_mm", "pa_mpjpe_mm", "accel_error_mm")}
+            s: {
+                k: r["groups"]["body"][k]
+                for k in ("mpjpe_mm", "pa_mpjpe_mm", "accel_error_mm", "jitter_mm", "jitter_gt_mm")
+            }
             | {"frames": r["stage_frames"]}
             for s, r in scores.items()
         }
@@ -219,11 +222,12 @@ def document(r: dict) -> list[str]:
         + ").",
         "",
         "Body MPJPE (mid-hip aligned) / PA-MPJPE in mm, and acceleration error mm/frame², per "
-        "single view:",
+        "single view. The triangulated truth is not smoothed: its own acceleration (truth "
+        "jitter, mm/frame²) bounds how small an acceleration error can be here.",
         "",
         "| view | frames | fit | refine | fit + Butterworth | fit accel | refine accel | "
-        "Butterworth accel |",
-        "|---|---|---|---|---|---|---|---|",
+        "Butterworth accel | truth jitter |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for v, s in r["scores"].items():
         cells = [
@@ -231,5 +235,6 @@ def document(r: dict) -> list[str]:
             for k in ("fit", "refine", "fit+butterworth")
         ]
         acc = [fmt(s[k]["accel_error_mm"], 2) for k in ("fit", "refine", "fit+butterworth")]
-        lines.append(f"| {v} | {s['fit']['frames']} | " + " | ".join(cells + acc) + " |")
+        truth = fmt(s["fit"].get("jitter_gt_mm"), 2)
+        lines.append(f"| {v} | {s['fit']['frames']} | " + " | ".join([*cells, *acc, truth]) + " |")
     return lines

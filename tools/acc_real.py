@@ -71,8 +71,8 @@ def run_coco(shared: Path, root: Path, cache: Cache) -> dict | None:
     return json.loads((work / "eval.json").read_text())
 
 
-def document(clips_result: dict, coco: dict | None) -> list[str]:
-    """The section's Markdown lines."""
+def document_clips(clips_result: dict) -> list[str]:
+    """The real clips' Markdown lines."""
     lines = [
         "## Real footage, no ground truth",
         "",
@@ -100,24 +100,26 @@ def document(clips_result: dict, coco: dict | None) -> list[str]:
                 + f" | {fmt(s['accel_mm']['body'], 2)} | {fmt(s['bone_std_median_mm'])} | "
                 f"{fmt(s['feet']['skate_mm_per_frame'])} | {fmt(s['feet']['penetration_mm'])} |"
             )
-    if coco is not None:
-        m = (coco.get("person_match") or [{}])[0]
-        b = coco["groups"]["body"]
-        lines += [
-            "",
-            "## A photo with two people (COCO-WholeBody format)",
-            "",
-            "Frame 120 of the Sports2D demo, its two people's 17 body keypoints labelled by "
-            "hand (`tools/data/sports2d_frame120_coco.json`, about 10 px precision), captured "
-            "as a photo (`monocap run` on the frame, no refine) and scored by `monocap eval "
-            "--gt`: the annotation scored is the one whose box overlaps the captured "
-            f"person's most: annotation {m.get('annotation_id')} of {m.get('people')} "
-            f"(box overlap {fmt(m.get('iou'), 2)}).",
-            "",
-            "| body 2D px (fit) | body PCK@0.1 (fit) | detect 2D px | detect PCK | detected |",
-            "|---|---|---|---|---|",
-            f"| {fmt(b['error_2d_px'])} | {fmt(b['pck'], percent=True)} | "
-            f"{fmt(b['detect_error_px'])} | {fmt(b['detect_pck'], percent=True)} | "
-            f"{fmt(b['detected'], percent=True)} |",
-        ]
     return lines
+
+
+def document_coco(coco: dict) -> list[str]:
+    """The labelled photo's Markdown lines."""
+    m = (coco.get("person_match") or [{}])[0]
+    b = coco["groups"]["body"]
+    return [
+        "## A photo with two people (COCO-WholeBody format)",
+        "",
+        "Frame 120 of the Sports2D demo, its two people's 17 body keypoints labelled by "
+        "hand (`tools/data/sports2d_frame120_coco.json`, about 10 px precision), captured "
+        "as a photo (`monocap run` on the frame, no refine) and scored by `monocap eval "
+        "--gt`: the annotation scored is the one whose box overlaps the captured "
+        f"person's most: annotation {m.get('annotation_id')} of {m.get('people')} "
+        f"(box overlap {fmt(m.get('iou'), 2)}).",
+        "",
+        "| body 2D px (fit) | body PCK@0.1 (fit) | detect 2D px | detect PCK | detected |",
+        "|---|---|---|---|---|",
+        f"| {fmt(b['error_2d_px'])} | {fmt(b['pck'], percent=True)} | "
+        f"{fmt(b['detect_error_px'])} | {fmt(b['detect_pck'], percent=True)} | "
+        f"{fmt(b['detected'], percent=True)} |",
+    ]

@@ -7,7 +7,8 @@ Sections (``--only`` picks some; the others are taken from the last run's result
 - ``synthetic``: the procedural sequences of tools/acc_synthetic.py, exact ground truth;
 - ``unseen``: CMU test-subject clips retargeted and rendered (tools/acc_unseen.py);
 - ``pose2sim``: Pose2Sim's four calibrated views triangulated (tools/acc_pose2sim.py);
-- ``real``: no-ground-truth figures on real clips, and the COCO-format photo (tools/acc_real.py).
+- ``real``: no-ground-truth figures on real clips (tools/acc_real.py);
+- ``coco``: the hand-labelled photo with two people, COCO-WholeBody format (tools/acc_real.py).
 
 Every sequence's result is cached under ``--work`` keyed by its inputs and monocap's code
 (tools/acc_common.py), so a rerun only computes what changed. ``make accuracy`` runs it all
@@ -31,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import acc_doc
 from acc_common import REPO, Cache
 
-SECTIONS = ("synthetic", "unseen", "pose2sim", "real")
+SECTIONS = ("synthetic", "unseen", "pose2sim", "real", "coco")
 
 
 def default_data() -> Path:
@@ -64,9 +65,13 @@ def run_section(name: str, data: Path, root: Path, cache: Cache, args) -> dict |
 
         return run(data / "pose2sim-single", root, cache)
     if name == "real":
-        from acc_real import run_clips, run_coco
+        from acc_real import run_clips
 
-        return {"clips": run_clips(data, root, cache), "coco": run_coco(data, root, cache)}
+        return {"clips": run_clips(data, root, cache)}
+    if name == "coco":
+        from acc_real import run_coco
+
+        return run_coco(data, root, cache)
     raise ValueError(name)
 
 
@@ -90,6 +95,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--from-results", action="store_true", help="only rewrite the documents from --work"
     )
+    ap.add_argument(
+        "--also",
+        type=Path,
+        nargs="*",
+        default=[],
+        help="other --work folders (runs of other sections, e.g. in parallel) whose "
+        "results.json sections are added where --work has none",
+    )
     args = ap.parse_args(argv)
     args.work.mkdir(parents=True, exist_ok=True)
     saved_path = args.work / "results.json"
@@ -107,7 +120,11 @@ def main(argv: list[str] | None = None) -> None:
                 "machine": f"{platform.machine()}, {os.cpu_count()} cores",
             }
             saved_path.write_text(json.dumps(saved, indent=1))
-        acc_doc.contact_sheets(saved, args.work, args.doc.parent)
+    for other in args.also:
+        more = json.loads((other / "results.json").read_text())["sections"]
+        for name, entry in more.items():
+            saved["sections"].setdefault(name, entry)
+    acc_doc.contact_sheets(saved, [args.work, *args.also], args.doc.parent)
     lines = acc_doc.document(saved)
     args.doc.write_text("\n".join(lines) + "\n")
     acc_doc.update_readme(args.readme, acc_doc.readme_block(saved))
