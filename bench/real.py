@@ -14,9 +14,9 @@ file with OpenCV; the peer only keeps landmarks in memory, monocap writes its re
 Peer and monocap runs alternate, and the ratio is of the medians of the same run, so a
 machine shared with other jobs slows both alike.
 
-Then fit and refine run on that detect output, `monocap run` does the three stages in one
-process, and `monocap run` on the first frames only shows that peak memory does not grow
-with the clip's length.
+Then fit and refine run on that detect output, `monocap run --jobs 2` does the three
+stages in one command, and the same on the first frames only shows that peak memory does
+not grow with the clip's length.
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ CLIP = Path("pose2sim-single") / "cam01.mp4"
 PEER_ENV = ROOT / "build" / "bench-mediapipe"
 PEER_REQUIREMENT = "mediapipe==0.10.14"
 REPS = 3  # alternating runs of each of monocap detect and the peer
-SHORT = 30  # frames of the short run for the memory check
+SHORT = 50  # frames of the short run for the memory check
+JOBS = 2  # monocap run --jobs
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ def _median(runs: list[Proc], what: str) -> float:
     return statistics.median(getattr(r, what) for r in runs)
 
 
-def compare_detect(clip: Path, peer: Path, tmp: Path, frames: int) -> list[str]:
+def compare_detect(clip: Path, peer: Path, tmp: Path, frames: int) -> tuple[list[str], Proc]:
     runs: dict[str, list[Proc]] = {"peer": [], "detect": []}
     peer_cmd = [str(peer), str(ROOT / "bench" / "peer_holistic.py"), str(clip)]
     work = tmp / "detect-work"
@@ -140,38 +141,48 @@ def compare_detect(clip: Path, peer: Path, tmp: Path, frames: int) -> list[str]:
         + ", ".join(f"{r.wall:.1f}" for r in d)
         + ".",
     ]
-    return lines
+    return lines, d[-1]
 
 
-def stages(clip: Path, tmp: Path, frames: int) -> list[str]:
-    work = tmp / "stages"
-    steps = [
-        ("detect", monocap("detect", str(clip), "--out", str(work))),
-        ("fit", monocap("fit", str(work))),
-        ("refine", monocap("refine", str(work))),
-    ]
-    got = {name: run_process(cmd) for name, cmd in steps}
-    whole = run_process(monocap("run", str(clip), "--out", str(tmp / "run")))
-    short = run_process(monocap("run", str(clip), "--out", str(tmp / "short"), "--end", str(SHORT)))
+def stages(clip: Path, tmp: Path, frames: int, detect: Proc | None) -> list[str]:
+    """fit and refine on the compared detect run's output, then `monocap run` twice."""
+    work = tmp / "detect-work"
+    got: dict[str, Proc] = {}
+    if detect is None or not (work / "detect").is_dir():
+        got["detect"] = run_process(monocap("detect", str(clip), "--out", str(work)))
+    else:
+        got["detect (the last run above)"] = detect
+    got["fit"] = run_process(monocap("fit", str(work)))
+    got["refine"] = run_process(monocap("refine", str(work)))
+    jobs = ["--jobs", str(JOBS)]
+    whole = run_process(monocap("run", str(clip), "--out", str(tmp / "run"), *jobs))
+    short = run_process(
+        monocap("run", str(clip), "--out", str(tmp / "short"), "--end", str(SHORT), *jobs)
+    )
     lines = [
         f"## Real footage: every stage ({frames} frames, 1080 x 1920)",
         "",
-        "Each stage as its own process on the detect output above's clip, then `monocap run` "
-        "(all three in one process); whole processes, start-up included.",
+        "fit and refine each as its own process on the detect output above, then "
+        f"`monocap run --jobs {JOBS}` (all three stages in one command; refine windows in "
+        f"{JOBS} worker processes while fit goes on); whole processes, start-up included. CPU "
+        "and peak RSS include the workers (peak RSS: the largest process).",
         "",
         "| process | wall s | ms/frame (wall) | frames/s | CPU s | CPU ms/frame | peak RSS MB |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for label, r in [*got.items(), ("run (detect + fit + refine)", whole)]:
+    for label, r in [*got.items(), (f"run --jobs {JOBS} (detect + fit + refine)", whole)]:
         lines.append(
             f"| {label} | {r.wall:.1f} | {1000 * r.wall / frames:.0f} | {frames / r.wall:.1f} "
             f"| {r.cpu:.1f} | {1000 * r.cpu / frames:.0f} | {r.rss_mb:.0f} |"
         )
     lines += [
         "",
-        f"Peak memory of `monocap run`: {short.rss_mb:.0f} MB on the first {SHORT} frames, "
-        f"{whole.rss_mb:.0f} MB on all {frames} ({whole.rss_mb / short.rss_mb:.2f}x for "
-        f"{frames / SHORT:.1f}x the frames).",
+        f"Peak memory of `monocap run --jobs {JOBS}`: {short.rss_mb:.0f} MB on the first "
+        f"{SHORT} frames, {whole.rss_mb:.0f} MB on all {frames} "
+        f"({whole.rss_mb / short.rss_mb:.2f}x for {frames / SHORT:.1f}x the frames). "
+        "Frames stream through detect and fit; refine "
+        "holds one window (chunk + 2 x overlap frames) per worker, so memory is bounded by "
+        "the window, not the clip.",
     ]
     return lines
 
@@ -201,9 +212,10 @@ def run() -> list[str]:
             peer = peer_python()
         except (RuntimeError, OSError, subprocess.CalledProcessError) as err:
             lines = ["## Real footage: detect vs MediaPipe Holistic", "", f"Not measured: {err}"]
+            last = None
         else:
-            lines = compare_detect(clip, peer, Path(tmp), frames)
-        return lines + [""] + stages(clip, Path(tmp), frames)
+            lines, last = compare_detect(clip, peer, Path(tmp), frames)
+        return lines + [""] + stages(clip, Path(tmp), frames, last)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ import hashlib
 import json
 import logging
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -184,14 +184,27 @@ def _with_next(items: Iterator[Any]) -> Iterator[tuple[Any, Any]]:
 _NONE = object()
 
 
+def _write_and_report(
+    work: WorkDir, stage: str, index: int, record: dict, settled: Callable[[int], None]
+) -> None:
+    work.write_frame(stage, index, record)
+    settled(index)
+
+
 def run_stage(
     stage: Stage,
     ctx: StageContext,
     indices: Sequence[int],
     force: bool = False,
     progress: bool = True,
+    on_settled: Callable[[int], None] | None = None,
 ) -> StageReport:
-    """Run ``stage`` over ``indices`` (already sharded), resuming; returns a report."""
+    """Run ``stage`` over ``indices`` (already sharded), resuming; returns a report.
+
+    ``on_settled(index)``, when given, is called once per index as soon as its outcome is
+    on disk (a current result, or a failure), from the driver's or the writer's thread;
+    frames already current are reported at the start. A later stage can start on them.
+    """
     t0 = time.perf_counter()
     work = ctx.work
     work.stage_dir(stage.name).mkdir(parents=True, exist_ok=True)
@@ -211,6 +224,9 @@ def run_stage(
             if valid_frame(head, fingerprints[i]):
                 done.add(i)
     todo = [i for i in indices if i not in done]
+    settled = on_settled or (lambda index: None)
+    for i in sorted(done):
+        settled(i)
     report = StageReport(stage=stage.name, selected=len(indices), skipped=len(done))
     position = {i: p for p, i in enumerate(indices)}
     computed: dict[int, dict[str, np.ndarray]] = {}  # only the latest is kept
@@ -258,6 +274,7 @@ def run_stage(
                 # The old result goes first: from now on nothing may read it as current.
                 work.discard_frame(stage.name, index)
                 work.write_failure(stage.name, index, message)
+                settled(index)
                 report.failed[index] = message
                 continue
             rate = ctx.meta.fps
@@ -275,7 +292,7 @@ def run_stage(
                 record["frame_name"] = item.name
             if frame_fps[index] is not None:
                 record["source_frame"] = frame_fps[index]
-            writer.submit(work.write_frame, stage.name, index, record)
+            writer.submit(_write_and_report, work, stage.name, index, record, settled)
             computed[index] = {k: np.asarray(v) for k, v in record.items()}
             report.computed += 1
     finally:

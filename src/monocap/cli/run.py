@@ -39,6 +39,13 @@ def run(
     refine: Annotated[
         bool, typer.Option("--refine/--no-refine", help="Run the refine stage too.")
     ] = True,
+    jobs: Annotated[
+        int,
+        typer.Option(
+            help="Processes for refine: windows are refined while fit goes on; the files "
+            "are the same for any number."
+        ),
+    ] = 2,
     *,
     detect_options: DetectOptions,
     fit_options: FitOptions,
@@ -59,6 +66,7 @@ def run(
         with_refine=refine,
         force=force,
         progress=not quiet,
+        jobs=jobs,
     )
     if not quiet:
         _print_table(summary, source, out)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -95,11 +96,14 @@ def fit(
     shard: str | None = None,
     force: bool = False,
     progress: bool = False,
+    on_settled: Callable[[int], None] | None = None,
 ) -> StageSummary:
     """Fit every detected frame of ``work`` into ``work/fit`` (resumes; docs/fit.md).
 
     The shape is estimated first on a spread of confident frames (``work/fit/shape.npz``)
     and then held fixed; each frame starts from the previous frame's fit when there is one.
+    ``on_settled(index)`` is called as each frame's result or failure reaches the disk
+    (``monocap run --jobs`` starts refine windows on it; see :func:`monocap.stage.run_stage`).
     """
     from monocap.body import load_body_model
     from monocap.fit.frame import FitSettings
@@ -125,5 +129,6 @@ def fit(
     )
     seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
     stage = FitStage(body, model_label(o.model), seq_shape, settings)
-    report = run_stage(stage, ctx, frames_to_run(ctx, shard), force=force, progress=progress)
+    indices = frames_to_run(ctx, shard)
+    report = run_stage(stage, ctx, indices, force=force, progress=progress, on_settled=on_settled)
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from monocap.errors import UsageError
 from monocap.pipeline.detect import DetectOptions, detect
 from monocap.pipeline.fit import FitOptions, fit
 from monocap.pipeline.refine import RefineOptions, refine
@@ -20,13 +21,30 @@ def run(
     with_refine: bool = True,
     force: bool = False,
     progress: bool = False,
+    jobs: int = 1,
 ) -> RunSummary:
     """Run detect, fit and (``with_refine``) refine on ``source`` into ``work``; a second
     call continues where the first stopped. Same files as the three stage functions, or
     ``monocap run``, with the same options. For clusters run the stages one by one with
     ``shard`` (fit estimates one shape from all detections, so it waits for every shard).
     Stops after a stage in which every frame failed.
+
+    ``jobs`` > 1 refines in that many worker processes, each refine window as soon as fit
+    has settled it, while fit goes on (:mod:`monocap.pipeline.parallel`); the files are the
+    same as with ``jobs=1``.
     """
+    if jobs < 1:
+        raise UsageError(f"--jobs must be at least 1, not {jobs}")
+    if jobs > 1 and with_refine:
+        from monocap.pipeline.parallel import fit_and_refine
+
+        first = detect(source, work, detect_options, force=force, progress=progress)
+        if first.all_failed:
+            return RunSummary((first,))
+        fitted, refined = fit_and_refine(
+            work, fit_options, refine_options, jobs, force=force, progress=progress
+        )
+        return RunSummary((first, fitted) if refined is None else (first, fitted, refined))
     steps = [
         lambda: detect(source, work, detect_options, force=force, progress=progress),
         lambda: fit(work, fit_options, force=force, progress=progress),
