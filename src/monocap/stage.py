@@ -245,8 +245,9 @@ def run_stage(
     # Records are compressed and written in a thread (two at most waiting) while the next
     # frame is processed; no stage reads its own results back during a run.
     writer = BackgroundWriter(depth=2)
+    frames = _frames(ctx, stage, todo)
     try:
-        pairs = _with_next(zip(todo, _frames(ctx, stage, todo), strict=True))
+        pairs = _with_next(zip(todo, frames, strict=True))
         for (index, item), following in pairs:
             bar.update(1)
             pos = position[index]
@@ -296,6 +297,7 @@ def run_stage(
             computed[index] = {k: np.asarray(v) for k, v in record.items()}
             report.computed += 1
     finally:
+        frames.close()  # stops the decoding thread at once, whatever ended the loop
         writer.close()
         bar.close()
         report.seconds = time.perf_counter() - t0

@@ -169,3 +169,25 @@ def test_shards_fill_one_work_dir(video: Path, tmp_path: Path):
     assert w.frame_indices("toy") == list(range(20))
     cold = [i for i in range(20) if not bool(w.read_frame("toy", i)["warm"])]
     assert cold == [0, 6, 13]  # contiguous blocks, each starting cold
+
+
+def test_a_bug_stops_the_run_and_its_threads_and_keeps_the_finished_records(
+    image_dir: Path, tmp_path: Path
+):
+    import threading
+
+    from monocap.pipeline.context import context_for_source
+    from monocap.stage import run_stage
+
+    class Buggy(toy_stage.ToyStage):
+        def process(self, ctx, index, image, previous):
+            if index == 5:
+                raise RuntimeError("a bug")
+            return super().process(ctx, index, image, previous)
+
+    ctx = context_for_source(str(image_dir), tmp_path / "work")
+    with pytest.raises(RuntimeError, match="a bug"):
+        run_stage(Buggy(), ctx, ctx.meta.selected(), progress=False)
+    assert not [t for t in threading.enumerate() if t.name.startswith(("prefetch", "writer"))]
+    # The frames before the bug were written (the writer finished them), none after it.
+    assert WorkDir(tmp_path / "work").frame_indices("toy") == [0, 1, 2, 3, 4]
