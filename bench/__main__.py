@@ -47,8 +47,12 @@ def machine_lines() -> list[str]:
                 break
     except OSError:
         pass
+    load = os.getloadavg()
     return [
         f"- date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
+        f"- load average at the start (1, 5, 15 min): {load[0]:.1f}, {load[1]:.1f}, "
+        f"{load[2]:.1f}; above the core count, other jobs shared the machine and absolute "
+        "times are inflated (ratios come from alternating runs in the same run)",
         f"- machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}",
         f"- python {platform.python_version()}, numpy {np.__version__}, "
         f"onnxruntime {onnxruntime.__version__}",
