@@ -62,7 +62,8 @@ class _Scheduler:
         self.done: list[Future] = []
         self.fit_over = False
         self.any_result = False
-        self.lock = threading.Lock()
+        # Re-entrant: a future already done when its callback is added runs it right here.
+        self.lock = threading.RLock()
 
     def frame_settled(self, index: int) -> None:
         with self.lock:
