@@ -82,6 +82,8 @@ def test_later_stage_and_status_see_a_changed_input(image_dir: Path, tmp_path: P
     assert (st.done, st.missing, st.stale) == (11, 1, 1)
     # Export and the other readers skip it as a gap, not serve it.
     assert not Freshness(wd).current("double", 4)
+    assert wd.read_current("double", 4, ("double",)) is None
+    assert wd.read_current("double", 3, ("double",)) is not None
     # Frame 4 of toy fails now: double's recompute fails and removes its stale result too.
     cv2.imwrite(str(image_dir / "f5.png"), np.zeros((48, 64, 3), np.uint8))
     assert toy_run(image_dir, work, "--force").exit_code == 0

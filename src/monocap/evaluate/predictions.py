@@ -92,11 +92,8 @@ def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predicti
     presence = np.zeros(n)
     fresh = Freshness(work)
     for i, f in enumerate(frames):
-        rec = work.read_frame(stage, int(f), (*STAGE_FIELDS, "fingerprint"))
-        # A stage's record (it has a fingerprint) is scored only while it is current.
-        if rec is not None and "fingerprint" in rec and not fresh.current(stage, int(f)):
-            log.warning("%s frame %d is out of date (its inputs changed); not scored", stage, f)
-            rec = None
+        # A stage's record is scored only while it is current (io.workdir.Freshness).
+        rec = work.read_current(stage, int(f), STAGE_FIELDS, fresh)
         if rec is not None and "keypoints" in rec:
             pts, have = standard_from_groups(
                 rec["keypoints"], [str(g) for g in rec["keypoint_groups"]], rec["keypoint_starts"]

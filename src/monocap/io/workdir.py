@@ -320,6 +320,23 @@ class WorkDir:
             log.warning("ignoring unreadable %s: %s", path, err)
             return None
 
+    def read_current(
+        self,
+        stage: str,
+        index: int,
+        fields: tuple[str, ...] | None = None,
+        fresh: Freshness | None = None,
+    ) -> dict[str, np.ndarray] | None:
+        """:meth:`read_frame`, but None for a stage's record that is out of date
+        (:class:`Freshness`); a file without a fingerprint is not a stage's and is returned."""
+        want = None if fields is None else (*fields, "fingerprint")
+        data = self.read_frame(stage, index, want)
+        if data is not None and "fingerprint" in data:
+            if not (fresh or Freshness(self)).current(stage, index):
+                log.info("%s frame %d is out of date (its inputs changed); not used", stage, index)
+                return None
+        return data
+
     def read_failure(self, stage: str, index: int) -> str | None:
         try:
             return str(json.loads(self.failed_path(stage, index).read_text())["error"])

@@ -19,7 +19,7 @@ import numpy as np
 from monocap.body import load_body_model, skin_mesh
 from monocap.export.sequence import load_sequence
 from monocap.io.sources import Frame, FrameSource
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import Freshness, WorkDir
 from monocap.viz.overlay import draw_mesh
 
 # A keypoint group counts as found when its mean confidence reaches this.
@@ -71,6 +71,7 @@ def frame_rows(work: WorkDir, stage: str | None) -> list[FrameRow]:
     """Rows for the work directory's selected frames; ``stage`` gives errors and jitter."""
     selected = work.read_meta().selected()
     rows = [FrameRow(i) for i in selected]
+    fresh = Freshness(work)  # out-of-date results show as none
     body: dict[int, np.ndarray] = {}  # body keypoints (18, 3) per frame, for the jitter
     for row in rows:
         for s in ("detect", "fit", "refine"):
@@ -88,10 +89,11 @@ def frame_rows(work: WorkDir, stage: str | None) -> list[FrameRow]:
             row.face = _mean_conf(det, "face_conf") >= FOUND
         if stage is None:
             continue
-        rec = work.read_frame(
+        rec = work.read_current(
             stage,
             row.index,
             ("reproj_px", "box_px", "keypoints", "keypoint_starts", "refine_status"),
+            fresh,
         )
         if rec is None:
             continue

@@ -17,7 +17,7 @@ import numpy as np
 from monocap.errors import NoFrames, UsageError
 from monocap.evaluate.groundtruth import INDEX, NAMES, load_ground_truth, standard_from_groups
 from monocap.export.sequence import PARAM_STAGES, load_sequence
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import Freshness, WorkDir
 from monocap.skeleton import KEYPOINT_GROUPS
 
 # Detect record field prefix -> keypoint group, for the groups with their own fields.
@@ -81,8 +81,9 @@ def quality(work: WorkDir, stage: str) -> Quality:
     frames = np.asarray(work.read_meta().selected())
     reproj: dict[str, np.ndarray] = {}
     conf = {g: np.full(len(frames), np.nan) for g in CONF_GROUPS.values()}
+    fresh = Freshness(work)
     for i, f in enumerate(frames):
-        rec = work.read_frame(stage, int(f), ("reproj_groups", "reproj_px"))
+        rec = work.read_current(stage, int(f), ("reproj_groups", "reproj_px"), fresh)
         if rec and "reproj_px" in rec:
             for g, e in zip(rec["reproj_groups"], rec["reproj_px"], strict=True):
                 reproj.setdefault(str(g), np.full(len(frames), np.nan))[i] = float(e)
