@@ -51,8 +51,6 @@ class StageContext:
     # clear: run_stage records what a frame's fingerprint read, so `status` can tell later
     # whether those inputs are still the ones the result was made from.
     reads: dict[tuple[str, int], str] = field(default_factory=dict, compare=False, repr=False)
-    # (stage, index) -> whether that result is current (io.workdir.Freshness), asked once.
-    checked: dict[tuple[str, int], bool] = field(default_factory=dict, compare=False, repr=False)
 
     def load(
         self, stage: str, index: int, fields: tuple[str, ...] | None = None
@@ -60,7 +58,9 @@ class StageContext:
         """Another stage's result for frame ``index``: None when absent, unreadable, or out
         of date (made from results that changed since: a later stage must not build on it)."""
         data = self.work.read_frame(stage, index, fields)
-        if data is None or not Freshness(self.work, known=self.checked).current(stage, index):
+        # Asked anew each time (no cache): with `run --jobs` an earlier stage may rewrite a
+        # result while a later one runs.
+        if data is None or not Freshness(self.work).current(stage, index):
             return None
         if "fingerprint" in data:
             self.reads[(stage, index)] = str(data["fingerprint"])

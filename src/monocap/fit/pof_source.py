@@ -136,6 +136,9 @@ class WindowLifter:
                 head = ctx.load("detect", i, ("fingerprint",))
                 fp = "missing" if head is None else str(head["fingerprint"])
                 self._fingerprints[i] = fp
+            elif fp != "missing":
+                # Cached, yet one of this frame's inputs: recorded as its upstream (status).
+                ctx.reads[("detect", i)] = fp
             parts.append(fp)
         return ",".join(parts)
 
