@@ -15,6 +15,7 @@ every clip in OUT of that selection, the glitch counts and the speed of this run
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import sys
@@ -28,7 +29,7 @@ from monocap.errors import MonocapError
 from monocap.io.npz import write_json_atomic
 from monocap.mocap import glitches
 from monocap.mocap.cmu import CMU_JOINTS, clip_names, load_clip, parse_clip_name
-from monocap.mocap.retarget import load_retargeted, retarget_clip, save_retargeted
+from monocap.mocap.retarget import clip_flags, load_retargeted, retarget_clip, save_retargeted
 from monocap.mocap.split import Split, split_of
 
 log = logging.getLogger("retarget_cmu")
@@ -54,6 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--step", type=int, default=1, help="retarget every N-th frame")
     ap.add_argument("--clips", nargs="*", help="clip names (e.g. 02_01) instead of a split")
     ap.add_argument("--min-frames", type=int, default=2, help="skip shorter clips")
+    ap.add_argument(
+        "--reflag",
+        action="store_true",
+        help="recompute the glitch flags of clips already in OUT (no retargeting)",
+    )
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if args.step < 1:
@@ -73,7 +79,12 @@ def main(argv: list[str] | None = None) -> int:
         path = args.out / f"{name}.npz"
         subject = parse_clip_name(name)[0]
         if path.exists():
-            shapes.setdefault(subject, load_retargeted(path).phi)
+            old = load_retargeted(path)
+            shapes.setdefault(subject, old.phi)
+            if args.reflag:
+                clip = load_clip(args.data, name)
+                flags = clip_flags(clip, old.frames, old.joint_error_mm)
+                save_retargeted(path, dataclasses.replace(old, flags=flags))
             continue
         try:
             clip = load_clip(args.data, name)
@@ -134,7 +145,7 @@ def summarise(args, names: list[str], done: int, frames: int, seconds: float) ->
             "clips": done,
             "frames": frames,
             "seconds": round(seconds, 1),
-            "ms_per_frame": round(1000 * seconds / max(frames, 1), 2),
+            "ms_per_frame": round(1000 * seconds / frames, 2) if frames else None,
         },
     }
     tag = args.split or "clips"

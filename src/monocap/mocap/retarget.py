@@ -397,9 +397,7 @@ def retarget_clip(
         theta[i], trans[i] = params.theta, params.t
         p = bk.points_forward(model, params, prob.plan.points)[: prob.n_pos]
         error[i, prob.pos_cmu] = 1000.0 * np.linalg.norm(p - tg.positions, axis=-1)
-    flags = glitches.glitch_flags(clip.positions[frames], clip.rotations[frames])
-    limbs = [CMU_JOINTS.index(n) for n in POSITIONS if POSITIONS[n][1] >= 1.0]
-    flags[np.nanmax(error[:, limbs], axis=1) > POOR_FIT_MM] |= glitches.POOR_FIT
+    flags = clip_flags(clip, frames, error)
     return RetargetedClip(
         name=clip.name,
         subject=clip.subject,
@@ -412,6 +410,16 @@ def retarget_clip(
         joint_error_mm=error,
         flags=flags,
     )
+
+
+def clip_flags(clip: CmuClip, frames: np.ndarray, error_mm: np.ndarray) -> np.ndarray:
+    """Glitch bits ``(F,) uint8`` of the stored ``frames`` of ``clip``: the data's glitches
+    found at the full frame rate (a step of several frames is no glitch when it turns a
+    foot 45 degrees), then :data:`glitches.POOR_FIT` from the fit's ``error_mm (F, 21)``."""
+    flags = glitches.glitch_flags(clip.positions, clip.rotations)[frames]
+    limbs = [CMU_JOINTS.index(n) for n in POSITIONS if POSITIONS[n][1] >= 1.0]
+    flags[np.nanmax(error_mm[:, limbs], axis=1) > POOR_FIT_MM] |= glitches.POOR_FIT
+    return flags
 
 
 def _far(a: _Targets, b: _Targets, metres: float = 0.3) -> bool:

@@ -1,0 +1,130 @@
+"""Scale on synthetic sequences of retargeted CMU clips: root position and stature errors.
+
+Usage::
+
+    python tools/scale_check.py --clips build/cmu-retarget/validation-s3 --out build/scale \
+        --cases 35_01:front:640x360 113_05:three-quarter:1280x720 ... [--frames 24]
+
+For each case (clip:view:size) it renders ``monocap synth --motion CLIP.npz`` (a random
+adult shape, seeded by the case's position), runs ``monocap detect``, then ``monocap fit``
+two ways (``--pose-prior`` as given): with the adult-centred shape prior, and with
+``--height`` = the true stature. It prints, per case and on average, the root
+position error (mm, the model root joint's distance from the truth in camera coordinates,
+mean over the frames), the fitted stature's error (cm) and body MPJPE / PA-MPJPE from
+``monocap eval``. Refuses clips of test subjects: choices are made on validation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from monocap.body import load_body_model
+from monocap.fit.stature import stature
+from monocap.mocap.cmu import parse_clip_name
+from monocap.mocap.split import Split, split_of
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def monocap(*args: str) -> str:
+    cmd = [sys.executable, "-m", "monocap.cli.app", *args]
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env=env, check=False)
+    if res.returncode != 0:
+        raise SystemExit(f"{' '.join(args)} failed ({res.returncode}):\n{res.stderr[-2000:]}")
+    return res.stdout
+
+
+def root_error_mm(gt: dict, fit_dir: Path) -> float:
+    errs = []
+    for f in gt["frames"]:
+        path = fit_dir / f"{int(f):06d}.npz"
+        if path.is_file():
+            with np.load(path, allow_pickle=False) as d:
+                errs.append(np.linalg.norm(d["joints"][0] - gt["joints"][int(f), 0]))
+    return 1000.0 * float(np.mean(errs)) if errs else float("nan")
+
+
+def scores(work: Path, gt_dir: Path) -> dict:
+    monocap("eval", str(work), "--gt", str(gt_dir), "--out", str(work / "eval.json"))
+    body = json.loads((work / "eval.json").read_text())["groups"]["body"]
+    return {"mpjpe_mm": body.get("mpjpe_mm"), "pa_mpjpe_mm": body.get("pa_mpjpe_mm")}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--clips", type=Path, required=True, help="folder of retargeted clips")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--cases", nargs="+", required=True, help="CLIP:VIEW:WxH")
+    ap.add_argument("--frames", type=int, default=24)
+    ap.add_argument("--fps", type=float, default=12.0)
+    ap.add_argument("--pose-prior", default="anatomical")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    model = load_body_model()
+    results = {}
+    for n, case in enumerate(args.cases):
+        clip, view, size = case.split(":")
+        subject, name = parse_clip_name(clip)
+        if split_of(subject) is Split.TEST:
+            raise SystemExit(f"{clip}: a test subject; tune on validation subjects only")
+        seq = args.out / f"{name}-{view}-{size}"
+        clip_dir, gt_dir = seq / "clip", seq / "clip"
+        if not (clip_dir / "gt.npz").is_file():
+            monocap(
+                "synth", str(clip_dir), "--motion", str(args.clips / f"{name}.npz"),
+                "--frames", str(args.frames), "--fps", str(args.fps), "--view", view,
+                "--size", size, "--seed", str(n), "--travel", "pan", "--format", "jpg",
+            )  # fmt: skip
+        with np.load(clip_dir / "gt.npz", allow_pickle=False) as d:
+            gt = {k: d[k] for k in ("frames", "joints", "phi")}
+        true_h = stature(model, gt["phi"].astype(np.float64))
+        work = seq / "work"
+        if not (work / "detect").is_dir() or not any((work / "detect").glob("*.npz")):
+            monocap(
+                "detect", str(clip_dir / "frames"), "--out", str(work), "--quiet",
+                "--intrinsics", str(clip_dir / "camera.json"), "--fps", str(args.fps),
+            )  # fmt: skip
+        row = {"true_stature_m": round(true_h, 3)}
+        for label, extra in (("adult prior", []), ("--height", ["--height", f"{true_h:.4f}"])):
+            monocap("fit", str(work), "--quiet", "--force", "--pose-prior", args.pose_prior, *extra)
+            with np.load(work / "fit" / "shape.npz", allow_pickle=False) as d:
+                got_h = float(d["stature_m"])
+            row[label] = {
+                "root_error_mm": round(root_error_mm(gt, work / "fit"), 0),
+                "stature_error_cm": round(100 * (got_h - true_h), 1),
+                **scores(work, gt_dir),
+            }
+        results[case] = row
+        print(case, json.dumps(row), file=sys.stderr)
+    print("| case | true stature (m) | root error, adult prior (mm) | stature error (cm) | "
+          "root error, --height (mm) | body MPJPE / PA-MPJPE, --height (mm) |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    for case, r in results.items():
+        a, h = r["adult prior"], r["--height"]
+        print(
+            f"| {case} | {r['true_stature_m']} | {a['root_error_mm']:.0f} | "
+            f"{a['stature_error_cm']} | {h['root_error_mm']:.0f} | "
+            f"{h['mpjpe_mm']:.0f} / {h['pa_mpjpe_mm']:.0f} |"
+        )
+    mean = {
+        k: float(np.mean([r[lab][k] for r in results.values()]))
+        for lab in ("adult prior",)
+        for k in ("root_error_mm",)
+    }
+    mean_h = float(np.mean([r["--height"]["root_error_mm"] for r in results.values()]))
+    print(f"| **mean** | | {mean['root_error_mm']:.0f} | | {mean_h:.0f} | |")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
