@@ -21,6 +21,7 @@ from monocap.fit import synthetic
 from monocap.fit.init import initial_params
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import build_problem
+from monocap.fit.pose_prior import with_pose_prior
 from monocap.fit.solver import default_stages, fit_frame
 
 INTR = (1000.0, 1000.0, 640.0, 360.0)
@@ -45,8 +46,11 @@ def _sequence(model, seed: int = 0) -> list[BodyParams]:
     ]
 
 
-def _run(km, truths, jacobian: str) -> tuple[list[float], list[float], int]:
-    """Per-frame seconds (warm frames), root-aligned MPJPE (m) and residual evaluations."""
+def _run(
+    km, truths, jacobian: str, prior: str = "anatomical"
+) -> tuple[list[float], list[float], int]:
+    """Per-frame seconds (warm frames), root-aligned MPJPE (m) and residual evaluations;
+    ``prior``: the pose prior (monocap.fit.pose_prior)."""
     model = km.model
     stages = default_stages(tuple(model.joint_groups))
     used = sorted({int(j) for b in model.prior.values() for j in b.joints} | {0})
@@ -57,6 +61,7 @@ def _run(km, truths, jacobian: str) -> tuple[list[float], list[float], int]:
             km, truth, INTR, np.random.default_rng(k), noise_px=2.0, noise_deg=5.0
         )
         problem = build_problem(meas, INTR, model.prior, (1280, 720))
+        problem = with_pose_prior(problem, model, prior)
         t0 = time.process_time()
         init = previous if previous is not None else initial_params(km, meas, INTR)
         fit = fit_frame(problem, km, init, stages, warm=previous is not None, jacobian=jacobian)
@@ -107,7 +112,9 @@ def run() -> list[str]:
     _run(km, truths[:2], "analytic")  # warm caches (Jacobian plans) before timing
     t_a, e_a, n_a = _run(km, truths, "analytic")
     t_f, e_f, n_f = _run(km, truths, "finite")
+    t_l, e_l, n_l = _run(km, truths, "analytic", "learned")
     ms_a, ms_f = 1000 * float(np.median(t_a)), 1000 * float(np.median(t_f))
+    ms_l = 1000 * float(np.median(t_l))
     return [
         "## fit: per-frame LM on the default body model",
         "",
@@ -120,8 +127,12 @@ def run() -> list[str]:
         "|---|---|---|---|",
         f"| analytic (shipped) | {ms_a:.1f} | {n_a / len(t_a):.0f} | {1000 * np.mean(e_a):.1f} |",
         f"| finite differences | {ms_f:.1f} | {n_f / len(t_f):.0f} | {1000 * np.mean(e_f):.1f} |",
+        f"| analytic, `--pose-prior learned` | {ms_l:.1f} | {n_l / len(t_l):.0f} | "
+        f"{1000 * np.mean(e_l):.1f} |",
         "",
-        f"Analytic is {ms_f / ms_a:.1f}x faster than finite differences on the same objective.",
+        f"Analytic is {ms_f / ms_a:.1f}x faster than finite differences on the same objective. "
+        "(The poses are drawn from the anatomical prior, which the learned one finds "
+        "unusual: its MPJPE here says nothing of its accuracy, docs/fit.md does.)",
         "",
         f"The lifter (`--pof-source lifter` or `both`, docs/lifter.md) adds "
         f"{_lifter_ms(km, truths):.2f} CPU ms per frame (one window: normalisation, network, "
