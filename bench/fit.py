@@ -125,9 +125,10 @@ def run() -> list[str]:
         "| Jacobian | CPU ms per frame | LM residual evaluations per frame (FD ones not counted) "
         "| MPJPE mm (root-aligned) |",
         "|---|---|---|---|",
-        f"| analytic (shipped) | {ms_a:.1f} | {n_a / len(t_a):.0f} | {1000 * np.mean(e_a):.1f} |",
+        f"| analytic, `--pose-prior anatomical` | {ms_a:.1f} | {n_a / len(t_a):.0f} | "
+        f"{1000 * np.mean(e_a):.1f} |",
         f"| finite differences | {ms_f:.1f} | {n_f / len(t_f):.0f} | {1000 * np.mean(e_f):.1f} |",
-        f"| analytic, `--pose-prior learned` | {ms_l:.1f} | {n_l / len(t_l):.0f} | "
+        f"| analytic, `--pose-prior learned` (default) | {ms_l:.1f} | {n_l / len(t_l):.0f} | "
         f"{1000 * np.mean(e_l):.1f} |",
         "",
         f"Analytic is {ms_f / ms_a:.1f}x faster than finite differences on the same objective. "

@@ -7,8 +7,9 @@ Usage::
 
 For each case (clip:view:size) it renders ``monocap synth --motion CLIP.npz`` (a random
 adult shape, seeded by the case's position), runs ``monocap detect``, then ``monocap fit``
-two ways (``--pose-prior`` as given): with the adult-centred shape prior, and with
-``--height`` = the true stature. It prints, per case and on average, the root
+three ways (``--pose-prior`` as given): with the template's shape (1.84 m, where the
+shape prior used to be centred), with the adult-centred shape prior, and with ``--height`` =
+the true stature. It prints, per case and on average, the root
 position error (mm, the model root joint's distance from the truth in camera coordinates,
 mean over the frames), the fitted stature's error (cm) and body MPJPE / PA-MPJPE from
 ``monocap eval``. Refuses clips of test subjects: choices are made on validation.
@@ -27,6 +28,7 @@ import numpy as np
 
 from monocap.body import load_body_model
 from monocap.fit.stature import stature
+from monocap.io.npz import write_npz
 from monocap.mocap.cmu import parse_clip_name
 from monocap.mocap.split import Split, split_of
 
@@ -93,7 +95,14 @@ def main(argv: list[str] | None = None) -> int:
                 "--intrinsics", str(clip_dir / "camera.json"), "--fps", str(args.fps),
             )  # fmt: skip
         row = {"true_stature_m": round(true_h, 3)}
-        for label, extra in (("adult prior", []), ("--height", ["--height", f"{true_h:.4f}"])):
+        template = seq / "template-shape.npz"  # the 1.84 m template: the old prior's centre
+        write_npz(template, {"phi": np.zeros(model.n_shape, np.float32)})
+        variants = (
+            ("template", ["--shape", str(template)]),
+            ("adult prior", []),
+            ("--height", ["--height", f"{true_h:.4f}"]),
+        )
+        for label, extra in variants:
             monocap("fit", str(work), "--quiet", "--force", "--pose-prior", args.pose_prior, *extra)
             with np.load(work / "fit" / "shape.npz", allow_pickle=False) as d:
                 got_h = float(d["stature_m"])
@@ -104,23 +113,24 @@ def main(argv: list[str] | None = None) -> int:
             }
         results[case] = row
         print(case, json.dumps(row), file=sys.stderr)
-    print("| case | true stature (m) | root error, adult prior (mm) | stature error (cm) | "
-          "root error, --height (mm) | body MPJPE / PA-MPJPE, --height (mm) |")  # fmt: skip
-    print("|---|---|---|---|---|---|")
+    print(
+        "| case | true stature (m) | root error (mm): template / adult prior / --height | "
+        "stature error (cm): template / adult prior | body MPJPE / PA-MPJPE, --height (mm) |"
+    )
+    print("|---|---|---|---|---|")
     for case, r in results.items():
-        a, h = r["adult prior"], r["--height"]
+        t, a, h = r["template"], r["adult prior"], r["--height"]
         print(
-            f"| {case} | {r['true_stature_m']} | {a['root_error_mm']:.0f} | "
-            f"{a['stature_error_cm']} | {h['root_error_mm']:.0f} | "
+            f"| {case} | {r['true_stature_m']} | {t['root_error_mm']:.0f} / "
+            f"{a['root_error_mm']:.0f} / {h['root_error_mm']:.0f} | "
+            f"{t['stature_error_cm']} / {a['stature_error_cm']} | "
             f"{h['mpjpe_mm']:.0f} / {h['pa_mpjpe_mm']:.0f} |"
         )
-    mean = {
-        k: float(np.mean([r[lab][k] for r in results.values()]))
-        for lab in ("adult prior",)
-        for k in ("root_error_mm",)
-    }
-    mean_h = float(np.mean([r["--height"]["root_error_mm"] for r in results.values()]))
-    print(f"| **mean** | | {mean['root_error_mm']:.0f} | | {mean_h:.0f} | |")
+    mean = [
+        float(np.mean([r[lab]["root_error_mm"] for r in results.values()]))
+        for lab in ("template", "adult prior", "--height")
+    ]
+    print(f"| **mean** | | {mean[0]:.0f} / {mean[1]:.0f} / {mean[2]:.0f} | | |")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + "\n")
     return 0

@@ -42,9 +42,14 @@ def _errors(model, km, truth, fitted) -> np.ndarray:
     return np.linalg.norm((a - a[0]) - (b - b[0]), axis=1)[used]
 
 
+# These poses are drawn from the anatomical prior, so these tests fit with it; the learned
+# prior (the default) is for real poses (docs/fit.md, "Pose prior").
+ANATOMICAL = FitSettings(pose_prior="anatomical")
+
+
 def _fit(km, truth, settings=None, **noise):
     meas = synthetic.synthetic_measurements(km, truth, INTR, np.random.default_rng(9), **noise)
-    return fit_measurements(km, meas, INTR, (1280, 720), truth.phi, settings or FitSettings())[0]
+    return fit_measurements(km, meas, INTR, (1280, 720), truth.phi, settings or ANATOMICAL)[0]
 
 
 def test_exact_data_within_10mm(default):
@@ -74,10 +79,10 @@ def test_missing_keypoints_and_pof_matters(default):
     truth = prior_pose(model, 1)
     fit = _fit(km, truth, drop=0.3)
     assert fit.converged and _errors(model, km, truth, fit.params).mean() < 0.03
-    no_pof = FitSettings(weights=Weights(pof_body=0.0, pof_hand=0.0))
+    no_pof = FitSettings(weights=Weights(pof_body=0.0, pof_hand=0.0), pose_prior="anatomical")
     a = km.joints(truth)
     z = []
-    for settings in (FitSettings(), no_pof):
+    for settings in (ANATOMICAL, no_pof):
         b = km.joints(_fit(km, truth, settings).params)
         z.append(np.abs((a[:, 2] - a[0, 2]) - (b[:, 2] - b[0, 2])).mean())
     assert z[1] > 2 * z[0], z

@@ -90,7 +90,7 @@ def fit_options(
     upper_body: UpperBodyOpt = UpperBody.auto,
     shape_frames: ShapeFramesOpt = 8,
     shape_weight: ShapeWeightOpt = 1000.0,
-    pose_prior: PosePriorOpt = PosePrior.anatomical,
+    pose_prior: PosePriorOpt = PosePrior.learned,
     height: HeightOpt = None,
     pof_source: PofSourceOpt = FitOptions.pof_source,
     lifter_weight: LifterWeightOpt = 1.0,

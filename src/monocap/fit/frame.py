@@ -39,7 +39,7 @@ class FitSettings:
     upper_body: str = "auto"
     weights: terms.Weights = field(default_factory=terms.Weights)
     max_nfev: int = 100
-    pose_prior: str = "anatomical"  # monocap.fit.pose_prior.POSE_PRIORS
+    pose_prior: str = "learned"  # monocap.fit.pose_prior.POSE_PRIORS; measured best (docs/fit.md)
     height: float | None = None  # the subject's stature when known, metres (fit.stature)
     # Where the body's POF targets come from (monocap.fit.pof_source), and the factor on the
     # lifter's confidences against MediaPipe's.

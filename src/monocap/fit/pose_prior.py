@@ -4,18 +4,22 @@
 ``learned``: the Gaussian mixture learned from CMU motion capture
 (:mod:`monocap.body.mixture`) over the joints it covers, the anatomical Gaussian kept for
 the body joints it leaves out (root rows are zero anyway; clavicles, toes). ``both``: the
-mixture added to the full anatomical prior. The soft joint limits are unaffected.
+mixture added to the full anatomical prior. A body model without the mixture's joints (the
+mixture was learned on the default model's rig) keeps the anatomical prior.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import numpy as np
 
 from monocap.body.mixture import PoseMixture, load_mixture
 from monocap.body.model import BodyModel, PriorBlock
 from monocap.fit.objective import FrameProblem
+
+log = logging.getLogger(__name__)
 
 POSE_PRIORS: tuple[str, ...] = ("anatomical", "learned", "both")
 
@@ -40,6 +44,11 @@ def with_pose_prior(
     if choice == "anatomical":
         return problem
     mix = load_mixture() if mixture is None else mixture
+    if not set(mix.joint_names) <= set(model.joint_names):
+        # Learned on the default model's rig: another rig (adam, a test model) keeps the
+        # anatomical prior.
+        log.debug("model %r lacks the learned prior's joints: anatomical prior", model.name)
+        return problem
     joints = tuple(int(j) for j in mix.joints(model))
     priors = dict(problem.priors)
     if choice == "learned" and "body" in priors:

@@ -56,7 +56,7 @@ class FitOptions:
     upper_body: UpperBody = UpperBody.auto
     shape_frames: int = 8
     shape_weight: float = 1000.0
-    pose_prior: PosePrior = PosePrior.anatomical
+    pose_prior: PosePrior = PosePrior.learned
     height: float | None = None
     pof_source: PofSource = PofSource(DEFAULT_POF_SOURCE)
     lifter_weight: float = 1.0
