@@ -83,6 +83,16 @@ def _stage(root: Path, n_frames: int, size: tuple[int, int]) -> dict:
             return out
 
         setattr(owner, name, wrapped)
+    chunk_rss: list[float] = []  # resident memory after each chunk (Linux /proc), MB
+    solve_chunk = st._solve_chunk
+
+    def sampled(*a, **kw):
+        out = solve_chunk(*a, **kw)
+        with open("/proc/self/statm") as fh:
+            chunk_rss.append(int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20)
+        return out
+
+    st._solve_chunk = sampled
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0, c0 = time.perf_counter(), time.process_time()
     run_stage(st, ctx, meta.selected(), force=True, progress=False)
@@ -108,6 +118,7 @@ def _stage(root: Path, n_frames: int, size: tuple[int, int]) -> dict:
         "ms_parts": {k: 1000 * sum(v) / n_frames for k, v in parts.items()},
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "rss_before_mb": rss0 / 1024,
+        "chunk_rss_mb": chunk_rss,
         "accel": {k: metrics.accel_error(p, gt) for k, p in pts.items()},
         "mpjpe": {k: metrics.mpjpe(p, gt, None) for k, p in pts.items()},
         "pa_mpjpe": {k: metrics.pa_mpjpe(p, gt) for k, p in pts.items()},
@@ -143,7 +154,7 @@ def _run_child(n_frames: int, size: tuple[int, int] = SIZE) -> dict:
 
 def run() -> list[str]:
     r = _run_child(N_FRAMES)
-    mem = [_run_child(n, size)["peak_rss_mb"] for n, size in MEMORY_RUNS]
+    mem = [_run_child(n, size) for n, size in MEMORY_RUNS]
     s = r["ms_parts"]
     stages = ("fit", "butterworth", "refine")
 
@@ -164,7 +175,10 @@ def run() -> list[str]:
         f"| synthetic image + Farneback flow (forward + backward), ms | {s['flow']:.1f} |",
         f"| window solve (sparse LM), ms | {s['solve']:.1f} |",
         f"| peak memory of the stage's process, {MEMORY_RUNS[0][0]} -> {MEMORY_RUNS[1][0]} "
-        f"frames at 640x360 (MB) | {mem[0]:.0f} -> {mem[1]:.0f} |",
+        f"frames at 640x360 (MB) | {mem[0]['peak_rss_mb']:.0f} -> {mem[1]['peak_rss_mb']:.0f} |",
+        f"| resident memory after each chunk, {MEMORY_RUNS[1][0]} frames (MB) | "
+        + ", ".join(f"{v:.0f}" for v in mem[1]["chunk_rss_mb"])
+        + " |",
         "",
         "| body keypoints | fit | fit + Butterworth 6 Hz | refine |",
         "|---|---:|---:|---:|",
