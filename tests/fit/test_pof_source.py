@@ -116,6 +116,10 @@ def test_window_enters_the_fingerprint_and_the_measurements(work, km):
     assert half >= 1
     fp_both, fp_mp = both.input_fingerprint(ctx, 5), mp.input_fingerprint(ctx, 5)
     assert "lifter_digest" in both.settings() and "lifter_digest" not in mp.settings()
+    # Every frame of the window is recorded as an input of frame 6, cached or not.
+    ctx.reads.clear()
+    both.input_fingerprint(ctx, 6)
+    assert {("detect", j) for j in range(6 - half, 7 + half)} <= set(ctx.reads)
     rec = work.read_frame("detect", 5 + half)
     work.write_frame("detect", 5 + half, {**rec, "fingerprint": "changed"})
     fresh = FitStage(km, "human", shape, FitSettings(pof_source="both"))

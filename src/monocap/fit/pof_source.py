@@ -45,8 +45,8 @@ class PofSource(str, enum.Enum):
 
 
 POF_SOURCES: tuple[str, ...] = tuple(s.value for s in PofSource)
-# MediaPipe until the lifter is measured on VALIDATION sequences (docs/fit.md, "POF sources").
-DEFAULT_POF_SOURCE = PofSource.mediapipe.value
+# Chosen on VALIDATION sequences (docs/fit.md, "POF sources": the lifter alone measured best).
+DEFAULT_POF_SOURCE = PofSource.lifter.value
 # The detect fields the lifter reads from every frame of its window.
 LIFT_FIELDS: tuple[str, ...] = ("body_xy", "body_conf", "feet_xy", "feet_conf")
 _CACHE_FRAMES = 64
