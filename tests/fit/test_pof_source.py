@@ -76,9 +76,10 @@ def test_window_inputs_mask_missing_frames():
         "feet_xy": np.ones((2, 3, 2), np.float32),
         "feet_conf": np.ones((2, 3), np.float32),
     }
-    uv, conf = window_inputs([None, rec, {"body_xy": rec["body_xy"]}])
-    assert uv.shape == (3, nz.N_KEYPOINTS, 2)
-    assert np.isnan(uv[0]).all() and not conf[0].any() and not conf[2].any()
+    broken = [{**rec, "body_xy": np.ones((5, 2))}, {**rec, "feet_conf": np.array(["x"] * 6)}]
+    uv, conf = window_inputs([None, rec, {"body_xy": rec["body_xy"]}, *broken])
+    assert uv.shape == (5, nz.N_KEYPOINTS, 2)
+    assert np.isnan(uv[0]).all() and not conf[0].any() and not conf[2:].any()
     assert conf[1].all() and np.isfinite(uv[1]).all()
 
 

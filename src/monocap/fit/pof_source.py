@@ -82,12 +82,33 @@ def window_inputs(
     uv = np.full((t, nz.N_KEYPOINTS, 2), np.nan)
     conf = np.zeros((t, nz.N_KEYPOINTS))
     for i, rec in enumerate(records):
-        if rec is None or any(f not in rec for f in LIFT_FIELDS):
-            continue
-        uv[i], conf[i] = nz.stack_keypoints(
-            rec["body_xy"], rec["body_conf"], rec["feet_xy"], rec["feet_conf"]
-        )
+        arrays = _usable(rec)
+        if arrays is not None:
+            uv[i], conf[i] = nz.stack_keypoints(*arrays)
     return uv, conf
+
+
+_LIFT_SHAPES = {"body_xy": (18, 2), "body_conf": (18,), "feet_xy": (2, 3, 2), "feet_conf": (2, 3)}
+
+
+def _usable(rec: dict[str, np.ndarray] | None) -> list[np.ndarray] | None:
+    """The four LIFT_FIELDS of a detect record as float arrays, or None when any is absent,
+    not numeric or of the wrong shape: a broken neighbour is masked, it fails no frame."""
+    if rec is None:
+        return None
+    out = []
+    for name in LIFT_FIELDS:
+        value = rec.get(name)
+        if value is None:
+            return None
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        if arr.shape != _LIFT_SHAPES[name]:
+            return None
+        out.append(arr)
+    return out
 
 
 @lru_cache(maxsize=4)

@@ -127,7 +127,7 @@ def normalise(
     and ``ok (...,) bool``: whether the window had a box (the others hold zeros).
     """
     uv = np.asarray(uv, np.float64)
-    conf = np.nan_to_num(np.asarray(conf, np.float64), nan=0.0)
+    conf = np.clip(np.nan_to_num(np.asarray(conf, np.float64), nan=0.0), 0.0, 1.0)
     intr = np.asarray(intrinsics, np.float64)
     lead = uv.shape[:-3]
     t = uv.shape[-3]
