@@ -31,6 +31,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from monocap.io.sources import count_video_frames
+
 ROOT = Path(__file__).resolve().parent.parent
 CLIP = Path("pose2sim-single") / "cam01.mp4"
 PEER_ENV = ROOT / "build" / "bench-mediapipe"
@@ -187,17 +189,6 @@ def stages(clip: Path, tmp: Path, frames: int, detect: Proc | None) -> list[str]
     return lines
 
 
-def frame_count(clip: Path) -> int:
-    import cv2
-
-    cap = cv2.VideoCapture(str(clip))
-    n = 0
-    while cap.grab():
-        n += 1
-    cap.release()
-    return n
-
-
 def run() -> list[str]:
     clip = find_clip()
     if clip is None:
@@ -206,7 +197,7 @@ def run() -> list[str]:
             "",
             f"Not measured: {CLIP} not found (set MONOCAP_BENCH_DATA to the data folder).",
         ]
-    frames = frame_count(clip)
+    frames = count_video_frames(clip)
     with tempfile.TemporaryDirectory() as tmp:
         try:
             peer = peer_python()

@@ -215,6 +215,16 @@ def _check_pixels(size: tuple[int, int], name: str, max_pixels: int) -> None:
         )
 
 
+def count_video_frames(path: Path) -> int:
+    """Frames of a video counted by grabbing each (a container's own count can be wrong)."""
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    while cap.grab():
+        n += 1
+    cap.release()
+    return n
+
+
 class VideoSource(FrameSource):
     """A video file decoded by OpenCV, streamed; skipped frames are grabbed, not decoded."""
 
@@ -238,7 +248,7 @@ class VideoSource(FrameSource):
         finally:
             cap.release()
         if count <= 0 or count > MAX_FRAMES:
-            count = self._count_by_decoding(path)
+            count = count_video_frames(path)
         self.info = SourceInfo(
             kind="video",
             path=str(path),
@@ -247,15 +257,6 @@ class VideoSource(FrameSource):
             image_size=(int(first.shape[1]), int(first.shape[0])),
             fingerprint=_file_digest(path),
         )
-
-    @staticmethod
-    def _count_by_decoding(path: Path) -> int:
-        cap = cv2.VideoCapture(str(path))
-        n = 0
-        while cap.grab():
-            n += 1
-        cap.release()
-        return n
 
     def frame_name(self, index: int) -> str:
         return f"{self.path.name}#{index}"
