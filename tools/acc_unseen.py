@@ -96,14 +96,17 @@ def score(kind: str, f: dict[str, np.ndarray]) -> np.ndarray:
     return np.where(ok, val, inf)
 
 
-def pick_segments(data: Path) -> dict[str, tuple[str, int]]:
-    """For each kind, the best ``(clip name, first frame)`` among the test subjects."""
+def pick_segments(
+    data: Path, subjects: tuple[str, ...] | None = None
+) -> dict[str, tuple[str, int]]:
+    """For each kind, the best ``(clip name, first frame)`` among ``subjects`` (default the
+    test subjects; tools/val_sequences.py passes the validation subjects)."""
     from monocap.mocap.cmu import clip_names, load_clip, subject_file
     from monocap.mocap.split import TEST_SUBJECTS
 
     best: dict[str, tuple[float, str, int]] = {}
     kinds = sorted({k for k, *_ in PLAN})
-    for subject in TEST_SUBJECTS:
+    for subject in TEST_SUBJECTS if subjects is None else subjects:
         path = subject_file(data, subject)
         if not path.is_file():
             continue

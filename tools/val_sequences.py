@@ -1,0 +1,179 @@
+"""Validation sequences for choices: CMU clips of the VALIDATION subjects rendered by
+``monocap synth``, detected once, then fitted (and refined) under any options and scored.
+
+tools/accuracy.py measures on the test subjects, which no choice may see; this tool is its
+twin on ``monocap.mocap.split.VALIDATION_SUBJECTS`` for choosing defaults and weights. The
+segments are picked by the same motion statistics as the unseen section
+(tools/acc_unseen.py ``pick_segments``), in the same views and sizes, plus two upper-body
+framings (webcam-like shots) and a front walk::
+
+    python tools/val_sequences.py prepare --out build/val           # synth + detect, once
+    python tools/val_sequences.py score build/val --name lifter -- --pof-source lifter
+    python tools/val_sequences.py score build/val --name mp --refine -- --pof-source mediapipe
+
+``prepare`` writes ``OUT/<label>/clip`` (the render and gt.npz) and ``OUT/<label>/work``
+(meta.json and detect/). ``score`` fits a copy of each work directory that shares its
+detections (``OUT/<label>/<name>/``) with the fit options after ``--`` (and refines it
+with ``--refine-options`` when ``--refine``), scores fit, fit + 6 Hz Butterworth and refine
+against gt.npz, prints a Markdown table (body MPJPE / PA-MPJPE / root error / acceleration
+error, mm) and writes ``OUT/<name>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import shutil
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from acc_common import REPO, mean, monocap
+from acc_synthetic import Sequence, butterworth_eval
+from acc_unseen import FPS, PLAN, WINDOW, pick_segments, retarget_segment
+
+# (kind, view, size, travel, framing): the unseen plan, two upper-body shots, a front walk.
+VAL_PLAN: tuple[tuple[str, str, str, str, str], ...] = (
+    *((k, v, s, t, "full") for k, v, s, t in PLAN),
+    ("reach", "front", "640x360", "keep", "upper"),
+    ("sit", "three-quarter", "1280x720", "keep", "upper"),
+    ("walk", "front", "640x360", "remove", "full"),
+)
+METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "root_error_mm", "accel_error_mm")
+
+
+def label_of(kind: str, view: str, size: str, framing: str) -> str:
+    upper = "-upper" if framing == "upper" else ""
+    return f"{kind}-{view}{upper}-{size.split('x')[1]}p"
+
+
+def prepare(data: Path, out: Path) -> None:
+    """Pick, retarget, render and detect every validation sequence (skips finished ones)."""
+    from monocap.mocap.split import VALIDATION_SUBJECTS
+
+    out.mkdir(parents=True, exist_ok=True)
+    seg_path = out / "segments.json"
+    if seg_path.is_file():
+        segments = {k: tuple(v) for k, v in json.loads(seg_path.read_text()).items()}
+    else:
+        print("choosing segments on the validation subjects ...", file=sys.stderr)
+        segments = pick_segments(data, VALIDATION_SUBJECTS)
+        seg_path.write_text(json.dumps(segments, indent=1))
+    for i, (kind, view, size, travel, framing) in enumerate(VAL_PLAN):
+        if kind not in segments:
+            continue
+        name, start = segments[kind]
+        label = label_of(kind, view, size, framing)
+        root = out / label
+        if (root / "work" / "detect").is_dir() and (root / "done").is_file():
+            continue
+        motion = out / "motions" / f"{name}_{start}.npz"
+        if not motion.is_file():
+            print(f"retargeting {name} from frame {start} ...", file=sys.stderr)
+            retarget_segment(data, name, start, motion)
+        seq = Sequence(
+            name=label,
+            seed=200 + i,
+            motion=str(motion),
+            view=view,
+            framing=framing,
+            size=size,
+            frames=WINDOW,
+            fps=FPS,
+            travel=travel,
+        )
+        print(f"{label}: synth + detect ...", file=sys.stderr, flush=True)
+        clip, work = root / "clip", root / "work"
+        monocap(
+            *("synth", str(clip), "--frames", str(seq.frames), "--seed", str(seq.seed)),
+            *("--motion", seq.motion, "--view", seq.view, "--framing", seq.framing),
+            *("--size", seq.size, "--fps", f"{seq.fps:g}", "--travel", seq.travel, "--force"),
+        )
+        monocap(
+            *("detect", str(clip / "frames"), "--out", str(work)),
+            *("--intrinsics", str(clip / "camera.json"), "--fps", f"{seq.fps:g}"),
+            *("--force", "-q"),
+        )
+        (root / "done").write_text(json.dumps({"clip": name, "start": start}))
+
+
+def body(path: Path) -> dict:
+    return json.loads(path.read_text())["groups"]["body"]
+
+
+def score_one(root: Path, name: str, fit_opts: list[str], refine_opts: list[str] | None):
+    """Fit (and refine) a copy of ``root/work`` sharing its detections; body scores."""
+    work = root / name
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir()
+    shutil.copy2(root / "work" / "meta.json", work / "meta.json")
+    (work / "detect").symlink_to((root / "work" / "detect").resolve())
+    clip = root / "clip"
+    monocap("fit", str(work), "--force", "-q", *fit_opts)
+    monocap("eval", str(work), "--gt", str(clip), "--in-image-only", "-q")
+    out = {"fit": body(work / "eval.json")}
+    out["butterworth"] = butterworth_eval(work, clip)["groups"]["body"]
+    if refine_opts is not None:
+        monocap("refine", str(work), "--force", "-q", *refine_opts)
+        monocap("eval", str(work), "--gt", str(clip), "--stage", "refine", "--in-image-only", "-q")
+        out["refine"] = body(work / "eval-refine.json")
+    return {stage: {m: round(r[m], 1) for m in METRICS} for stage, r in out.items()}
+
+
+def score(folder: Path, name: str, fit_opts: list[str], refine_opts: list[str] | None) -> dict:
+    roots = sorted(p.parent for p in folder.glob("*/done"))
+    if not roots:
+        raise SystemExit(f"{folder}: no prepared sequences (run `prepare --out {folder}`)")
+    results = {}
+    for root in roots:
+        print(f"{root.name}: {name} ...", file=sys.stderr, flush=True)
+        results[root.name] = score_one(root, name, fit_opts, refine_opts)
+    stages = list(next(iter(results.values())))
+    rows = [f"| sequence | {' | '.join(stages)} |", "|---|" + "---|" * len(stages)]
+
+    def cell(r: dict) -> str:
+        return " / ".join(f"{r[m]:.0f}" for m in METRICS)
+
+    for seq, r in results.items():
+        rows.append(f"| {seq} | " + " | ".join(cell(r[s]) for s in stages) + " |")
+    means = {
+        s: {m: round(mean([r[s][m] for r in results.values()]), 1) for m in METRICS} for s in stages
+    }
+    rows.append("| **mean** | " + " | ".join(cell(means[s]) for s in stages) + " |")
+    print(f"\n{name}: fit {' '.join(fit_opts)}; body MPJPE / PA-MPJPE / root / accel (mm)")
+    print("\n".join(rows))
+    doc = {"fit_options": fit_opts, "refine_options": refine_opts, "sequences": results}
+    (folder / f"{name}.json").write_text(json.dumps({**doc, "mean": means}, indent=1))
+    return means
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    extra: list[str] = []
+    if "--" in argv:
+        i = argv.index("--")
+        argv, extra = argv[:i], argv[i + 1 :]
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("prepare", help="render and detect the validation sequences")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--data", type=Path, default=REPO.parent / "shared" / "data" / "cmu-mocap")
+    s = sub.add_parser("score", help="fit (and refine) under options and score")
+    s.add_argument("folder", type=Path)
+    s.add_argument("--name", required=True, help="a name for this configuration")
+    s.add_argument("--refine", action="store_true", help="also refine and score it")
+    s.add_argument("--refine-options", default="", help="options for refine, one string")
+    args = ap.parse_args(argv)
+    if args.command == "prepare":
+        prepare(args.data, args.out)
+    else:
+        refine = shlex.split(args.refine_options) if args.refine else None
+        score(args.folder, args.name, extra, refine)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
