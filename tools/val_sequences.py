@@ -120,7 +120,12 @@ def score_one(root: Path, name: str, fit_opts: list[str], refine_opts: list[str]
         monocap("refine", str(work), "--force", "-q", *refine_opts)
         monocap("eval", str(work), "--gt", str(clip), "--stage", "refine", "--in-image-only", "-q")
         out["refine"] = body(work / "eval-refine.json")
-    return {stage: {m: round(r[m], 1) for m in METRICS} for stage, r in out.items()}
+    return {stage: {m: _round(r.get(m)) for m in METRICS} for stage, r in out.items()}
+
+
+def _round(value: float | None) -> float | None:
+    """A metric to 0.1 mm; None where eval has none (e.g. no frame scored)."""
+    return None if value is None else round(float(value), 1)
 
 
 def score(folder: Path, name: str, fit_opts: list[str], refine_opts: list[str] | None) -> dict:
@@ -135,13 +140,15 @@ def score(folder: Path, name: str, fit_opts: list[str], refine_opts: list[str] |
     rows = [f"| sequence | {' | '.join(stages)} |", "|---|" + "---|" * len(stages)]
 
     def cell(r: dict) -> str:
-        return " / ".join(f"{r[m]:.0f}" for m in METRICS)
+        return " / ".join("-" if r[m] is None else f"{r[m]:.0f}" for m in METRICS)
+
+    def avg(values: list) -> float | None:
+        got = [v for v in values if v is not None]
+        return _round(mean(got)) if got else None
 
     for seq, r in results.items():
         rows.append(f"| {seq} | " + " | ".join(cell(r[s]) for s in stages) + " |")
-    means = {
-        s: {m: round(mean([r[s][m] for r in results.values()]), 1) for m in METRICS} for s in stages
-    }
+    means = {s: {m: avg([r[s][m] for r in results.values()]) for m in METRICS} for s in stages}
     rows.append("| **mean** | " + " | ".join(cell(means[s]) for s in stages) + " |")
     print(f"\n{name}: fit {' '.join(fit_opts)}; body MPJPE / PA-MPJPE / root / accel (mm)")
     print("\n".join(rows))
