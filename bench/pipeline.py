@@ -1,10 +1,10 @@
 """The whole pipeline (`monocap run`: detect, fit, refine) against its networks alone.
 
-A synthetic 720p clip from `monocap synth` (gesture motion, front view, MP4) goes through
-the three stages in this process (`monocap.pipeline`, what `monocap run` calls); every
-network call (``OnnxModel.infer``) is timed on the way. The ratio says how much the
-pipeline costs on top of the networks it cannot do without. Needs the default networks
-(`monocap models fetch`).
+A synthetic 720p clip from `monocap synth` (gesture motion, front view, MP4; made by
+`pipeline.synth`) goes through the three stages in this process (`monocap.pipeline`, what
+`monocap run` calls); every network call (``OnnxModel.infer``) is timed on the way. The
+ratio says how much the pipeline costs on top of the networks it cannot do without. Needs
+the default networks (`monocap models fetch`).
 """
 
 from __future__ import annotations
@@ -18,10 +18,7 @@ N_FRAMES = 24
 
 
 def run() -> list[str]:
-    from typer.testing import CliRunner
-
     from monocap import pipeline
-    from monocap.cli.app import app
     from monocap.nets.onnx_model import OnnxModel
 
     spans: list[float] = []
@@ -34,27 +31,11 @@ def run() -> list[str]:
         finally:
             spans.append(time.perf_counter() - t0)
 
-    runner = CliRunner()
     seconds: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         clip, work = Path(tmp) / "clip", Path(tmp) / "work"
-        res = runner.invoke(
-            app,
-            [
-                "synth",
-                str(clip),
-                "--frames",
-                str(N_FRAMES),
-                "--size",
-                "1280x720",
-                "--format",
-                "mp4",
-                "--seed",
-                "1",
-            ],
-        )
-        if res.exit_code != 0:
-            raise RuntimeError(f"monocap synth failed: {res.output}")
+        options = pipeline.SynthOptions(frames=N_FRAMES, size="1280x720", format="mp4", seed=1)
+        pipeline.synth(clip, options)
         video = next(clip.glob("*.mp4"))
         OnnxModel.infer = timed
         try:

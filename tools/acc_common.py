@@ -1,5 +1,8 @@
 """Shared by the sections of tools/accuracy.py: running monocap, the result cache, formats.
 
+monocap runs in this process through its library API (:mod:`monocap.pipeline`), the
+functions under the CLI commands, so the files are those the commands would write.
+
 The cache keeps one JSON per sequence under ``WORK/cache/<section>/<name>.json`` with the
 key it was computed for: a digest of the sequence's specification, its input files (size
 and first/last MiB) and monocap's code and data (every file under ``src/monocap``) and the
@@ -9,23 +12,27 @@ change to fit every sequence is redone, and after a crash only the missing ones.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
+
+from monocap import pipeline
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def monocap(*args: str) -> None:
-    """Run one monocap command, as a user would, failing loudly."""
-    cmd = [sys.executable, "-m", "monocap.cli.app", *args]
-    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env=env)
-    if res.returncode != 0:
-        raise SystemExit(f"{' '.join(args)} failed ({res.returncode}):\n{res.stderr[-2000:]}")
+def checked(summary: pipeline.StageSummary | pipeline.RunSummary) -> None:
+    """Fail loudly, as the commands exit 13, when a stage could process no frame."""
+    stages = summary.stages if isinstance(summary, pipeline.RunSummary) else (summary,)
+    for st in stages:
+        if st.all_failed:
+            first = min(st.failed)
+            raise SystemExit(
+                f"{st.stage} failed on every frame of {st.directory.parent} "
+                f"(frame {first}: {st.failed[first]})"
+            )
 
 
 def file_digest(path: Path) -> str:
@@ -103,14 +110,30 @@ def mean(values: list) -> float | None:
     return sum(vals) / len(vals) if vals else None
 
 
-def capture(source: Path, work: Path, cache: Cache, *options: str) -> None:
-    """``monocap run SOURCE --out WORK OPTIONS``, unless WORK already holds a run of the
-    same source, options and code (``WORK/.accuracy-key``); shared by sections."""
-    key = cache.key({"source": str(source), "digest": _source_digest(source), "options": options})
+def capture(
+    source: Path,
+    work: Path,
+    cache: Cache,
+    options: pipeline.DetectOptions | None = None,
+    *,
+    refine: bool = True,
+) -> None:
+    """``pipeline.run`` (``monocap run SOURCE --out WORK --force``) with detect's
+    ``options``, unless WORK already holds a run of the same source, options and code
+    (``WORK/.accuracy-key``); shared by sections."""
+    options = options or pipeline.DetectOptions()
+    spec = {
+        "source": str(source),
+        "digest": _source_digest(source),
+        "detect": dataclasses.asdict(options),
+        "refine": refine,
+    }
+    key = cache.key(spec)
     marker = work / ".accuracy-key"
     if marker.is_file() and marker.read_text() == key:
         return
-    monocap("run", str(source), "--out", str(work), "--force", "-q", *options)
+    # jobs=2 as `monocap run` does by default: refine windows beside fit, the same files.
+    checked(pipeline.run(source, work, options, with_refine=refine, force=True, jobs=2))
     marker.write_text(key)
 
 

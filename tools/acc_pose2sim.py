@@ -24,8 +24,9 @@ import json
 from pathlib import Path
 
 import numpy as np
-from acc_common import Cache, capture, fmt, monocap
+from acc_common import Cache, capture, fmt
 
+from monocap import pipeline
 from monocap.evaluate import multiview as mv
 from monocap.evaluate.groundtruth import NAMES, SLICES
 from monocap.evaluate.predictions import load_predictions
@@ -114,7 +115,7 @@ def run(data: Path, root: Path, cache: Cache) -> dict | None:
         intr = root / "pose2sim" / f"{v}.json"
         intr.parent.mkdir(parents=True, exist_ok=True)
         intr.write_text(json.dumps(cams[v].intrinsics))
-        capture(data / f"{v}.mp4", work, cache, "--intrinsics", str(intr))
+        capture(data / f"{v}.mp4", work, cache, pipeline.DetectOptions(intrinsics=intr))
         works[v] = work
     det = [body_detections(works[v]) for v in VIEWS]
     n = min(len(d[0]) for d in det)
@@ -143,31 +144,15 @@ def run(data: Path, root: Path, cache: Cache) -> dict | None:
     for c, v in enumerate(VIEWS):
         gt_path = root / "pose2sim" / f"{v}-triangulated.npz"
         view_ground_truth(gt_path, chosen[c], tri, offsets[c], n)
-        monocap(
-            "eval",
-            str(works[v]),
-            "--gt",
-            str(gt_path),
-            "-q",
-            "--out",
-            str(works[v] / "eval-triangulated.json"),
+        truth = pipeline.EvalOptions(gt=gt_path, out=works[v] / "eval-triangulated.json")
+        refined = pipeline.EvalOptions(
+            gt=gt_path, stage="refine", out=works[v] / "eval-triangulated-refine.json"
         )
-        monocap(
-            "eval",
-            str(works[v]),
-            "--gt",
-            str(gt_path),
-            "--stage",
-            "refine",
-            "-q",
-            "--out",
-            str(works[v] / "eval-triangulated-refine.json"),
-        )
-        monocap("eval", str(works[v]), "-q")
         scores = {
-            "fit": json.loads((works[v] / "eval-triangulated.json").read_text()),
-            "refine": json.loads((works[v] / "eval-triangulated-refine.json").read_text()),
+            "fit": pipeline.evaluate(works[v], truth).scores,
+            "refine": pipeline.evaluate(works[v], refined).scores,
         }
+        own = pipeline.evaluate(works[v]).scores["stages"]
         scores["fit+butterworth"] = butterworth_scores(works[v], gt_path)
         out["scores"][v] = {
             s: {
@@ -177,7 +162,7 @@ def run(data: Path, root: Path, cache: Cache) -> dict | None:
             | {"frames": r["stage_frames"]}
             for s, r in scores.items()
         }
-        out["scores"][v]["self"] = json.loads((works[v] / "eval-self.json").read_text())["stages"]
+        out["scores"][v]["self"] = own
     cache.put("pose2sim", "all", spec, out)
     return out
 

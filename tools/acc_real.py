@@ -13,14 +13,16 @@ import json
 from pathlib import Path
 
 import cv2
-from acc_common import REPO, Cache, capture, fmt, monocap
+from acc_common import REPO, Cache, capture, fmt
+
+from monocap import pipeline
 
 COCO_FILE = REPO / "tools" / "data" / "sports2d_frame120_coco.json"
 STAGES = ("fit", "refine", "fit+butterworth")
 
 
-def clips(shared: Path, root: Path) -> dict[str, tuple[Path, tuple[str, ...], Path]]:
-    """``{name: (video, monocap run options, work directory)}`` of the clips present."""
+def clips(shared: Path, root: Path) -> dict[str, tuple[Path, pipeline.DetectOptions, Path]]:
+    """``{name: (video, detect options, work directory)}`` of the clips present."""
     out = {}
     p2s = shared / "pose2sim-single" / "cam03.mp4"
     if p2s.is_file():
@@ -31,10 +33,11 @@ def clips(shared: Path, root: Path) -> dict[str, tuple[Path, tuple[str, ...], Pa
         intr.parent.mkdir(parents=True, exist_ok=True)
         intr.write_text(json.dumps(cam.intrinsics))
         # the same work directory as the Pose2Sim section's view: captured once
-        out["pose2sim-cam03"] = (p2s, ("--intrinsics", str(intr)), root / "pose2sim" / "cam03")
+        options = pipeline.DetectOptions(intrinsics=intr)
+        out["pose2sim-cam03"] = (p2s, options, root / "pose2sim" / "cam03")
     demo = shared / "sports2d-demo" / "demo.mp4"
     if demo.is_file():
-        out["sports2d-demo"] = (demo, (), root / "real" / "sports2d-demo")
+        out["sports2d-demo"] = (demo, pipeline.DetectOptions(), root / "real" / "sports2d-demo")
     return out
 
 
@@ -42,9 +45,8 @@ def run_clips(shared: Path, root: Path, cache: Cache) -> dict:
     """No-ground-truth figures per clip and stage."""
     results = {}
     for name, (video, options, work) in clips(shared, root).items():
-        capture(video, work, cache, *options)
-        monocap("eval", str(work), "-q")
-        results[name] = json.loads((work / "eval-self.json").read_text())["stages"]
+        capture(video, work, cache, options)
+        results[name] = pipeline.evaluate(work).scores["stages"]
     return results
 
 
@@ -66,9 +68,8 @@ def run_coco(shared: Path, root: Path, cache: Cache) -> dict | None:
             return None
         cv2.imwrite(str(image), frame)
     work = root / "coco" / "work"
-    capture(folder, work, cache, "--no-refine")
-    monocap("eval", str(work), "--gt", str(COCO_FILE), "-q")
-    return json.loads((work / "eval.json").read_text())
+    capture(folder, work, cache, refine=False)
+    return pipeline.evaluate(work, pipeline.EvalOptions(gt=COCO_FILE)).scores
 
 
 def document_clips(clips_result: dict) -> list[str]:

@@ -1,7 +1,8 @@
 """Sequences with exact ground truth for tools/accuracy.py: ``monocap synth`` renders a
 motion, and the whole pipeline is scored against it.
 
-For each sequence, as a user would::
+For each sequence, through the library API (:mod:`monocap.pipeline`) under these
+commands, which write the same files::
 
     monocap synth SEQ --seed S --motion M --view V --framing FR --frames N [--size WxH]
     monocap detect SEQ/frames --out WORK --intrinsics SEQ/camera.json --fps FPS
@@ -18,14 +19,16 @@ are CMU test-subject clips retargeted onto the body model.
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from acc_common import Cache, monocap
+from acc_common import Cache, checked
+
+from monocap import pipeline
 
 
 @dataclass(frozen=True)
@@ -88,53 +91,36 @@ def run_sequence(seq: Sequence, root: Path, oracle: bool) -> dict:
     clip, work = root / seq.name / "clip", root / seq.name / "work"
     times = {}
     t0 = time.perf_counter()
-    monocap(
-        "synth",
-        str(clip),
-        "--frames",
-        str(seq.frames),
-        "--seed",
-        str(seq.seed),
-        "--motion",
-        seq.motion,
-        "--view",
-        seq.view,
-        "--framing",
-        seq.framing,
-        "--size",
-        seq.size,
-        "--fps",
-        f"{seq.fps:g}",
-        "--travel",
-        seq.travel,
-        "--force",
+    pipeline.synth(
+        clip,
+        pipeline.SynthOptions(
+            frames=seq.frames,
+            motion=seq.motion,
+            seed=seq.seed,
+            view=seq.view,
+            framing=seq.framing,
+            size=seq.size,
+            fps=seq.fps,
+            travel=seq.travel,
+        ),
+        force=True,
     )
     times["synth"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    monocap(
-        "detect",
-        str(clip / "frames"),
-        "--out",
-        str(work),
-        "--intrinsics",
-        str(clip / "camera.json"),
-        "--fps",
-        f"{seq.fps:g}",
-        "--force",
-        "-q",
-    )
+    detect_options = pipeline.DetectOptions(intrinsics=clip / "camera.json", fps=seq.fps)
+    checked(pipeline.detect(clip / "frames", work, detect_options, force=True))
     times["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    monocap("fit", str(work), "--force", "-q")
+    checked(pipeline.fit(work, force=True))
     times["fit"] = time.perf_counter() - t0
-    monocap("eval", str(work), "--gt", str(clip), "--in-image-only", "-q")
-    out = {"fit": json.loads((work / "eval.json").read_text())}
+    scored = pipeline.EvalOptions(gt=clip, in_image_only=True)
+    out = {"fit": pipeline.evaluate(work, scored).scores}
     out["fit+butterworth"] = butterworth_eval(work, clip)
     t0 = time.perf_counter()
-    monocap("refine", str(work), "--force", "-q")
+    checked(pipeline.refine(work, force=True))
     times["refine"] = time.perf_counter() - t0
-    monocap("eval", str(work), "--gt", str(clip), "--stage", "refine", "--in-image-only", "-q")
-    out["refine"] = json.loads((work / "eval-refine.json").read_text())
+    refined = dataclasses.replace(scored, stage=pipeline.EvalStage.refine)
+    out["refine"] = pipeline.evaluate(work, refined).scores
     out["seconds"] = times
     out["height_m"] = heights(clip / "gt.npz", work / "fit" / "shape.npz")
     if oracle:
@@ -145,9 +131,8 @@ def run_sequence(seq: Sequence, root: Path, oracle: bool) -> dict:
         known.mkdir(parents=True)
         shutil.copy(work / "meta.json", known / "meta.json")
         shutil.copytree(work / "detect", known / "detect")
-        monocap("fit", str(known), "--shape", str(clip / "gt.npz"), "-q")
-        monocap("eval", str(known), "--gt", str(clip), "--in-image-only", "-q")
-        out["fit-true-shape"] = json.loads((known / "eval.json").read_text())
+        checked(pipeline.fit(known, pipeline.FitOptions(shape=clip / "gt.npz")))
+        out["fit-true-shape"] = pipeline.evaluate(known, scored).scores
     return out
 
 

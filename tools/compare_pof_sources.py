@@ -3,7 +3,8 @@
 Each FOLDER is a ``monocap synth`` output with the default detector's results in
 ``FOLDER/work`` (``monocap detect FOLDER/frames --out FOLDER/work --intrinsics
 FOLDER/camera.json``). For every source (and lifter weight) the detections are linked into
-``FOLDER/fit-<source>[-w<weight>]/`` and fitted there, then scored with ``monocap eval``.
+``FOLDER/fit-<source>[-w<weight>]/`` and fitted there, then scored as ``monocap eval``
+does (both through :mod:`monocap.pipeline`, the functions under those commands).
 Prints a Markdown table of body MPJPE / PA-MPJPE (mm) per sequence and their means, and
 writes it as JSON with ``--out``. Usage::
 
@@ -15,9 +16,10 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 from pathlib import Path
+
+from monocap import pipeline
 
 SOURCES = ("mediapipe", "lifter", "both")
 
@@ -33,16 +35,14 @@ def prepare(folder: Path, name: str) -> Path:
     return work
 
 
-def run_one(folder: Path, source: str, weight: float, monocap: str) -> dict:
+def run_one(folder: Path, source: str, weight: float) -> dict:
     tag = f"fit-{source}" + ("" if weight == 1.0 or source == "mediapipe" else f"-w{weight:g}")
     work = prepare(folder, tag)
-    cmd = [monocap, "fit", str(work), "--quiet", "--pof-source", source]
-    cmd += ["--lifter-weight", str(weight)]
-    subprocess.run(cmd, check=True)
-    subprocess.run(
-        [monocap, "eval", str(work), "--gt", str(folder)], check=True, capture_output=True
-    )
-    body = json.loads((work / "eval.json").read_text())["groups"]["body"]
+    fitted = pipeline.fit(work, pipeline.FitOptions(pof_source=source, lifter_weight=weight))
+    if fitted.all_failed:
+        raise SystemExit(f"{work}: fit failed on every frame")
+    scores = pipeline.evaluate(work, pipeline.EvalOptions(gt=folder)).scores
+    body = scores["groups"]["body"]
     return {
         "sequence": folder.name,
         "config": tag[4:],
@@ -57,7 +57,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("folders", nargs="+", type=Path)
     ap.add_argument("--sources", default=",".join(SOURCES))
     ap.add_argument("--weights", default="1", help="lifter weights to try, comma-separated")
-    ap.add_argument("--monocap", default=str(Path(sys.executable).with_name("monocap")))
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     rows = []
@@ -67,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
                 [1.0] if source == "mediapipe" else [float(w) for w in args.weights.split(",")]
             )
             for w in weights:
-                rows.append(run_one(folder, source, w, args.monocap))
+                rows.append(run_one(folder, source, w))
                 print(json.dumps(rows[-1]), file=sys.stderr)
     configs = list(dict.fromkeys(r["config"] for r in rows))
     lines = ["| sequence | " + " | ".join(f"{c} MPJPE / PA" for c in configs) + " |"]

@@ -2,7 +2,7 @@
 
 Each argument is a folder with ``work/`` (detect and fit done) and, for synthetic
 sequences, ``seq/gt.npz`` (``monocap synth``). refine runs on ``work/`` when it has no
-results yet (``--force`` reruns it, in a child process so the timing is its own). Printed,
+results yet (``--force`` reruns it; :func:`monocap.pipeline.refine`, in this process). Printed,
 and written as JSON with ``--json``: per sequence and stage, with ground truth the body's
 acceleration error, MPJPE, PA-MPJPE (mm) and root error (mm), and without it (every
 sequence) the median 2D distance of the body keypoints to the detections (px) and the body's
@@ -18,14 +18,14 @@ tables of docs/refine.md from the folders' ``compare.json``.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from monocap import pipeline
 from monocap.evaluate import score
 from monocap.evaluate.groundtruth import load_ground_truth
 from monocap.evaluate.predictions import load_predictions
@@ -35,14 +35,26 @@ from monocap.io.workdir import WorkDir
 STAGES = ("fit", "butterworth", "refine")
 
 
+def refine_options(extra: list[str]) -> pipeline.RefineOptions:
+    """``--refine-args`` parsed as ``monocap refine`` parses them, into the API's options."""
+    import typer
+
+    from monocap.cli.app import app
+    from monocap.cli.refine import refine_options as build
+
+    command = typer.main.get_command(app).commands["refine"]
+    params = command.make_context("refine", ["WORK", *extra]).params
+    return build(**{n: params[n] for n in inspect.signature(build).parameters})
+
+
 def run_refine(work: Path, force: bool, extra: list[str]) -> float:
     if (work / "refine").is_dir() and not force:
         return float("nan")
-    cmd = [sys.executable, "-m", "monocap.cli.app", "refine", str(work), "--quiet", *extra]
-    if force:
-        cmd.append("--force")
+    options = refine_options(extra)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True)
+    done = pipeline.refine(work, options, force=force)
+    if done.all_failed:
+        raise SystemExit(f"{work}: refine failed on every frame")
     return time.perf_counter() - t0
 
 

@@ -19,29 +19,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from monocap import pipeline
 from monocap.body import load_body_model
 from monocap.fit.stature import stature
 from monocap.io.npz import write_npz
 from monocap.mocap.cmu import parse_clip_name
 from monocap.mocap.split import Split, split_of
-
-REPO = Path(__file__).resolve().parent.parent
-
-
-def monocap(*args: str) -> str:
-    cmd = [sys.executable, "-m", "monocap.cli.app", *args]
-    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env=env, check=False)
-    if res.returncode != 0:
-        raise SystemExit(f"{' '.join(args)} failed ({res.returncode}):\n{res.stderr[-2000:]}")
-    return res.stdout
 
 
 def root_error_mm(gt: dict, fit_dir: Path) -> float:
@@ -55,8 +43,8 @@ def root_error_mm(gt: dict, fit_dir: Path) -> float:
 
 
 def scores(work: Path, gt_dir: Path) -> dict:
-    monocap("eval", str(work), "--gt", str(gt_dir), "--out", str(work / "eval.json"))
-    body = json.loads((work / "eval.json").read_text())["groups"]["body"]
+    options = pipeline.EvalOptions(gt=gt_dir, out=work / "eval.json")
+    body = pipeline.evaluate(work, options).scores["groups"]["body"]
     return {"mpjpe_mm": body.get("mpjpe_mm"), "pa_mpjpe_mm": body.get("pa_mpjpe_mm")}
 
 
@@ -80,30 +68,36 @@ def main(argv: list[str] | None = None) -> int:
         seq = args.out / f"{name}-{view}-{size}"
         clip_dir, gt_dir = seq / "clip", seq / "clip"
         if not (clip_dir / "gt.npz").is_file():
-            monocap(
-                "synth", str(clip_dir), "--motion", str(args.clips / f"{name}.npz"),
-                "--frames", str(args.frames), "--fps", str(args.fps), "--view", view,
-                "--size", size, "--seed", str(n), "--travel", "pan", "--format", "jpg",
-            )  # fmt: skip
+            options = pipeline.SynthOptions(
+                motion=str(args.clips / f"{name}.npz"),
+                frames=args.frames,
+                fps=args.fps,
+                view=view,
+                size=size,
+                seed=n,
+                travel="pan",
+                format="jpg",
+            )
+            pipeline.synth(clip_dir, options)
         with np.load(clip_dir / "gt.npz", allow_pickle=False) as d:
             gt = {k: d[k] for k in ("frames", "joints", "phi")}
         true_h = stature(model, gt["phi"].astype(np.float64))
         work = seq / "work"
         if not (work / "detect").is_dir() or not any((work / "detect").glob("*.npz")):
-            monocap(
-                "detect", str(clip_dir / "frames"), "--out", str(work), "--quiet",
-                "--intrinsics", str(clip_dir / "camera.json"), "--fps", str(args.fps),
-            )  # fmt: skip
+            options = pipeline.DetectOptions(intrinsics=clip_dir / "camera.json", fps=args.fps)
+            pipeline.detect(clip_dir / "frames", work, options)
         row = {"true_stature_m": round(true_h, 3)}
         template = seq / "template-shape.npz"  # the 1.84 m template: the old prior's centre
         write_npz(template, {"phi": np.zeros(model.n_shape, np.float32)})
         variants = (
-            ("template", ["--shape", str(template)]),
-            ("adult prior", []),
-            ("--height", ["--height", f"{true_h:.4f}"]),
+            ("template", {"shape": template}),
+            ("adult prior", {}),
+            # rounded as the command line it used to write had it
+            ("--height", {"height": float(f"{true_h:.4f}")}),
         )
         for label, extra in variants:
-            monocap("fit", str(work), "--quiet", "--force", "--pose-prior", args.pose_prior, *extra)
+            options = pipeline.FitOptions(pose_prior=args.pose_prior, **extra)
+            pipeline.fit(work, options, force=True)
             with np.load(work / "fit" / "shape.npz", allow_pickle=False) as d:
                 got_h = float(d["stature_m"])
             row[label] = {

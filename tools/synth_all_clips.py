@@ -7,9 +7,9 @@ Usage::
 
 Each retargeted clip is rendered whole (every stored frame once, at the clip's own rate) at
 a small size with the default ``--travel keep``, so a root that walks out of the image is
-exercised; the command runs in this process (typer's runner), exactly as on the command
-line. Prints one line per clip that failed (exit code and the last line of its output) and
-a count; exits 1 if any failed.
+exercised; :func:`monocap.pipeline.synth` (what the command calls) runs in this process.
+Prints one line per clip that failed (the exit code the command would give, and the
+error's message) and a count; exits 1 if any failed.
 """
 
 from __future__ import annotations
@@ -19,9 +19,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from typer.testing import CliRunner
-
-from monocap.cli.app import app
+from monocap import pipeline
+from monocap.errors import MonocapError
 from monocap.mocap.clipfile import load_retargeted
 from monocap.mocap.split import Split, split_of
 
@@ -32,7 +31,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", choices=[s.value for s in Split], default="test")
     ap.add_argument("--size", default="96x64")
     args = ap.parse_args(argv)
-    runner = CliRunner()
     paths = [
         p
         for p in sorted(args.clips.glob("*_*.npz"))
@@ -42,28 +40,14 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for path in paths:
             rc = load_retargeted(path)
-            res = runner.invoke(
-                app,
-                [
-                    "synth",
-                    str(Path(tmp) / path.stem),
-                    "--motion",
-                    str(path),
-                    "--frames",
-                    str(rc.n_frames),
-                    "--fps",
-                    f"{rc.fps:g}",
-                    "--size",
-                    args.size,
-                    "--noise",
-                    "0",
-                    "--force",
-                ],
+            options = pipeline.SynthOptions(
+                motion=str(path), frames=rc.n_frames, fps=rc.fps, size=args.size, noise=0.0
             )
-            if res.exit_code != 0:
+            try:
+                pipeline.synth(Path(tmp) / path.stem, options, force=True)
+            except MonocapError as err:
                 failed += 1
-                last = (res.output.strip().splitlines() or [repr(res.exception)])[-1]
-                print(f"{path.stem}: exit {res.exit_code}: {last}")
+                print(f"{path.stem}: exit {err.exit_code}: {err}")
     print(f"{len(paths) - failed} of {len(paths)} clips rendered, {failed} failed")
     return 1 if failed else 0
 

@@ -14,8 +14,10 @@ from typer.testing import CliRunner
 
 from monocap import pipeline
 from monocap.cli import detect as detect_cli
+from monocap.cli import eval as eval_cli
 from monocap.cli import fit as fit_cli
 from monocap.cli import refine as refine_cli
+from monocap.cli import synth as synth_cli
 from monocap.cli.app import app
 from monocap.errors import UsageError
 
@@ -59,6 +61,8 @@ def test_run_takes_every_option_of_each_stage(stage):
         (detect_cli.detect_options, pipeline.DetectOptions),
         (fit_cli.fit_options, pipeline.FitOptions),
         (refine_cli.refine_options, pipeline.RefineOptions),
+        (synth_cli.synth_options, pipeline.SynthOptions),
+        (eval_cli.eval_options, pipeline.EvalOptions),
     ],
 )
 def test_one_cli_option_per_settings_field(builder, options):

@@ -1,31 +1,21 @@
 """``monocap eval WORK [--gt GT]``: score a capture against ground truth, or without it by
-its own consistency (docs/eval.md)."""
+its own consistency (docs/eval.md). Parses :class:`monocap.pipeline.EvalOptions` and calls
+:func:`monocap.pipeline.evaluate`."""
 
 from __future__ import annotations
 
-from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
+from monocap.cli.common import with_options
 from monocap.cli.errors import handle_errors
-from monocap.errors import BadGroundTruth
+from monocap.pipeline import EvalOptions, EvalStage
+from monocap.pipeline import evaluate as run_evaluate
 
 
-class StageChoice(str, Enum):
-    fit = "fit"
-    refine = "refine"
-
-
-@handle_errors
-def eval_command(
-    work_dir: Annotated[
-        Path,
-        typer.Argument(
-            help="Work directory with detect and fit/refine results.", show_default=False
-        ),
-    ],
+def eval_options(
     gt: Annotated[
         Path | None,
         typer.Option(
@@ -36,8 +26,8 @@ def eval_command(
             "that need no truth (WORK/eval-self.json).",
         ),
     ] = None,
-    stage: Annotated[StageChoice, typer.Option(help="Which stage's results to score.")] = (
-        StageChoice.fit
+    stage: Annotated[EvalStage, typer.Option(help="Which stage's results to score.")] = (
+        EvalStage.fit
     ),
     out: Annotated[
         Path | None,
@@ -47,7 +37,7 @@ def eval_command(
             show_default=False,
         ),
     ] = None,
-    in_image: Annotated[
+    in_image_only: Annotated[
         bool,
         typer.Option(
             "--in-image-only",
@@ -55,62 +45,33 @@ def eval_command(
             "is inside the image (upper-body framings).",
         ),
     ] = False,
+) -> EvalOptions:
+    """The options of eval: one parameter per field of EvalOptions."""
+    return EvalOptions(gt=gt, stage=stage, out=out, in_image_only=in_image_only)
+
+
+@handle_errors
+@with_options(options=eval_options)
+def eval_command(
+    work_dir: Annotated[
+        Path,
+        typer.Argument(
+            help="Work directory with detect and fit/refine results.", show_default=False
+        ),
+    ],
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Do not print the table.")] = False,
+    *,
+    options: EvalOptions,
 ) -> None:
     """MPJPE and PA-MPJPE per body, hands, feet and face; 2D error and PCK; acceleration
     error and jitter; detection rates. Writes eval.json and prints a table. Without --gt:
     2D distance to the detections, acceleration, bone-length spread, foot skating, ground
     penetration and frame counts per stage (fit, refine, fit filtered)."""
-    from monocap.evaluate.groundtruth import load_ground_truth
-    from monocap.evaluate.predictions import load_predictions
-    from monocap.evaluate.score import evaluate, markdown_table
-    from monocap.io.npz import write_json_atomic
-    from monocap.io.workdir import WorkDir
-
-    WorkDir(work_dir).read_meta()  # a clear error when WORK is not a work directory
-    if gt is None:
-        _self_check(work_dir, out, quiet)
-        return
-    truth = load_ground_truth(gt)
-    pred = load_predictions(work_dir, stage.value, truth.frames)
-    if not (pred.has_stage.any() or pred.has_detect.any()):
-        # Scores of nothing would all be null: say why instead (wrong file, or frames offset).
-        f = truth.frames
-        raise BadGroundTruth(
-            f"{gt}: none of its {len(f)} frames ({int(f.min())}..{int(f.max())}) has a result "
-            f"in {work_dir}; is it the ground truth of this capture?"
-        )
-    people = None
-    if truth.source == "coco-wholebody":
-        from monocap.evaluate.groundtruth import read_coco_people
-
-        people = read_coco_people(gt)
-    result = evaluate(truth, pred, in_image_only=in_image, people=people)
-    name = "eval.json" if stage is StageChoice.fit else f"eval-{stage.value}.json"
-    path = out if out is not None else work_dir / name
-    write_json_atomic(path, {"schema_version": 1, **result.to_json(), "gt_path": str(gt)})
+    done = run_evaluate(work_dir, options)
     if not quiet:
-        typer.echo("\n".join(markdown_table(result)))
-        typer.echo(f"scores -> {path}", err=True)
-
-
-def _self_check(work_dir: Path, out: Path | None, quiet: bool) -> None:
-    from monocap.evaluate.selfcheck_work import check_work, markdown_table
-    from monocap.io.npz import write_json_atomic
-
-    checks = check_work(work_dir)
-    path = out if out is not None else work_dir / "eval-self.json"
-    write_json_atomic(
-        path,
-        {
-            "schema_version": 1,
-            "kind": "monocap-eval-self",
-            "stages": {k: c.to_json() for k, c in checks.items()},
-        },
-    )
-    if not quiet:
-        typer.echo("\n".join(markdown_table(checks)))
-        typer.echo(f"figures -> {path}", err=True)
+        typer.echo("\n".join(done.table))
+        what = "scores" if options.gt is not None else "figures"
+        typer.echo(f"{what} -> {done.path}", err=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -8,7 +8,9 @@
 - ``detect(source, work, DetectOptions(...)) -> StageSummary`` writes ``work/detect``;
 - ``fit(work, FitOptions(...)) -> StageSummary`` writes ``work/fit`` (and ``fit/shape.npz``);
 - ``refine(work, RefineOptions(...)) -> StageSummary`` writes ``work/refine``;
-- ``run(source, work, detect_options, fit_options, refine_options) -> RunSummary``.
+- ``run(source, work, detect_options, fit_options, refine_options) -> RunSummary``;
+- ``synth(out, SynthOptions(...)) -> SynthSummary`` renders a sequence with ground truth;
+- ``evaluate(work, EvalOptions(...)) -> EvalSummary`` scores a capture (``eval.json``).
 
 Each takes the keyword run controls ``shard="K/N"`` (not run), ``force`` and ``progress``
 (a tqdm bar on stderr). The options dataclasses hold one field per option of the matching
@@ -18,23 +20,33 @@ functions, so a call here writes byte-identical files to the command's. docs/api
 """
 
 from monocap.pipeline.detect import DetectOptions, detect
+from monocap.pipeline.evaluate import EvalOptions, EvalStage, EvalSummary, evaluate
 from monocap.pipeline.fit import FitOptions, PofSource, PosePrior, Projection, UpperBody, fit
 from monocap.pipeline.refine import RefineOptions, refine
 from monocap.pipeline.run import run
 from monocap.pipeline.summary import RunSummary, StageSummary
+from monocap.pipeline.synth import FrameFormat, SynthOptions, SynthSummary, synth
 
 __all__ = [
     "DetectOptions",
+    "EvalOptions",
+    "EvalStage",
+    "EvalSummary",
     "FitOptions",
+    "FrameFormat",
     "PofSource",
     "PosePrior",
     "Projection",
     "RefineOptions",
     "RunSummary",
     "StageSummary",
+    "SynthOptions",
+    "SynthSummary",
     "UpperBody",
     "detect",
+    "evaluate",
     "fit",
     "refine",
     "run",
+    "synth",
 ]
