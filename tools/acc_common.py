@@ -16,6 +16,7 @@ import dataclasses
 import hashlib
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 from monocap import pipeline
@@ -33,6 +34,32 @@ def checked(summary: pipeline.StageSummary | pipeline.RunSummary) -> None:
                 f"{st.stage} failed on every frame of {st.directory.parent} "
                 f"(frame {first}: {st.failed[first]})"
             )
+
+
+def stage_options(command: str, args: Sequence[str]):
+    """Options written as for the command line (``["--pof-source", "lifter"]``), parsed as
+    ``monocap COMMAND`` parses them, into its options dataclass (``pipeline.FitOptions``,
+    ...): for tools that take a stage's options as text. Run controls (``--force``) are
+    not options."""
+    import inspect
+
+    import typer
+
+    from monocap.cli import detect, fit, refine, synth
+    from monocap.cli import eval as eval_cli
+    from monocap.cli.app import app
+
+    builders = {
+        "detect": detect.detect_options,
+        "fit": fit.fit_options,
+        "refine": refine.refine_options,
+        "synth": synth.synth_options,
+        "eval": eval_cli.eval_options,
+    }
+    build = builders[command]
+    # Every one of these commands takes one argument (SOURCE, WORK or OUT) before them.
+    params = typer.main.get_command(app).commands[command].make_context(command, ["_", *args])
+    return build(**{n: params.params[n] for n in inspect.signature(build).parameters})
 
 
 def file_digest(path: Path) -> str:

@@ -18,12 +18,12 @@ tables of docs/refine.md from the folders' ``compare.json``.
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import time
 from pathlib import Path
 
 import numpy as np
+from acc_common import stage_options
 
 from monocap import pipeline
 from monocap.evaluate import score
@@ -35,22 +35,10 @@ from monocap.io.workdir import WorkDir
 STAGES = ("fit", "butterworth", "refine")
 
 
-def refine_options(extra: list[str]) -> pipeline.RefineOptions:
-    """``--refine-args`` parsed as ``monocap refine`` parses them, into the API's options."""
-    import typer
-
-    from monocap.cli.app import app
-    from monocap.cli.refine import refine_options as build
-
-    command = typer.main.get_command(app).commands["refine"]
-    params = command.make_context("refine", ["WORK", *extra]).params
-    return build(**{n: params[n] for n in inspect.signature(build).parameters})
-
-
 def run_refine(work: Path, force: bool, extra: list[str]) -> float:
     if (work / "refine").is_dir() and not force:
         return float("nan")
-    options = refine_options(extra)
+    options = stage_options("refine", extra)  # as `monocap refine` parses them
     t0 = time.perf_counter()
     done = pipeline.refine(work, options, force=force)
     if done.all_failed:

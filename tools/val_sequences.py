@@ -30,9 +30,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from acc_common import REPO, mean, monocap
+from acc_common import REPO, checked, mean, stage_options
 from acc_synthetic import Sequence, butterworth_eval
 from acc_unseen import FPS, PLAN, WINDOW, pick_segments, retarget_segment
+
+from monocap import pipeline
 
 # (kind, view, size, travel, framing): the unseen plan, two upper-body shots, a front walk.
 VAL_PLAN: tuple[tuple[str, str, str, str, str], ...] = (
@@ -86,21 +88,20 @@ def prepare(data: Path, out: Path) -> None:
         )
         print(f"{label}: synth + detect ...", file=sys.stderr, flush=True)
         clip, work = root / "clip", root / "work"
-        monocap(
-            *("synth", str(clip), "--frames", str(seq.frames), "--seed", str(seq.seed)),
-            *("--motion", seq.motion, "--view", seq.view, "--framing", seq.framing),
-            *("--size", seq.size, "--fps", f"{seq.fps:g}", "--travel", seq.travel, "--force"),
+        synth = pipeline.SynthOptions(
+            frames=seq.frames,
+            motion=seq.motion,
+            seed=seq.seed,
+            view=seq.view,
+            framing=seq.framing,
+            size=seq.size,
+            fps=seq.fps,
+            travel=seq.travel,
         )
-        monocap(
-            *("detect", str(clip / "frames"), "--out", str(work)),
-            *("--intrinsics", str(clip / "camera.json"), "--fps", f"{seq.fps:g}"),
-            *("--force", "-q"),
-        )
+        pipeline.synth(clip, synth, force=True)
+        detect = pipeline.DetectOptions(intrinsics=clip / "camera.json", fps=seq.fps)
+        checked(pipeline.detect(clip / "frames", work, detect, force=True))
         (root / "done").write_text(json.dumps({"clip": name, "start": start}))
-
-
-def body(path: Path) -> dict:
-    return json.loads(path.read_text())["groups"]["body"]
 
 
 def score_one(root: Path, name: str, fit_opts: list[str], refine_opts: list[str] | None):
@@ -112,14 +113,14 @@ def score_one(root: Path, name: str, fit_opts: list[str], refine_opts: list[str]
     shutil.copy2(root / "work" / "meta.json", work / "meta.json")
     (work / "detect").symlink_to((root / "work" / "detect").resolve())
     clip = root / "clip"
-    monocap("fit", str(work), "--force", "-q", *fit_opts)
-    monocap("eval", str(work), "--gt", str(clip), "--in-image-only", "-q")
-    out = {"fit": body(work / "eval.json")}
+    checked(pipeline.fit(work, stage_options("fit", fit_opts), force=True))
+    scored = pipeline.EvalOptions(gt=clip, in_image_only=True)
+    out = {"fit": pipeline.evaluate(work, scored).scores["groups"]["body"]}
     out["butterworth"] = butterworth_eval(work, clip)["groups"]["body"]
     if refine_opts is not None:
-        monocap("refine", str(work), "--force", "-q", *refine_opts)
-        monocap("eval", str(work), "--gt", str(clip), "--stage", "refine", "--in-image-only", "-q")
-        out["refine"] = body(work / "eval-refine.json")
+        checked(pipeline.refine(work, stage_options("refine", refine_opts), force=True))
+        refined = pipeline.EvalOptions(gt=clip, stage="refine", in_image_only=True)
+        out["refine"] = pipeline.evaluate(work, refined).scores["groups"]["body"]
     return {stage: {m: _round(r.get(m)) for m in METRICS} for stage, r in out.items()}
 
 
