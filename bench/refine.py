@@ -97,11 +97,16 @@ def _stage(root: Path, n_frames: int, size: tuple[int, int]) -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
     run_stage(st, ctx, meta.selected(), force=True, progress=False)
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
+    # The stage's peak, read before the scoring below: that reads every frame's parameters
+    # and grew the process's peak with the sequence's length (353 -> 519 MB at 96 -> 192
+    # frames, when this was read at the end), though the stage itself stays flat.
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     rows = km.slices["body"]
 
     def load(name: str) -> list[BodyParams]:
-        d = np.load(root / f"{name}.npz")
-        return [BodyParams(*(d[k][f] for k in PF)) for f in range(n_frames)]
+        with np.load(root / f"{name}.npz", allow_pickle=False) as d:
+            arrays = {k: d[k] for k in PF}  # each field decompressed once, not per frame
+        return [BodyParams(*(arrays[k][f] for k in PF)) for f in range(n_frames)]
 
     refined = [
         BodyParams(*(np.asarray(work.read_frame("refine", f)[k], float) for k in PF))
@@ -116,7 +121,7 @@ def _stage(root: Path, n_frames: int, size: tuple[int, int]) -> dict:
         "ms_per_frame": 1000 * cpu / n_frames,
         "wall_ms_per_frame": 1000 * total / n_frames,
         "ms_parts": {k: 1000 * sum(v) / n_frames for k, v in parts.items()},
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "peak_rss_mb": peak_mb,
         "rss_before_mb": rss0 / 1024,
         "chunk_rss_mb": chunk_rss,
         "accel": {k: metrics.accel_error(p, gt) for k, p in pts.items()},
