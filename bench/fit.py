@@ -55,7 +55,7 @@ def _run(
     stages = default_stages(tuple(model.joint_groups))
     used = sorted({int(j) for b in model.prior.values() for j in b.joints} | {0})
     times, errs, nfev = [], [], 0
-    previous = None
+    previous, costs = None, None
     for k, truth in enumerate(truths):
         meas = synthetic.synthetic_measurements(
             km, truth, INTR, np.random.default_rng(k), noise_px=2.0, noise_deg=5.0
@@ -64,12 +64,20 @@ def _run(
         problem = with_pose_prior(problem, model, prior)
         t0 = time.process_time()
         init = previous if previous is not None else initial_params(km, meas, INTR)
-        fit = fit_frame(problem, km, init, stages, warm=previous is not None, jacobian=jacobian)
+        fit = fit_frame(
+            problem,
+            km,
+            init,
+            stages,
+            warm=previous is not None,
+            jacobian=jacobian,
+            previous_costs=costs,
+        )
         dt = time.process_time() - t0
         if previous is not None:
             times.append(dt)
             nfev += sum(s.nfev for s in fit.stages)
-        previous = fit.params
+        previous, costs = fit.params, {s.name: s.cost for s in fit.stages}
         a, b = km.joints(truth), km.joints(fit.params)
         errs.append(float(np.linalg.norm((a - a[0]) - (b - b[0]), axis=1)[used].mean()))
     return times, errs, nfev

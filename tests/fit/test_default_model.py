@@ -136,3 +136,33 @@ def _fit_problem(km, meas):
     from monocap.fit.objective import build_problem
 
     return build_problem(meas, INTR, km.model.prior, (1280, 720))
+
+
+def test_hand_restart_only_when_the_warm_cost_jumps(default, monkeypatch):
+    # A warm hand stage is solved again from the prior's mean only when its cost ends
+    # above RESTART_COST_RATIO x the previous frame's (or that is unknown).
+    from monocap.fit import solver
+
+    model, km = default
+    truth = prior_pose(model, 0)
+    meas = synthetic.synthetic_measurements(km, truth, INTR, np.random.default_rng(3))
+    problem = _fit_problem(km, meas)
+    stages = solver.default_stages(tuple(model.joint_groups))
+    calls: list[str] = []
+    real = solver.solve_stage
+
+    def counting(problem, model, params, layout, spec, jacobian=solver.lm.Jacobian.analytic):
+        calls.append(spec.name)
+        return real(problem, model, params, layout, spec, jacobian)
+
+    monkeypatch.setattr(solver, "solve_stage", counting)
+    first = solver.fit_frame(problem, km, truth, stages, warm=True)
+    assert calls.count("L_hand") == 2 and calls.count("R_hand") == 2  # nothing to compare to
+    costs = {s.name: s.cost for s in first.stages}
+    calls.clear()
+    again = solver.fit_frame(problem, km, first.params, stages, warm=True, previous_costs=costs)
+    assert calls.count("L_hand") == 1 and calls.count("R_hand") == 1  # same cost: no restart
+    calls.clear()
+    low = {name: cost / (2 * solver.RESTART_COST_RATIO) for name, cost in costs.items()}
+    solver.fit_frame(problem, km, again.params, stages, warm=True, previous_costs=low)
+    assert calls.count("L_hand") == 2 and calls.count("R_hand") == 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -80,11 +81,13 @@ def fit_measurements(
     previous: BodyParams | None = None,
     free_shape: bool = False,
     previous_cost: float | None = None,
+    previous_stage_costs: Mapping[str, float] | None = None,
 ) -> tuple[FrameFit, FrameProblem, bool]:
     """Fit ``meas`` with shape ``phi`` (fixed unless ``free_shape``).
 
     Starts from ``previous`` (warm: the cold-only stages skipped) when given, else cold.
-    ``previous_cost``: the previous frame's objective, for the lost-warm-start test.
+    ``previous_cost``: the previous frame's objective, for the lost-warm-start test;
+    ``previous_stage_costs``: its stages' final costs, for the restarts (``fit_frame``).
     Returns the fit, its problem and whether the kept result is the warm one.
     """
     problem = build_problem(
@@ -105,7 +108,9 @@ def fit_measurements(
     phi = np.asarray(phi, dtype=np.float64)
     if previous is not None:
         init = previous.replace(phi=phi)
-        warm = fit_frame(problem, model, init, stages, warm=True)
+        warm = fit_frame(
+            problem, model, init, stages, warm=True, previous_costs=previous_stage_costs
+        )
         err = warm.reprojection_px.get("body", np.nan) * terms.REF_BOX_PX / problem.box_px
         jump = previous_cost is not None and total(warm) > (
             WARM_RETRY_COST_RATIO * previous_cost + WARM_RETRY_COST_SLACK

@@ -12,7 +12,7 @@ limb stages: they exist to escape the minima of a cold start.
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,6 +46,13 @@ PALM_PARTS = _mask(20, [0, 4, 8, 12, 16])
 
 COLD_ONLY_NAMES = ("torso", "limbs", "feet_init")
 
+# A restart stage is solved a second time only when its warm solve ends this much above
+# the previous frame's cost: on a real clip (Sports2D, 87 warm hand solves) the restart
+# won by over 10 % in 7 of 174 warm hand solves, 6 of them with the warm cost above 1.3x
+# the previous frame's, where only 21 % of the solves are; the others cost a second solve
+# for nothing (a hand stage is about half of a warm frame's time).
+RESTART_COST_RATIO = 1.3
+
 
 @dataclass(frozen=True)
 class StageSpec:
@@ -54,10 +61,12 @@ class StageSpec:
     ``terms``: when set, the only 2D/POF/regulariser terms the stage evaluates (with the
     priors over its free joints): for stages whose free parameters leave every other term
     constant. ``cold_only``: skipped when the frame is warm-started. ``restart``: when
-    warm-started, also solve from the prior's mean for the stage's joints and keep the
-    lower cost (a hand caught in a wrong minimum would otherwise stay there, frame after
-    frame: fingers are many, small and fast). ``with_parents``: also free the joint each
-    group hangs from (a hand's wrist, which moves only that hand's keypoints).
+    warm-started and the warm solve ends above :data:`RESTART_COST_RATIO` times the
+    stage's cost in the previous frame (or that is unknown), also solve from the prior's
+    mean for the stage's joints and keep the lower cost (a hand caught in a wrong minimum
+    would otherwise stay there, frame after frame: fingers are many, small and fast).
+    ``with_parents``: also free the joint each group hangs from (a hand's wrist, which
+    moves only that hand's keypoints).
     """
 
     name: str
@@ -234,8 +243,13 @@ def fit_frame(
     stages: Sequence[StageSpec],
     warm: bool = False,
     jacobian: lm.Jacobian = lm.Jacobian.analytic,
+    previous_costs: Mapping[str, float] | None = None,
 ) -> FrameFit:
-    """Run ``stages`` in order (skipping the cold-only ones when ``warm``) from ``init``."""
+    """Run ``stages`` in order (skipping the cold-only ones when ``warm``) from ``init``.
+
+    ``previous_costs``: stage name -> its final cost in the previous frame (the fit
+    record's ``stage_names`` / ``stage_cost``), which decides the restarts (StageSpec)."""
+    previous_costs = {} if previous_costs is None else previous_costs
     params = init
     infos = []
     for spec in stages:
@@ -244,13 +258,12 @@ def fit_frame(
         layout = model.layout(
             spec.groups, spec.translation, spec.shape, spec.expression, spec.with_parents
         )
-        starts = [params]
-        if warm and spec.restart:
-            starts.append(prior_mean(problem, params, model.layout(spec.groups, False).joints))
-        best = None
-        for start in starts:
+        best = solve_stage(problem, model, params, layout, spec, jacobian)
+        before = previous_costs.get(spec.name)
+        if warm and spec.restart and (before is None or best[1].cost > RESTART_COST_RATIO * before):
+            start = prior_mean(problem, params, model.layout(spec.groups, False).joints)
             got = solve_stage(problem, model, start, layout, spec, jacobian)
-            if best is None or got[1].cost < best[1].cost:
+            if got[1].cost < best[1].cost:
                 best = got
         params, info = best
         log.debug(

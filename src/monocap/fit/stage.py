@@ -181,9 +181,12 @@ class FitStage:
         cam = ctx.meta.camera
         intr = (cam.fx, cam.fy, cam.cx, cam.cy)
         start = _params_from(previous, self.model)
-        cost = None
+        cost, stage_costs = None, None
         if start is not None and "term_values" in previous:
             cost = float(np.sum(previous["term_values"]))
+        if start is not None and "stage_cost" in previous:
+            names = (str(n) for n in previous["stage_names"])
+            stage_costs = dict(zip(names, previous["stage_cost"].tolist(), strict=False))
         fit, problem, warm = fit_measurements(
             self.model,
             meas,
@@ -193,6 +196,7 @@ class FitStage:
             self.fit_settings,
             start,
             previous_cost=cost,
+            previous_stage_costs=stage_costs,
         )
         return frame_record(self.model, fit, problem, warm)
 
