@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import trimesh
 from export_workdata import known_params
-from scipy.spatial.transform import Rotation
+from gltf_player import accessor, key_times, skinned_vertices
 
 from monocap.body import skin_mesh
 from monocap.export.glb import read_glb
@@ -27,88 +27,6 @@ REPO = Path(__file__).resolve().parents[2]
 NODE_MODULES = Path(
     os.environ.get("MONOCAP_NODE_MODULES", REPO / ".venv" / "node" / "node_modules")
 )
-_DTYPES = {5126: np.float32, 5121: np.uint8, 5123: np.uint16, 5125: np.uint32}
-_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
-
-
-def accessor(doc: dict, blob: bytes, i: int) -> np.ndarray:
-    """Decode accessor ``i`` (dense or sparse) into a (count, width) array."""
-    acc = doc["accessors"][i]
-    width, dtype = _WIDTH[acc["type"]], _DTYPES[acc["componentType"]]
-    if "bufferView" in acc:
-        view = doc["bufferViews"][acc["bufferView"]]
-        start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-        out = np.frombuffer(blob, dtype, acc["count"] * width, start).reshape(-1, width).copy()
-    else:
-        out = np.zeros((acc["count"], width), dtype)
-    if "sparse" in acc:
-        sp = acc["sparse"]
-        iv = doc["bufferViews"][sp["indices"]["bufferView"]]
-        idx = np.frombuffer(
-            blob, _DTYPES[sp["indices"]["componentType"]], sp["count"], iv.get("byteOffset", 0)
-        )
-        vv = doc["bufferViews"][sp["values"]["bufferView"]]
-        out[idx] = np.frombuffer(blob, dtype, sp["count"] * width, vv.get("byteOffset", 0)).reshape(
-            -1, width
-        )
-    return out
-
-
-def skinned_vertices(doc: dict, blob: bytes, key: int) -> np.ndarray:
-    """What a glTF player shows at keyframe ``key``: morphs, then skinning by the nodes."""
-    anim = doc["animations"][0]
-    nodes = doc["nodes"]
-    trs = {
-        i: (
-            np.asarray(n.get("translation", [0, 0, 0]), float),
-            np.asarray(n.get("rotation", [0, 0, 0, 1]), float),
-        )
-        for i, n in enumerate(nodes)
-    }
-    weights = None
-    for ch in anim["channels"]:
-        out = accessor(doc, blob, anim["samplers"][ch["sampler"]]["output"])
-        node, path = ch["target"]["node"], ch["target"]["path"]
-        if path == "weights":
-            n_t = len(doc["meshes"][0]["weights"])
-            weights = out.reshape(-1, n_t)[key]
-        elif path == "translation":
-            trs[node] = (out[key].astype(float), trs[node][1])
-        else:
-            trs[node] = (trs[node][0], out[key].astype(float))
-    world = {}
-
-    def visit(i: int, parent: np.ndarray) -> None:
-        t, q = trs[i]
-        local = np.eye(4)
-        local[:3, :3] = Rotation.from_quat(q).as_matrix()
-        local[:3, 3] = t
-        world[i] = parent @ local
-        for c in nodes[i].get("children", []):
-            visit(c, world[i])
-
-    for root in doc["scenes"][0]["nodes"]:
-        visit(root, np.eye(4))
-    prim = doc["meshes"][0]["primitives"][0]
-    pos = accessor(doc, blob, prim["attributes"]["POSITION"]).astype(float)
-    for e, target in enumerate(prim.get("targets", [])):
-        pos += weights[e] * accessor(doc, blob, target["POSITION"])
-    skin = doc["skins"][0]
-    ibm = accessor(doc, blob, skin["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)
-    joint_mats = np.stack([world[n] for n in skin["joints"]]) @ ibm
-    homo = np.concatenate([pos, np.ones((len(pos), 1))], axis=1)
-    result = np.zeros_like(pos)
-    s = 0
-    while f"JOINTS_{s}" in prim["attributes"]:
-        jn = accessor(doc, blob, prim["attributes"][f"JOINTS_{s}"]).astype(int)
-        wt = accessor(doc, blob, prim["attributes"][f"WEIGHTS_{s}"]).astype(float)
-        for k in range(4):
-            moved = np.einsum("vab,vb->va", joint_mats[jn[:, k]], homo)[:, :3]
-            result += wt[:, k : k + 1] * moved
-        s += 1
-    return result
-
-
 @pytest.fixture
 def glb_file(gappy_work, model, tmp_path: Path):
     out = tmp_path / "capture.glb"
@@ -119,11 +37,16 @@ def test_glb_skinning_reproduces_the_model_mesh(glb_file, model) -> None:
     out, result = glb_file
     doc, blob = read_glb(out.read_bytes())
     split = split_at_seams(model)
+    times = key_times(doc, blob)
     for key in (0, 3):
         index = result.frames[key]
         ours = to_y_up(skin_mesh(model, known_params(model, index)))[split.source]
-        theirs = skinned_vertices(doc, blob, key)
-        assert np.abs(theirs - ours).max() < 2e-4  # float32 storage, 13k vertices
+        # A reader of every set (Blender, Unreal, glTF's rule): the model's own mesh.
+        theirs = skinned_vertices(doc, blob, times[key])
+        assert np.abs(theirs - ours).max() < 2e-5  # float32 storage
+        # A reader of JOINTS_0 / WEIGHTS_0 alone, renormalised (three.js): within 3 mm.
+        four = skinned_vertices(doc, blob, times[key], sets=1)
+        assert np.linalg.norm(four - ours, axis=1).max() < 3e-3
 
 
 def test_glb_layout_morph_names_and_times(glb_file, model) -> None:
@@ -132,7 +55,13 @@ def test_glb_layout_morph_names_and_times(glb_file, model) -> None:
     names = doc["meshes"][0]["extras"]["targetNames"]
     assert len(names) == 52 and {n.lower() for n in names} == {c.lower() for c in LIVE_LINK_SHAPES}
     assert len(doc["meshes"][0]["primitives"][0]["targets"]) == 52
-    assert len(doc["skins"][0]["joints"]) == model.n_joints
+    # The skin's joints: the model's, then helper joints, all named helper_* (not for
+    # retargeting; docs/export.md).
+    joints = doc["skins"][0]["joints"]
+    assert joints[: model.n_joints] == list(range(model.n_joints)) and len(joints) > 104
+    extra = [doc["nodes"][i]["name"] for i in joints[model.n_joints :]]
+    assert all(n.startswith("helper_") for n in extra)
+    assert not any(doc["nodes"][j]["name"].startswith("helper_") for j in range(model.n_joints))
     times = accessor(doc, blob, doc["animations"][0]["samplers"][0]["input"])[:, 0]
     # Keys at the real frame times: frames 0, 1, 4, 5, 7 at 25 fps, gaps left as time gaps.
     assert np.allclose(times, np.array([0, 1, 4, 5, 7]) / 25.0, atol=1e-6)
@@ -185,8 +114,9 @@ def test_glb_has_the_capture_camera(glb_file) -> None:
 def test_glb_loads_in_trimesh(glb_file, model) -> None:
     out, _ = glb_file
     scene = trimesh.load(out)
-    # world + the joints + the mesh node + the camera
-    assert len(scene.graph.nodes) == model.n_joints + 3
+    # world + the joints + the mesh node + the camera + the helper nodes
+    helper_nodes = [n for n in doc_nodes(out) if n["name"].startswith("helper_")]
+    assert len(scene.graph.nodes) == model.n_joints + 3 + len(helper_nodes)
     mesh = next(iter(scene.geometry.values()))
     split = split_at_seams(model)
     assert mesh.vertices.shape == (len(split.source), 3) and len(mesh.faces) == len(model.faces)
@@ -194,6 +124,10 @@ def test_glb_loads_in_trimesh(glb_file, model) -> None:
     doc, blob = read_glb(out.read_bytes())
     times = accessor(doc, blob, doc["animations"][0]["samplers"][0]["input"])
     assert float(times.max()) == pytest.approx(7 / 25.0, abs=1e-6)  # animation length
+
+
+def doc_nodes(path: Path) -> list[dict]:
+    return read_glb(path.read_bytes())[0]["nodes"]
 
 
 def validate(path: Path) -> dict:
@@ -246,7 +180,8 @@ def test_glb_with_four_influences(work, model, tmp_path: Path) -> None:
     fitted, truncated = [], []
     for key in range(6):
         ours = to_y_up(skin_mesh(model, known_params(model, key)))[split.source]
-        fitted.append(np.linalg.norm(skinned_vertices(doc, blob, key) - ours, axis=1))
+        t = key_times(doc, blob)[key]
+        fitted.append(np.linalg.norm(skinned_vertices(doc, blob, t) - ours, axis=1))
         p = known_params(model, key)
         trunc = to_y_up(skin_with(model, p, truncated_influences(model, 4)))[split.source]
         truncated.append(np.linalg.norm(trunc - ours, axis=1))

@@ -21,6 +21,7 @@ What the file holds (Y-up metres, subject facing +Z, see :mod:`monocap.export.ri
 from __future__ import annotations
 
 import json
+import logging
 import struct
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,10 +31,13 @@ import numpy as np
 
 from monocap import __version__
 from monocap.body import BodyModel, rest_vertices
+from monocap.export import helpers
 from monocap.export.influences import fit_influences, training_poses
 from monocap.export.mesh import SplitMesh, split_at_seams
-from monocap.export.rig import RigMotion, quaternions_xyzw, to_y_up
+from monocap.export.rig import RigMotion, quaternions_xyzw, quaternions_xyzw_many, to_y_up
 from monocap.render import vertex_normals
+
+log = logging.getLogger(__name__)
 
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -42,6 +46,8 @@ _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 _MAGIC, _JSON, _BIN = 0x46546C67, 0x4E4F534A, 0x004E4942
 SKIN_COLOR = [0.80, 0.62, 0.52, 1.0]
 MESH_NODE, MESH_NAME, CAMERA_NAME = "capture", "body", "capture_camera"
+# Helper joints' node names (docs/export.md): the skin joint, its scaled parent, joint copies.
+HELPER_PREFIX = "helper_"
 # Capture frames the fitted influences are fitted on besides the generic poses (evenly spaced).
 FIT_FRAMES = 64
 
@@ -150,14 +156,19 @@ class GlbContent:
     # The capture's poses theta (F, J, 3), used with max_influences: the fitted weights are
     # fitted on (up to FIT_FRAMES of) them as well as on the generic pose set.
     theta: np.ndarray | None = None
+    # Without max_influences: helper joints, so that set 0 alone is a good four-influence
+    # skinning (monocap.export.helpers); False writes the model's influences as they are.
+    helpers: bool = True
 
 
 def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
     """The complete ``.glb`` file for ``content`` (see the module docstring)."""
     b = _Builder()
     split = split_at_seams(model)
-    prim = _primitive(b, model, split, content.phi, _influences(model, content))
+    skinning = _skinning(model, content)
     n_j = model.n_joints
+    n_skin = n_j + len(skinning.coeff) + len(skinning.copies)
+    prim = _primitive(b, model, split, content.phi, (skinning.index, skinning.weight), n_skin)
     names = list(model.expr_names)
     mesh: dict[str, Any] = {"name": MESH_NAME, "primitives": [prim]}
     if names:
@@ -173,7 +184,7 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
             "translation": [float(x) for x in motion.offsets[j]],
         }
         if kids[j]:
-            node["children"] = kids[j]
+            node["children"] = list(kids[j])
         nodes.append(node)
     root = int(np.flatnonzero(motion.parents < 0)[0])
     nodes.append({"name": MESH_NODE, "mesh": 0, "skin": 0, "children": [root]})
@@ -192,11 +203,12 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
         ]
         nodes.append({"name": CAMERA_NAME, "camera": 0})
         scene_nodes.append(len(nodes) - 1)
-    ibm = np.tile(np.eye(4), (n_j, 1, 1))
-    ibm[:, :3, 3] = -motion.rest_heads
+    joint_nodes, bind_points, pairs = _helper_nodes(nodes, motion, skinning)
+    ibm = np.tile(np.eye(4), (len(joint_nodes), 1, 1))
+    ibm[:, :3, 3] = -bind_points
     skin = {
         "name": "skeleton",
-        "joints": list(range(n_j)),
+        "joints": joint_nodes,
         "skeleton": root,
         "inverseBindMatrices": b.accessor(np.transpose(ibm, (0, 2, 1)), "MAT4", FLOAT),
     }
@@ -229,7 +241,7 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
         "images": [
             {"name": "skin", "mimeType": "image/png", "bufferView": b.view(base_color_png())}
         ],
-        "animations": [_animation(b, motion, content.morph_weights, root, n_j)],
+        "animations": [_animation(b, motion, content.morph_weights, root, n_j, skinning, pairs)],
     }
     if cameras:
         doc["cameras"] = cameras
@@ -246,17 +258,95 @@ def _scene_extras(content: GlbContent) -> dict[str, Any]:
     return out
 
 
-def _influences(model: BodyModel, content: GlbContent) -> tuple[np.ndarray, np.ndarray]:
-    """Skinning influences ``(V, 4n)`` index and weight: all the model's, or fitted ones."""
+@dataclass(frozen=True)
+class _Skinning:
+    """The primitive's influences ``index`` / ``weight`` (V, 4n) over the skin's joints
+    (the model's J, then ``coeff``'s H helpers, then ``copies``' copy joints), the helpers'
+    blend coefficients ``coeff`` (H, J) and rest anchors ``rest`` (H, 3) Y-up metres, and
+    their baked motion (None without helpers)."""
+
+    index: np.ndarray
+    weight: np.ndarray
+    coeff: np.ndarray
+    rest: np.ndarray
+    copies: np.ndarray
+    motion: helpers.HelperMotion | None
+
+
+def _skinning(model: BodyModel, content: GlbContent) -> _Skinning:
+    """All the model's influences, fitted ones (``max_influences``), or helpers and layers."""
+    none = np.zeros((0, model.n_joints)), np.zeros((0, 3)), np.zeros(0, np.int64), None
     limit = content.max_influences
+    if limit is None and content.helpers:
+        found = _with_helpers(model, content)
+        if found is not None:
+            return found
     if limit is None or limit >= int((model.skin_weight > 0).sum(axis=1).max()):
-        return skin_sets(model.skin_index, model.skin_weight)
+        return _Skinning(*skin_sets(model.skin_index, model.skin_weight), *none)
     poses = None
     if content.theta is not None and len(content.theta):
         pick = np.unique(np.linspace(0, len(content.theta) - 1, FIT_FRAMES).round().astype(int))
         poses = np.concatenate([np.asarray(content.theta, float)[pick], training_poses(model)])
     inf = fit_influences(model, content.phi, limit, poses)
-    return skin_sets(inf.index, inf.weight)
+    return _Skinning(*skin_sets(inf.index, inf.weight), *none)
+
+
+def _with_helpers(model: BodyModel, content: GlbContent) -> _Skinning | None:
+    """Helper joints baked for the motion and the layered sets; None where there is no
+    vertex with more than four influences, or a helper's blend collapses in some frame
+    (then the plain influences are written, and a warning says so)."""
+    fit = helpers.helper_table(model)
+    if not len(fit.coeff):
+        return None
+    layers = helpers.layered(fit, model.skin_index, model.skin_weight)
+    motion = content.motion
+    rest = to_y_up(rest_vertices(model, content.phi))[fit.anchor]
+    rot, pos = motion.global_transforms()
+    try:
+        baked = helpers.bake(fit.coeff, rest, rot, pos, motion.rest_heads)
+    except ValueError as err:
+        log.warning("%s: writing the model's influences without helper joints", err)
+        return None
+    return _Skinning(layers.index, layers.weight, fit.coeff, rest, layers.copies, baked)
+
+
+def _helper_nodes(
+    nodes: list[dict[str, Any]], motion: RigMotion, sk: _Skinning
+) -> tuple[list[int], np.ndarray, list[tuple[int, int]]]:
+    """Append the helper and copy nodes; the skin's joint nodes, their bind points (n, 3)
+    and each helper's (outer, inner) node.
+
+    Helper h is two nodes, ``helper_NNN_scale`` (child of the joint its blend leans on most,
+    animated translation, rotation and scale) and ``helper_NNN`` (its child, animated
+    rotation; the skin joint, with the blend in ``extras.monocap_blend``); a copy of joint j
+    is ``helper_copy_<name>``, a child of j with no transform.
+    """
+    n_j = len(motion.names)
+    joints = list(range(n_j))
+    points = [motion.rest_heads]
+    pairs: list[tuple[int, int]] = []
+    if sk.motion is not None:
+        for h, p in enumerate(sk.motion.parent):
+            outer, inner = len(nodes), len(nodes) + 1
+            blend = {motion.names[j]: float(sk.coeff[h, j]) for j in np.flatnonzero(sk.coeff[h])}
+            nodes.append(
+                {
+                    "name": f"{HELPER_PREFIX}{h:03d}_scale",
+                    "translation": [float(x) for x in sk.rest[h] - motion.rest_heads[p]],
+                    "children": [inner],
+                }
+            )
+            nodes.append({"name": f"{HELPER_PREFIX}{h:03d}", "extras": {"monocap_blend": blend}})
+            nodes[int(p)].setdefault("children", []).append(outer)
+            joints.append(inner)
+            pairs.append((outer, inner))
+        points.append(sk.rest)
+    for j in sk.copies:
+        nodes.append({"name": f"{HELPER_PREFIX}copy_{motion.names[j]}"})
+        nodes[int(j)].setdefault("children", []).append(len(nodes) - 1)
+        joints.append(len(nodes) - 1)
+    points.append(motion.rest_heads[sk.copies])
+    return joints, np.concatenate(points), pairs
 
 
 def _primitive(
@@ -265,6 +355,7 @@ def _primitive(
     split: SplitMesh,
     phi: np.ndarray,
     influences: tuple[np.ndarray, np.ndarray],
+    n_skin: int,
 ) -> dict[str, Any]:
     rest = to_y_up(rest_vertices(model, phi))
     normals = vertex_normals(rest, model.faces)
@@ -280,7 +371,7 @@ def _primitive(
         ),
     }
     idx, w = influences
-    jtype = UBYTE if model.n_joints <= 256 else USHORT
+    jtype = UBYTE if n_skin <= 256 else USHORT
     for s in range(idx.shape[1] // 4):
         cols = slice(4 * s, 4 * s + 4)
         attrs[f"JOINTS_{s}"] = b.accessor(idx[src, cols], "VEC4", jtype, ARRAY_BUFFER)
@@ -305,7 +396,13 @@ def _morph_targets(b: _Builder, model: BodyModel, split: SplitMesh) -> list[dict
 
 
 def _animation(
-    b: _Builder, motion: RigMotion, weights: np.ndarray, root: int, n_j: int
+    b: _Builder,
+    motion: RigMotion,
+    weights: np.ndarray,
+    root: int,
+    n_j: int,
+    sk: _Skinning,
+    pairs: list[tuple[int, int]],
 ) -> dict[str, Any]:
     times = b.accessor(motion.times, "SCALAR", FLOAT, minmax=True)
     samplers: list[dict[str, Any]] = []
@@ -320,6 +417,15 @@ def _animation(
         add(b.accessor(quaternions_xyzw(motion.rotations[:, j]), "VEC4", FLOAT), j, "rotation")
     if weights.size:
         add(b.accessor(weights.reshape(-1), "SCALAR", FLOAT), n_j, "weights")
+    hm = sk.motion
+    if hm is not None:
+        outer_q = quaternions_xyzw_many(hm.outer)
+        inner_q = quaternions_xyzw_many(hm.inner)
+        for h, (outer, inner) in enumerate(pairs):
+            add(b.accessor(hm.translation[:, h], "VEC3", FLOAT), outer, "translation")
+            add(b.accessor(outer_q[:, h], "VEC4", FLOAT), outer, "rotation")
+            add(b.accessor(hm.scale[:, h], "VEC3", FLOAT), outer, "scale")
+            add(b.accessor(inner_q[:, h], "VEC4", FLOAT), inner, "rotation")
     return {"name": "capture", "samplers": samplers, "channels": channels}
 
 

@@ -91,6 +91,10 @@ class RigMotion:
 
     def global_positions(self) -> np.ndarray:
         """Posed joint heads ``(F, J, 3)`` metres, Y-up, by forward kinematics."""
+        return self.global_transforms()[1]
+
+    def global_transforms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Global rotations ``(F, J, 3, 3)`` and posed heads ``(F, J, 3)`` metres, Y-up."""
         n_f, n_j = self.rotations.shape[:2]
         pos = np.empty((n_f, n_j, 3))
         glob = np.empty_like(self.rotations)
@@ -102,7 +106,7 @@ class RigMotion:
             else:
                 glob[:, j] = glob[:, p] @ self.rotations[:, j]
                 pos[:, j] = pos[:, p] + np.einsum("fab,b->fa", glob[:, p], self.offsets[j])
-        return pos
+        return glob, pos
 
 
 def rest_skeleton(model: BodyModel, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -181,3 +185,16 @@ def quaternions_xyzw(rot: np.ndarray) -> np.ndarray:
         if np.dot(q[i], q[i - 1]) < 0:
             q[i] = -q[i]
     return q
+
+
+def quaternions_xyzw_many(rot: np.ndarray) -> np.ndarray:
+    """:func:`quaternions_xyzw` of ``rot`` (F, N, 3, 3) along F for each of N: (F, N, 4)."""
+    n_f, n = rot.shape[:2]
+    if not n_f or not n:
+        return np.zeros((n_f, n, 4))
+    q = Rotation.from_matrix(rot.reshape(-1, 3, 3)).as_quat().reshape(n_f, n, 4)
+    # Flip each key to a positive dot product with the (flipped) one before it.
+    step = np.sign(np.einsum("fnc,fnc->fn", q[1:], q[:-1]))
+    step[step == 0] = 1.0
+    flip = np.concatenate([np.ones((1, n)), np.cumprod(step, axis=0)])
+    return q * flip[..., None]
