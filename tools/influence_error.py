@@ -1,30 +1,43 @@
-"""Measure how far engines that read N skinning influences per vertex skin the default model.
+"""Measure how far engines that read four skinning influences per vertex skin the default model.
 
-Compares, against the model's full skinning (all influences), the N strongest influences
-renormalised (what an engine does with a file that has more) and the N fitted by
-:func:`monocap.export.influences.fit_influences` (what ``--max-influences N`` writes), on:
+Against the model's full skinning (all influences), per reader of four influences:
+
+- *strongest renormalised*: the four strongest of the model's influences, renormalised (what
+  an engine does with a file of plain influences, ``--no-helpers``);
+- *fitted, no helpers*: the four joints and weights of
+  :func:`monocap.export.influences.fit_influences` (``--max-influences 4``);
+- *helpers, JOINTS_0*: the default ``.glb``'s first set, with its helper joints
+  (:mod:`monocap.export.helpers`), decoded from the written file and played in numpy
+  (``tests/export/gltf_player.py``: the node animation, JOINTS_0 / WEIGHTS_0 renormalised as
+  three.js does); the same file's reader of all sets is shown as *all sets*.
+
+on:
 
 - the export tests' sequence (``tests/export/export_workdata.known_params``: every joint
   bent by 0.12 rad per axis, six frames), fitted on those frames and the generic poses, as
   ``monocap export`` does;
 - held-out random poses of the joints the fit moves (seed ``CHECK_SEED``, not the fitted
-  ones), at two amplitudes, with weights fitted on the generic poses only: what another
-  motion retargeted onto the exported mesh gets.
-
+  ones), at two amplitudes, with weights fitted on the generic poses only;
 - with ``--cmu DIR`` (the CMU data of /work/shared/data, README there), real motion: the
   first take of each CMU test subject (``monocap.mocap.split.TEST_SUBJECTS``), retargeted
-  onto the model (``monocap.mocap.retarget``, about 30 frames per take), with weights fitted
-  on the generic poses only and on the take's own frames plus them (as ``monocap export``
-  fits them for a capture); nothing is chosen on these numbers.
+  onto the model (``monocap.mocap.retarget``, about 30 frames per take). The helpers are the
+  shipped table's (fitted on generic poses at the mean shape, ``tools/fit_helpers.py``), the
+  fitted weights on the generic poses only and on the take's frames too (as ``monocap
+  export --max-influences 4`` fits them); nothing is chosen on these numbers.
 
-``python tools/influence_error.py [--cmu DIR]`` prints the table; ``--write`` puts it into
-docs/export.md between the ``influence-table`` markers.
+``--choose`` (with ``--cmu``) instead fits the helpers for several targets and measures them
+on the first take of each CMU *validation* subject: the table ``TARGET_M`` was chosen from.
+The file size and export time of a 300-frame ``.glb`` with and without helpers are printed.
+
+``python tools/influence_error.py [--cmu DIR] [--choose] [--write]``: ``--write`` puts the
+tables into docs/export.md between their markers.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -33,19 +46,35 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "export"))
 
 from export_workdata import known_params  # noqa: E402
+from gltf_player import key_times, skinned_vertices  # noqa: E402
 
 from monocap.body import BodyParams, load_body_model, skin_mesh  # noqa: E402
+from monocap.export import glb  # noqa: E402
+from monocap.export.helpers import TARGET_M, fit_helpers  # noqa: E402
 from monocap.export.influences import (  # noqa: E402
     CHECK_SEED,
+    Influences,
     fit_influences,
     skin_with,
     training_poses,
     truncated_influences,
 )
+from monocap.export.mesh import split_at_seams  # noqa: E402
+from monocap.export.rig import rig_motion, to_y_up  # noqa: E402
 
 DOC = REPO / "docs" / "export.md"
-BEGIN, END = "<!-- influence-table:begin -->", "<!-- influence-table:end -->"
+MARKERS = {
+    "influence-table": ("<!-- influence-table:begin -->", "<!-- influence-table:end -->"),
+    "helper-choice": ("<!-- helper-choice:begin -->", "<!-- helper-choice:end -->"),
+    "helper-cost": ("<!-- helper-cost:begin -->", "<!-- helper-cost:end -->"),
+}
 FIT_GROUPS = ("torso", "head", "legs", "feet", "arms", "L_hand", "R_hand")
+CHOICES = (1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3)
+HEADER = [
+    "| 4 influences per vertex | max (mm) | 99th percentile (mm) | vertices > 1 mm "
+    "| vertices > 3 mm | vertices > 5 mm |",
+    "|---|---|---|---|---|---|",
+]
 
 
 def errors_mm(model, params: list[BodyParams], inf) -> np.ndarray:
@@ -55,6 +84,35 @@ def errors_mm(model, params: list[BodyParams], inf) -> np.ndarray:
             1000 * np.linalg.norm(skin_with(model, p, inf) - skin_mesh(model, p), axis=1)
             for p in params
         ]
+    )
+
+
+def file_errors_mm(model, params: list[BodyParams]) -> tuple[np.ndarray, np.ndarray]:
+    """(P, V) distances in mm to the full skinning of the default ``.glb`` of ``params``
+    (one shape, no translation, no expression) played from its bytes: JOINTS_0 alone
+    renormalised, and all sets; per model vertex (the file's seam copies folded back)."""
+    theta = np.stack([p.theta for p in params])
+    phi = params[0].phi
+    motion = rig_motion(model, theta, np.zeros((len(params), 3)), phi, np.arange(len(params)))
+    content = glb.GlbContent(motion, np.zeros((len(params), model.n_expr)), phi, {})
+    doc, blob = glb.read_glb(glb.glb_bytes(model, content))
+    src = split_at_seams(model).source
+    four = np.zeros((len(params), model.n_vertices))
+    full = np.zeros((len(params), model.n_vertices))
+    times = key_times(doc, blob)
+    for i, p in enumerate(params):
+        ours = to_y_up(skin_mesh(model, p))[src]
+        for out, sets in ((four, 1), (full, None)):
+            e = 1000 * np.linalg.norm(skinned_vertices(doc, blob, times[i], sets) - ours, axis=1)
+            np.maximum.at(out[i], src, e)
+    return four, full
+
+
+def row(label: str, e: np.ndarray) -> str:
+    worst = e.max(axis=0)  # per vertex, over the poses
+    return (
+        f"| {label} | {e.max():.{1 if e.max() >= 0.1 else 4}f} | {np.percentile(e, 99):.2f} "
+        f"| {int((worst > 1).sum())} | {int((worst > 3).sum())} | {int((worst > 5).sum())} |"
     )
 
 
@@ -70,34 +128,45 @@ def held_out(model, scale: float, n: int, phi: np.ndarray) -> list[BodyParams]:
     return out
 
 
-def row(label: str, e: np.ndarray) -> str:
-    worst = e.max(axis=0)  # per vertex, over the poses
-    return (
-        f"| {label} | {e.max():.1f} | {np.percentile(e, 99):.2f} | {int((worst > 3).sum())} "
-        f"| {int((worst > 5).sum())} |"
-    )
-
-
-def cmu_rows(model, data_dir: Path, n: int, generic: np.ndarray, trunc) -> list[str]:
+def first_takes(model, data_dir: Path, subjects) -> list[tuple[str, list[BodyParams]]]:
+    """The first take of each subject, retargeted (about 30 frames), as BodyParams lists."""
     from monocap.mocap.cmu import clip_names, load_clip, subject_file
     from monocap.mocap.retarget import retarget_clip
-    from monocap.mocap.split import TEST_SUBJECTS
 
-    errs: dict[str, list[np.ndarray]] = {"trunc": [], "generic": [], "own": []}
-    for subject in TEST_SUBJECTS:
+    out = []
+    for subject in subjects:
         clip = load_clip(data_dir, clip_names(subject_file(data_dir, subject))[0])
         rc = retarget_clip(model, clip, step=max(1, len(clip.positions) // 30))
-        params = [BodyParams(th, np.zeros(3), rc.phi, np.zeros(model.n_expr)) for th in rc.theta]
-        own = fit_influences(model, rc.phi, n, np.concatenate([rc.theta, generic]))
+        zero = np.zeros(model.n_expr)
+        out.append((clip.name, [BodyParams(th, np.zeros(3), rc.phi, zero) for th in rc.theta]))
+    return out
+
+
+def cmu_rows(model, data_dir: Path, generic: np.ndarray, trunc) -> list[str]:
+    from monocap.mocap.split import TEST_SUBJECTS
+
+    errs: dict[str, list[np.ndarray]] = {k: [] for k in ("trunc", "generic", "own", "h", "all")}
+    for _, params in first_takes(model, data_dir, TEST_SUBJECTS):
+        phi = params[0].phi
+        theta = np.stack([p.theta for p in params])
+        own = fit_influences(model, phi, 4, np.concatenate([theta, generic]))
         errs["trunc"].append(errors_mm(model, params, trunc))
-        errs["generic"].append(errors_mm(model, params, fit_influences(model, rc.phi, n, generic)))
+        errs["generic"].append(errors_mm(model, params, fit_influences(model, phi, 4, generic)))
         errs["own"].append(errors_mm(model, params, own))
+        four, full = file_errors_mm(model, params)
+        errs["h"].append(four)
+        errs["all"].append(full)
     k = sum(len(e) for e in errs["trunc"])
     label = f"CMU test subjects' first takes ({len(TEST_SUBJECTS)} takes, {k} frames)"
     return [
         row(f"{label}, strongest renormalised", np.concatenate(errs["trunc"])),
-        row(f"{label}, fitted on generic poses", np.concatenate(errs["generic"])),
-        row(f"{label}, fitted on the take too (as exported)", np.concatenate(errs["own"])),
+        row(f"{label}, fitted on generic poses, no helpers", np.concatenate(errs["generic"])),
+        row(
+            f"{label}, fitted on the take too, no helpers (`--max-influences 4`)",
+            np.concatenate(errs["own"]),
+        ),
+        row(f"{label}, **helpers, JOINTS_0 (default file)**", np.concatenate(errs["h"])),
+        row(f"{label}, default file, all sets", np.concatenate(errs["all"])),
     ]
 
 
@@ -107,45 +176,118 @@ def table(n: int = 4, cmu: Path | None = None) -> str:
     phi = seq[0].phi
     generic = training_poses(model)
     trunc = truncated_influences(model, n)
-    lines = [
-        f"| {n} influences per vertex | max (mm) | 99th percentile (mm) | vertices > 3 mm "
-        "| vertices > 5 mm |",
-        "|---|---|---|---|---|",
-    ]
+    lines = list(HEADER)
     fitted = fit_influences(
         model, phi, n, np.concatenate([np.stack([p.theta for p in seq]), generic])
     )
+    zero_t = [BodyParams(p.theta, np.zeros(3), p.phi, np.zeros(model.n_expr)) for p in seq]
+    four, full = file_errors_mm(model, zero_t)
     lines.append(row("test sequence, strongest renormalised", errors_mm(model, seq, trunc)))
-    lines.append(row("test sequence, fitted (as exported)", errors_mm(model, seq, fitted)))
+    lines.append(row("test sequence, fitted, no helpers", errors_mm(model, seq, fitted)))
+    lines.append(row("test sequence, **helpers, JOINTS_0 (default file)**", four))
+    lines.append(row("test sequence, default file, all sets", full))
     generic_fit = fit_influences(model, phi, n, generic)
     for scale in (0.12, 0.3):
         poses = held_out(model, scale, 24, phi)
-        lines.append(
-            row(
-                f"held-out poses {scale} rad, strongest renormalised",
-                errors_mm(model, poses, trunc),
-            )
-        )
-        lines.append(
-            row(f"held-out poses {scale} rad, fitted", errors_mm(model, poses, generic_fit))
-        )
+        label = f"held-out poses {scale} rad"
+        lines.append(row(f"{label}, strongest renormalised", errors_mm(model, poses, trunc)))
+        lines.append(row(f"{label}, fitted, no helpers", errors_mm(model, poses, generic_fit)))
+        lines.append(row(f"{label}, **helpers, JOINTS_0**", file_errors_mm(model, poses)[0]))
     if cmu is not None:
-        lines += cmu_rows(model, cmu, n, generic, trunc)
+        lines += cmu_rows(model, cmu, generic, trunc)
     return "\n".join(lines)
+
+
+def choice_table(cmu: Path) -> str:
+    """Helpers fitted for each target in CHOICES, measured on the validation subjects."""
+    from monocap.mocap.split import VALIDATION_SUBJECTS
+
+    model = load_body_model()
+    takes = first_takes(model, cmu, VALIDATION_SUBJECTS)
+    k = sum(len(p) for _, p in takes)
+    lines = [
+        f"| helper fit target (mm) | helpers | CMU validation subjects' first takes "
+        f"({len(takes)} takes, {k} frames): max (mm) | 99th percentile (mm) "
+        "| vertices > 1 mm | vertices > 3 mm |",
+        "|---|---|---|---|---|---|",
+    ]
+    n_j = model.n_joints
+    for target in CHOICES:
+        fit = fit_helpers(model, np.zeros(model.n_shape), training_poses(model), target_m=target)
+        inf = Influences(np.tile(np.arange(n_j), (model.n_vertices, 1)), fit.effective_weights(n_j))
+        e = np.concatenate([errors_mm(model, params, inf) for _, params in takes])
+        worst = e.max(axis=0)
+        mark = " (shipped)" if target == TARGET_M else ""
+        lines.append(
+            f"| {1000 * target:.1f}{mark} | {len(fit.coeff)} | {e.max():.2f} "
+            f"| {np.percentile(e, 99):.2f} | {int((worst > 1).sum())} | {int((worst > 3).sum())} |"
+        )
+    return "\n".join(lines)
+
+
+def cost_table(n_frames: int = 300) -> str:
+    """Size and export time of an ``n_frames`` .glb of the test motion, with and without."""
+    model = load_body_model()
+    seq = [known_params(model, i) for i in range(n_frames)]
+    theta = np.stack([p.theta for p in seq])
+    motion = rig_motion(
+        model, theta, np.stack([p.t for p in seq]), seq[0].phi, np.arange(n_frames) / 30.0
+    )
+    sigma = np.stack([p.sigma for p in seq])
+    lines = [
+        f"| `.glb` of {n_frames} frames | file (MB) | animation per frame (kB) "
+        "| export time (s, shared machine) |",
+        "|---|---|---|---|",
+    ]
+    for label, helpers in (("plain influences (`--no-helpers`)", False), ("with helpers", True)):
+        sizes = []
+        for f in (1, n_frames):
+            content = glb.GlbContent(
+                rig_motion_slice(motion, f), sigma[:f], seq[0].phi, {}, helpers=helpers
+            )
+            start = time.perf_counter()
+            sizes.append(len(glb.glb_bytes(model, content)))
+            elapsed = time.perf_counter() - start
+        per_frame = (sizes[1] - sizes[0]) / (n_frames - 1) / 1000
+        lines.append(f"| {label} | {sizes[1] / 1e6:.2f} | {per_frame:.1f} | {elapsed:.1f} |")
+    return "\n".join(lines)
+
+
+def rig_motion_slice(motion, n: int):
+    from dataclasses import replace
+
+    return replace(
+        motion,
+        rotations=motion.rotations[:n],
+        root_positions=motion.root_positions[:n],
+        times=motion.times[:n],
+    )
+
+
+def write(name: str, text: str) -> None:
+    begin, end = MARKERS[name]
+    doc = DOC.read_text()
+    head, rest = doc.split(begin)
+    _, tail = rest.split(end)
+    DOC.write_text(f"{head}{begin}\n{text}\n{end}{tail}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="update docs/export.md")
     ap.add_argument("--cmu", type=Path, help="CMU data folder: add rows on real motion")
+    ap.add_argument("--choose", action="store_true", help="the target choice on validation")
     args = ap.parse_args()
-    text = table(cmu=args.cmu)
-    print(text)
-    if args.write:
-        doc = DOC.read_text()
-        head, rest = doc.split(BEGIN)
-        _, tail = rest.split(END)
-        DOC.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
+    if args.choose:
+        if args.cmu is None:
+            ap.error("--choose needs --cmu")
+        out = {"helper-choice": choice_table(args.cmu)}
+    else:
+        out = {"influence-table": table(cmu=args.cmu), "helper-cost": cost_table()}
+    for name, text in out.items():
+        print(text, end="\n\n")
+        if args.write:
+            write(name, text)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from export_workdata import default_model, known_params, make_work  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from monocap.body import skin_mesh  # noqa: E402
+from monocap.export.glb import HELPER_PREFIX, read_glb  # noqa: E402
 from monocap.export.livelink import LIVE_LINK_SHAPES  # noqa: E402
 from monocap.export.rig import Z_UP, export_names  # noqa: E402
 from monocap.export.target import export_work  # noqa: E402
@@ -74,11 +75,18 @@ def key_range(obj) -> tuple[int, int]:
     return round(start), round(end)
 
 
+def skeleton_bones(arm) -> list[str]:
+    """The armature's bones that are the model's joints (not the .glb's helper joints)."""
+    return [b.name for b in arm.data.bones if not b.name.startswith(HELPER_PREFIX)]
+
+
 def posed_heads(arm, frame: int, root_tail: str | None = None) -> dict[str, np.ndarray]:
-    """World positions of every bone's head at ``frame`` (``root_tail``: that bone's tail)."""
+    """World positions of every joint's head at ``frame`` (``root_tail``: that bone's tail)."""
     bpy.context.scene.frame_set(frame)
     out = {}
     for pb in arm.pose.bones:
+        if pb.name.startswith(HELPER_PREFIX):
+            continue
         point = pb.tail if pb.name == root_tail else pb.head
         out[pb.name] = np.array(arm.matrix_world @ point)
     return out
@@ -134,7 +142,11 @@ def test_glb_in_blender(files, reference) -> None:
     empty_scene(FPS)
     bpy.ops.import_scene.gltf(filepath=str(files["glb"]))
     arm = armature()
-    assert arm.name == "capture" and len(arm.data.bones) == 104
+    assert arm.name == "capture" and len(skeleton_bones(arm)) == 104
+    # The helper joints come in as bones too: two per helper, one per joint copy.
+    doc, _ = read_glb(files["glb"].read_bytes())
+    helpers = [n["name"] for n in doc["nodes"] if n["name"].startswith(HELPER_PREFIX)]
+    assert len(helpers) > 100 and len(arm.data.bones) == 104 + len(helpers)
     assert "wrist_L" in arm.data.bones and bpy.context.scene["monocap_fps"] == FPS
     # No empty left beside the mesh: the mesh "body" is the armature's child.
     assert not [o.name for o in bpy.data.objects if o.type == "EMPTY"]

@@ -97,6 +97,7 @@ def test_documented_retarget_map_names_are_in_the_file(glb_file) -> None:
             if name.endswith("_L"):
                 names.add(name[:-2] + "_R")
     assert len(names) >= 25 and names <= nodes, sorted(names - nodes)
+    assert not any(n.startswith("helper_") for n in names)
 
 
 def test_glb_has_the_capture_camera(glb_file) -> None:

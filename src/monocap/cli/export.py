@@ -62,11 +62,20 @@ def export(
     max_influences: Annotated[
         int | None,
         typer.Option(
-            help=".glb/.fbx: the best N skinning influences per vertex, fitted to reproduce the "
-            "full skinning (4 for three.js and engines that read one JOINTS set); default all.",
+            help=".glb/.fbx: only the best N skinning influences per vertex, fitted to reproduce "
+            "the full skinning, and no helper joints; default all (and, in .glb, helper joints "
+            "that make the first JOINTS set alone a good four-influence skinning).",
             show_default=False,
         ),
     ] = None,
+    helpers: Annotated[
+        bool,
+        typer.Option(
+            help=".glb: helper joints (baked per frame) so that readers of one JOINTS set "
+            "(three.js) skin within millimetres; --no-helpers for the model's skeleton only "
+            "(to put other motion on the mesh).",
+        ),
+    ] = True,
     up: Annotated[
         UpChoice | None,
         typer.Option(
@@ -109,6 +118,7 @@ def export(
         max_influences,
         None if up is None else up.value,
         timecode_start,
+        helpers,
     )
     if not quiet:
         typer.echo(result.summary(), err=True)

@@ -270,7 +270,7 @@ def _servable(st: _State, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     serve = np.flatnonzero(hit.sum(axis=1) == len(joints))
     lc = np.zeros((len(serve), st.cand.shape[1]))
     for j in joints:
-        lc += (st.cand[serve] == j) * c[j]
+        lc += ((st.cand[serve] == j) & st.own[serve]) * c[j]
     return serve, lc
 
 

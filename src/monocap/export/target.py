@@ -145,10 +145,12 @@ def export_work(
     max_influences: int | None = None,
     up: str | None = None,
     timecode_start: str | None = None,
+    helpers: bool = True,
 ) -> ExportResult:
     """Export ``stage`` (default: refine if present, else fit) of ``work_dir`` to ``target``.
 
-    ``max_influences`` (glb, fbx) fits that many skinning influences per vertex; ``up``
+    ``max_influences`` (glb, fbx) fits that many skinning influences per vertex; ``helpers``
+    False (glb only) writes the model's influences with no helper joints; ``up``
     (``"y"`` / ``"z"``, obj and ply only) the meshes' vertical axis, default the format's;
     ``timecode_start`` (csv only, ``HH:MM:SS[.sss]``) the time of day of the first frame.
     """
@@ -158,6 +160,8 @@ def export_work(
         raise UsageError(f"--max-influences must be between 1 and 64, not {max_influences}")
     if max_influences is not None and kind not in INFLUENCE_FORMATS:
         raise UsageError(f"--max-influences applies to {', '.join(INFLUENCE_FORMATS)}, not .{kind}")
+    if not helpers and kind != "glb":
+        raise UsageError(f"--no-helpers applies to .glb, not .{kind}")
     if up is not None and kind not in FOLDER_FORMATS:
         raise UsageError(f"--up applies to .obj and .ply meshes, not .{kind} (fixed axes)")
     if up is not None and up not in {a.value for a in mesh.UpAxis}:
@@ -194,8 +198,18 @@ def export_work(
             files = tuple(out / p.name for p in written)
         elif kind == "fbx":
             out.parent.mkdir(parents=True, exist_ok=True)
+            # FBX gets the plain influences: its readers take all of them (exact), and
+            # helper joints' sheared scale does not survive FBX's scale inheritance.
             blob, _ = _encode(
-                "glb", model, seq, meta.camera, rate, meta.image_size, max_influences, assumed
+                "glb",
+                model,
+                seq,
+                meta.camera,
+                rate,
+                meta.image_size,
+                max_influences,
+                assumed,
+                helpers=False,
             )
             span = seq.frames[-1] - seq.frames[0] + 1
             filled = tuple(
@@ -215,7 +229,16 @@ def export_work(
         else:
             out.parent.mkdir(parents=True, exist_ok=True)
             blob, filled = _encode(
-                kind, model, seq, meta.camera, rate, meta.image_size, max_influences, assumed, start
+                kind,
+                model,
+                seq,
+                meta.camera,
+                rate,
+                meta.image_size,
+                max_influences,
+                assumed,
+                start,
+                helpers,
             )
             write_bytes_atomic(out, blob)
     except PermissionError as err:
@@ -275,6 +298,7 @@ def _encode(
     max_influences: int | None = None,
     fps_assumed: bool = False,
     start: float = 0.0,
+    helpers: bool = True,
 ) -> tuple[bytes, tuple[int, ...]]:
     """The bytes of a single-file format, and the frames BVH had to interpolate."""
     if kind == "json":
@@ -305,5 +329,6 @@ def _encode(
         camera=_gltf_camera(cam, image_size),
         max_influences=max_influences,
         theta=seq.theta,
+        helpers=helpers,
     )
     return glb.glb_bytes(model, content), ()

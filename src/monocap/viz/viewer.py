@@ -2,8 +2,9 @@
 
 The page must stay one file that opens offline, so everything is inline: three.js (MIT;
 installed by ``make install`` from the npm registry into ``.venv/node/node_modules``, its
-licence text shown in the page), the capture as a ``.glb`` (four fitted influences per
-vertex, as three.js reads one JOINTS set: :mod:`monocap.export.influences`) in base64, and
+licence text shown in the page), the capture as the default ``.glb`` (three.js reads its
+first JOINTS set, four influences over joints and helper joints that keep it within
+millimetres of the full skinning: :mod:`monocap.export.helpers`) in base64, and
 the video frames as JPEG data URIs. three.js ships as ES modules that import each other by
 relative paths, which cannot resolve inside a page; a small loader script therefore turns
 each module's text into a ``blob:`` URL and points the ``import`` specifiers of the others at
@@ -110,7 +111,6 @@ def viewer_data(
         seq.shape(),
         {"monocap": {"stage": seq.stage, "fps": fps}},
         camera=(yfov, (w * camera.fy) / (h * camera.fx)),
-        max_influences=4,
         theta=seq.theta,
     )
     root = posed_joints(model, seq.params(0))[int(np.flatnonzero(model.parents < 0)[0])]
