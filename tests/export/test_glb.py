@@ -27,6 +27,8 @@ REPO = Path(__file__).resolve().parents[2]
 NODE_MODULES = Path(
     os.environ.get("MONOCAP_NODE_MODULES", REPO / ".venv" / "node" / "node_modules")
 )
+
+
 @pytest.fixture
 def glb_file(gappy_work, model, tmp_path: Path):
     out = tmp_path / "capture.glb"
