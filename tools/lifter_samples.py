@@ -16,6 +16,8 @@ K, P = nz.N_KEYPOINTS, nz.N_PARTS
 SMALL_TOES = [nz.KEYPOINT_NAMES.index("L_small_toe"), nz.KEYPOINT_NAMES.index("R_small_toe")]
 LEGS = [nz.KEYPOINT_NAMES.index(n) for n in ("R_knee", "L_knee")]
 FEET = [nz.KEYPOINT_NAMES.index(n) for n in ("R_ankle", "L_ankle")] + list(range(18, 24))
+# The keypoints of the legs, both sides (a legs-only left/right confusion swaps these).
+LEG_SIDE = np.array(LEGS + FEET, dtype=np.int64)
 
 
 class Pieces:
@@ -77,13 +79,20 @@ class NoiseModel:
     """The detector's 2D errors (tools/detector_noise.json), in box units."""
 
     def __init__(
-        self, path: Path, exact_fraction: float = 0.25, levels: tuple[float, float] = (0.3, 2.0)
+        self,
+        path: Path,
+        exact_fraction: float = 0.2,
+        levels: tuple[float, float] = (0.5, 2.5),
+        failures: bool = True,
     ) -> None:
         """``exact_fraction`` of the windows stay exact; the others get the measured errors
-        times a level drawn log-uniformly from ``levels`` (training: 0.25, 0.3-2; the
-        evaluation of the noise model: 0, 1-1)."""
+        times a level drawn log-uniformly from ``levels`` (training: 0.2, 0.5-2.5, as the
+        errors measured on the validation renders are 1-2 times the model's; the evaluation
+        of the noise model: 0, 1-1). ``failures``: also the measured failure modes (runs of
+        left/right-swapped frames, legs-only swaps, image borders cutting the person)."""
         self.exact_fraction = float(exact_fraction)
         self.levels = levels
+        self.failures = bool(failures)
         data = json.loads(Path(path).read_text())
         rows = [data["per_keypoint"][n] for n in nz.KEYPOINT_NAMES]
         med = np.array([r["error_median"] or 0.02 for r in rows])
@@ -116,21 +125,74 @@ class NoiseModel:
         rad = rng.uniform(0.05, 0.25, (n, t, k)) * box[:, None, None]
         jump = np.stack([np.cos(ang), np.sin(ang)], -1) * rad[..., None]
         noisy = np.where(out[..., None], noisy + jump, noisy)
-        # Left/right confusions of whole frames (the detector's measured rate, at least 1 %).
-        swap = (rng.random((n, t)) < max(self.swap, 0.01)) & ~exact[:, None]
-        noisy = np.where(swap[..., None, None], noisy[:, :, nz.MIRROR], noisy)
-        conf = np.where(swap[..., None], conf[:, :, nz.MIRROR], conf)
+        noisy, conf = self._swaps(rng, noisy, conf, exact)
         # Dropout: single keypoints, whole frames, the legs (upper-body shots).
         drop = rng.random((n, t, k)) < self.dropout[None, None, :] * (1 - exact[:, None, None])
         drop |= (rng.random((n, t)) < 0.04)[..., None]
-        legs = rng.random(n) < 0.08
-        feet = (rng.random(n) < 0.06) | legs
+        legs = rng.random(n) < 0.04
+        feet = (rng.random(n) < 0.04) | legs
         drop[:, :, LEGS] |= legs[:, None, None]
         drop[:, :, FEET] |= feet[:, None, None]
+        if self.failures:
+            drop |= border_cut(rng, noisy, ~exact)
         drop[:, :, SMALL_TOES] = True  # the default detector has no small toe
         conf = np.where(drop, 0.0, conf)
         noisy = np.where(drop[..., None], np.nan, noisy)
         return noisy, conf
+
+    def _swaps(
+        self, rng: np.random.Generator, uv: np.ndarray, conf: np.ndarray, exact: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Left/right confusions as measured on the validation renders (docs/lifter.md): the
+        detector takes a person for one facing the other way, all keypoints swapped, for runs
+        of frames (4-18 frames in 36 on front views); rarer single frames and legs alone."""
+        n, t = uv.shape[:2]
+        swap = rng.random((n, t)) < max(self.swap, 0.01)
+        run = (rng.random(n) < (0.08 if self.failures else 0.0)) & ~exact
+        a = rng.integers(0, t, n)
+        b = np.minimum(a + rng.integers(1, t + 1, n), t)
+        frames = np.arange(t)[None, :]
+        swap |= run[:, None] & (frames >= a[:, None]) & (frames < b[:, None])
+        swap &= ~exact[:, None]
+        uv = np.where(swap[..., None, None], uv[:, :, nz.MIRROR], uv)
+        conf = np.where(swap[..., None], conf[:, :, nz.MIRROR], conf)
+        legs = (rng.random((n, t)) < (0.02 if self.failures else 0.0)) & ~exact[:, None]
+        perm = np.arange(K)
+        perm[LEG_SIDE] = nz.MIRROR[LEG_SIDE]
+        uv = np.where(legs[..., None, None], uv[:, :, perm], uv)
+        conf = np.where(legs[..., None], conf[:, :, perm], conf)
+        return uv, conf
+
+
+def border_cut(rng: np.random.Generator, uv: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """Keypoints outside a random image border ``(n, T, K) bool``: for upper-body shots and
+    people at the image's edge (the runtime masks detections outside the image).
+
+    ``uv (n, T, K, 2)`` the detections (normalised image coordinates); ``allowed (n,)`` the
+    windows that may be cut. One window in six is cut at the bottom, between the shoulders and
+    the feet of the centre frame's box (fixed in the image for the whole window); one in
+    twenty-five on a side, one in fifty at the top.
+    """
+    n, t = uv.shape[:2]
+    mid = uv[:, t // 2, :18]
+    lo, hi = np.nanmin(mid, axis=1), np.nanmax(mid, axis=1)
+    size = hi - lo
+    cut = np.zeros(uv.shape[:3], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        bottom = allowed & (rng.random(n) < 1 / 6)
+        y = lo[:, 1] + size[:, 1] * rng.uniform(0.25, 1.0, n)
+        cut |= bottom[:, None, None] & (uv[..., 1] > y[:, None, None])
+        side = allowed & (rng.random(n) < 1 / 25)
+        x = lo[:, 0] + size[:, 0] * rng.uniform(0.2, 0.8, n)
+        right = rng.random(n) < 0.5
+        beyond = np.where(
+            right[:, None, None], uv[..., 0] > x[:, None, None], uv[..., 0] < x[:, None, None]
+        )
+        cut |= side[:, None, None] & beyond
+        top = allowed & (rng.random(n) < 1 / 50)
+        y = lo[:, 1] + size[:, 1] * rng.uniform(0.0, 0.3, n)
+        cut |= top[:, None, None] & (uv[..., 1] < y[:, None, None])
+    return cut
 
 
 def make_batch(

@@ -19,10 +19,12 @@ The network (module :class:`Net`): the flattened window and log(box scale) throu
 layer, two residual blocks (Linear-LayerNorm-ReLU, width ``--width``), and heads for the P part
 directions (normalised in the graph), their confidences (sigmoid; trained to predict
 ``exp(-angle^2 / 2 (20 deg)^2)`` of its own error) and the K root-relative keypoints (metres).
-Loss: mean keypoint distance (m) + (1 - cos) of the directions + 0.1 x the confidence BCE.
-AdamW, one-cycle learning rate over ``--steps``; an exponential moving average of the weights
-(``--ema``) is evaluated on the VALIDATION subjects every ``--eval-every`` steps and the one
-with the lowest error (noisy inputs) is kept (and exported to ``--checkpoint`` as it goes).
+Loss: mean keypoint distance (m) + ``--dir-weight`` x (1 - cos) of the directions (fit's POF
+term is ``c (1 - d . P)``, the same) + 0.1 x the confidence BCE. AdamW, one-cycle learning
+rate over ``--steps``; an exponential moving average of the weights (``--ema``) is evaluated
+on the VALIDATION subjects every ``--eval-every`` steps and the one with the lowest score
+(noisy inputs: keypoint distance in m + (1 - cos)) is kept (and exported to ``--checkpoint``
+as it goes, so a run cut short still yields weights).
 
 Usage: ``python tools/train_lifter.py --data build/lifter-data --out src/monocap/data/lifter.onnx``
 """
@@ -203,6 +205,8 @@ def provenance(args: argparse.Namespace, argv: list[str] | None) -> dict:
         "steps": args.steps,
         "batch": args.batch,
         "ema": args.ema,
+        "dir_weight": args.dir_weight,
+        "noise": "lifter_samples.NoiseModel defaults (exact 0.2, levels 0.5-2.5, failures on)",
     }
 
 
@@ -214,11 +218,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--window", type=int, default=9)
     ap.add_argument("--width", type=int, default=512)
-    ap.add_argument("--blocks", type=int, default=2)
+    ap.add_argument("--blocks", type=int, default=3)
     ap.add_argument("--batch", type=int, default=256)
-    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--steps", type=int, default=60000)
     ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--ema", type=float, default=0.998, help="weight average decay per step")
+    ap.add_argument("--ema", type=float, default=0.999, help="weight average decay per step")
+    ap.add_argument("--dir-weight", type=float, default=2.0, help="of (1 - cos) in the loss")
     ap.add_argument("--eval-every", type=int, default=500)
     ap.add_argument(
         "--threads", type=int, default=1, help="torch threads (1: fastest on a busy machine)"
@@ -265,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     for step in range(1, args.steps + 1):
         batch = next(stream)
         lo = losses(net, batch)
-        total = lo["mpjpe"] + lo["dir"] + 0.1 * lo["conf"]
+        total = lo["mpjpe"] + args.dir_weight * lo["dir"] + 0.1 * lo["conf"]
         opt.zero_grad()
         total.backward()
         opt.step()
@@ -275,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
                 e.lerp_(p, 1.0 - args.ema)
         if step % args.eval_every == 0 or step == args.steps:
             vn, ve = evaluate(ema, val_noisy), evaluate(ema, val_exact)
-            score = vn["mpjpe"] + 0.1 * vn["dir"]
+            score = vn["mpjpe"] + vn["dir"]
             history.append({"step": step, "noisy": vn, "exact": ve})
             log.info(
                 "step %d (%.1f min): train mpjpe %.1f mm; validation noisy %.1f mm %.1f deg, "

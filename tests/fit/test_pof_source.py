@@ -16,6 +16,7 @@ from monocap.fit.pof_source import (
     POF_SOURCES,
     apply_source,
     fuse,
+    mask_outside,
     window_inputs,
 )
 from monocap.fit.stage import FitStage, SequenceShape
@@ -81,6 +82,15 @@ def test_window_inputs_mask_missing_frames():
     assert uv.shape == (5, nz.N_KEYPOINTS, 2)
     assert np.isnan(uv[0]).all() and not conf[0].any() and not conf[2:].any()
     assert conf[1].all() and np.isfinite(uv[1]).all()
+
+
+def test_mask_outside_drops_keypoints_beyond_the_border():
+    uv = np.array([[[10.0, 10.0], [-1.0, 5.0], [319.5, 239.5], [320.0, 5.0], [5.0, 240.0]]])
+    conf = np.full((1, 5), 0.9)
+    np.testing.assert_array_equal(mask_outside(uv, conf, (320, 240)), [[0.9, 0, 0.9, 0, 0]])
+    uv[0, 0] = np.nan
+    assert mask_outside(uv, conf, (320, 240))[0, 0] == 0.0
+    np.testing.assert_array_equal(mask_outside(uv, conf, None), conf)
 
 
 CAMERA = Intrinsics(400.0, 400.0, 160.0, 120.0, "test")

@@ -88,6 +88,22 @@ def window_inputs(
     return uv, conf
 
 
+def mask_outside(
+    uv: np.ndarray, conf: np.ndarray, image_size: tuple[int, int] | None
+) -> np.ndarray:
+    """``conf (T, K)`` with 0 for keypoints ``uv (T, K, 2)`` pixels outside the image
+    ``(W, H)`` (None: unchanged). The detector extrapolates keypoints beyond the border
+    (upper-body shots: knees and feet below the image) with confidences up to 0.5 and errors
+    of 0.2-1 person box (docs/lifter.md); the lifter was trained with such points missing."""
+    conf = np.asarray(conf, np.float64)
+    if image_size is None:
+        return conf
+    w, h = image_size
+    u = np.nan_to_num(np.asarray(uv, np.float64), nan=-1.0)
+    inside = (u[..., 0] >= 0) & (u[..., 0] < w) & (u[..., 1] >= 0) & (u[..., 1] < h)
+    return np.where(inside, conf, 0.0)
+
+
 _LIFT_SHAPES = {"body_xy": (18, 2), "body_conf": (18,), "feet_xy": (2, 3, 2), "feet_conf": (2, 3)}
 
 
@@ -178,6 +194,7 @@ class WindowLifter:
     def orientations(self, ctx: StageContext, index: int) -> Orientations | None:
         """The lifter's body part directions for frame ``index`` (None: nothing to lift)."""
         uv, conf = window_inputs([self._record(ctx, i) for i in self.neighbours(ctx, index)])
+        conf = mask_outside(uv, conf, ctx.meta.image_size)
         cam = ctx.meta.camera
         lifted = self.lifter.lift(uv, conf, (cam.fx, cam.fy, cam.cx, cam.cy))
         if lifted is None:
