@@ -8,7 +8,9 @@ the windows the network answers:
   body keypoints (neck, shoulders, elbows, wrists, hips, knees, ankles, nose);
 * the mean angle (degrees) between predicted and true part directions (the 17 POF parts);
 
-once with exact 2D and once with the detector's noise model (tools/detector_noise.json).
+with exact 2D, with the detector's noise model (tools/detector_noise.json, at its measured
+level) and with that noise plus the detector's failure modes (runs of left/right-swapped
+frames, legs-only swaps, the image border cutting the person; tools/lifter_samples.py).
 Quoted numbers are on ``--split test`` (docs/lifter.md). Usage:
 ``python tools/eval_lifter.py --data build/lifter-data --split test [--model FILE]``.
 """
@@ -75,6 +77,13 @@ def main(argv: list[str] | None = None) -> int:
         "model": str(lifter.path),
         "exact_2d": measure(lifter, pieces, None, args.windows, args.seed),
         "detector_noise": measure(
+            lifter,
+            pieces,
+            NoiseModel(args.noise, 0.0, (1.0, 1.0), failures=False),
+            args.windows,
+            args.seed,
+        ),
+        "detector_noise_and_failures": measure(
             lifter, pieces, NoiseModel(args.noise, 0.0, (1.0, 1.0)), args.windows, args.seed
         ),
     }

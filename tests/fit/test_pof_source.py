@@ -13,6 +13,7 @@ from monocap.fit.frame import FitSettings
 from monocap.fit.measurements import Measurements, Orientations, from_detect
 from monocap.fit.pof_source import (
     DEFAULT_POF_SOURCE,
+    MEDIAPIPE_PARTS,
     POF_SOURCES,
     apply_source,
     fuse,
@@ -60,11 +61,27 @@ def test_apply_source_picks_the_body_directions():
     hand = Orientations(_unit(rng.normal(size=(20, 3))), np.ones(20))
     meas = Measurements({}, {"body": mp, "L_hand": hand})
     assert apply_source(meas, lift, "mediapipe") is meas
-    only = apply_source(meas, lift, "lifter")
+    only = apply_source(meas, lift, "lifter", mediapipe_parts=())
     assert only.pofs["body"] is lift and only.pofs["L_hand"] is hand
-    both = apply_source(meas, lift, "both")
+    both = apply_source(meas, lift, "both", mediapipe_parts=())
     np.testing.assert_allclose(both.pofs["body"].dirs, fuse(mp, lift).dirs)
     assert "body" not in apply_source(meas, None, "lifter").pofs
+    # The head's tilt (MEDIAPIPE_PARTS) comes from MediaPipe, the rest from the lifter.
+    head = list(MEDIAPIPE_PARTS)
+    rest = [p for p in range(17) if p not in head]
+    mixed = apply_source(meas, lift, "lifter").pofs["body"]
+    np.testing.assert_allclose(mixed.dirs[head], mp.dirs[head])
+    np.testing.assert_allclose(mixed.conf[head], mp.conf[head])
+    np.testing.assert_allclose(mixed.dirs[rest], lift.dirs[rest])
+    np.testing.assert_allclose(mixed.conf[rest], lift.conf[rest])
+    fused = apply_source(meas, lift, "both").pofs["body"]
+    np.testing.assert_allclose(fused.dirs[head], mp.dirs[head])
+    np.testing.assert_allclose(fused.dirs[rest], fuse(mp, lift).dirs[rest])
+    # Where MediaPipe has no head direction the lifter's stays.
+    no_head = Orientations(mp.dirs, np.where(np.isin(np.arange(17), head), 0.0, 1.0))
+    kept = apply_source(Measurements({}, {"body": no_head}), lift, "lifter").pofs["body"]
+    assert kept is lift
+    assert apply_source(Measurements({}, {}), lift, "lifter").pofs["body"] is lift
     assert set(POF_SOURCES) == {"lifter", "mediapipe", "both"}
     with pytest.raises(ValueError):
         FitSettings(pof_source="openpose")
@@ -143,4 +160,4 @@ def test_window_enters_the_fingerprint_and_the_measurements(work, km):
     lifted = both.lifter.orientations(ctx, 0)
     assert lifted is not None and lifted.dirs.shape == (17, 3)
     np.testing.assert_allclose(np.linalg.norm(lifted.dirs, axis=1), 1.0, atol=1e-6)
-    assert apply_source(meas, lifted, "lifter").pofs["body"] is lifted
+    assert apply_source(meas, lifted, "lifter", mediapipe_parts=()).pofs["body"] is lifted

@@ -50,6 +50,13 @@ DEFAULT_POF_SOURCE = PofSource.lifter.value
 # The detect fields the lifter reads from every frame of its window.
 LIFT_FIELDS: tuple[str, ...] = ("body_xy", "body_conf", "feet_xy", "feet_conf")
 _CACHE_FRAMES = 64
+# Parts whose lifter direction gives way to MediaPipe's where MediaPipe has one (lifter and
+# both): the head's, neck -> nose and the eyes and ears (``skeleton.BODY_PARTS`` 12-16). The
+# lifter's training poses tilt the head differently from the retargeted CMU clips fit is
+# scored on (about 25 degrees of pitch): on the validation renders the lifter's neck -> nose
+# is 28 degrees off, MediaPipe's 14, while the lifter is as good or better on the limbs;
+# chosen on the validation sequences (docs/fit.md, "POF sources").
+MEDIAPIPE_PARTS: tuple[int, ...] = (12, 13, 14, 15, 16)
 
 
 def fuse(a: Orientations | None, b: Orientations | None) -> Orientations | None:
@@ -202,13 +209,43 @@ class WindowLifter:
         return Orientations(lifted.directions, lifted.confidence * self.lifter_weight)
 
 
-def apply_source(meas: Measurements, lifted: Orientations | None, source: str) -> Measurements:
-    """``meas`` with its body POFs taken from ``source`` (a :class:`PofSource` value)."""
+def without_parts(
+    lifted: Orientations | None, other: Orientations | None, parts: tuple[int, ...]
+) -> tuple[Orientations | None, Orientations | None]:
+    """``lifted`` without ``parts`` where ``other`` has them (finite direction, confidence
+    above 0), and ``other`` reduced to those parts: two measurements whose sum (:func:`fuse`)
+    takes those parts from ``other`` only. ``other`` None: ``(lifted, None)``."""
+    if lifted is None or other is None or not parts:
+        return lifted, None
+    d = np.asarray(other.dirs, np.float64)
+    c = np.asarray(other.conf, np.float64)
+    has = np.zeros(len(c), dtype=bool)
+    idx = np.asarray(parts, dtype=np.int64)
+    has[idx] = np.isfinite(d[idx]).all(axis=1) & np.isfinite(c[idx]) & (c[idx] > 0)
+    if not has.any():
+        return lifted, None
+    keep = Orientations(lifted.dirs, np.where(has, 0.0, np.asarray(lifted.conf, np.float64)))
+    return keep, Orientations(np.where(has[:, None], d, 0.0), np.where(has, c, 0.0))
+
+
+def apply_source(
+    meas: Measurements,
+    lifted: Orientations | None,
+    source: str,
+    mediapipe_parts: tuple[int, ...] = MEDIAPIPE_PARTS,
+) -> Measurements:
+    """``meas`` with its body POFs taken from ``source`` (a :class:`PofSource` value); the
+    lifter's ``mediapipe_parts`` are replaced by MediaPipe's where it has them."""
     src = PofSource(source)
     if src is PofSource.mediapipe:
         return meas
     pofs = dict(meas.pofs)
-    body = lifted if src is PofSource.lifter else fuse(meas.pofs.get("body"), lifted)
+    mp = meas.pofs.get("body")
+    if src is PofSource.lifter:
+        lifted, head = without_parts(lifted, mp, mediapipe_parts)
+        body = lifted if head is None else fuse(lifted, head)
+    else:
+        body = fuse(mp, without_parts(lifted, mp, mediapipe_parts)[0])
     if body is None:
         pofs.pop("body", None)
     else:
