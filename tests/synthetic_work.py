@@ -39,9 +39,9 @@ def truth(model, f: int, n: int) -> BodyParams:
 
 
 def detect_record(meas) -> dict[str, np.ndarray]:
-    names = {"body": "body", "L_hand": "left_hand", "R_hand": "right_hand", "face": "face"}
     rec = {}
-    for group, prefix in names.items():
+    for group in ("body", "L_hand", "R_hand", "face"):  # a record's prefix is the group's name
+        prefix = group
         if group in meas.keypoints:
             rec[f"{prefix}_xy"] = meas.keypoints[group].uv.astype(np.float32)
             rec[f"{prefix}_conf"] = meas.keypoints[group].conf.astype(np.float32)

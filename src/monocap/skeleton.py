@@ -155,8 +155,8 @@ class Group(str, Enum):
 
     A member is its name as a string (``Group.L_hand == "L_hand"``, a dict keyed by groups
     is read with plain names), so files keep the names they always had. ``Group.parse``
-    checks a name where it comes in. Detect records spell the two hands' field prefixes
-    ``left_hand`` / ``right_hand`` (docs/format.md); :attr:`record_prefix` is that spelling.
+    checks a name where it comes in. Detect records prefix a group's fields with its name
+    (``L_hand_xy``; the feet share ``feet_*``): :attr:`record_prefix` (docs/format.md).
     """
 
     body = "body"
@@ -209,11 +209,11 @@ class Group(str, Enum):
 
     @property
     def record_prefix(self) -> str:
-        """The prefix of this group's fields in detect records (``left_hand_xy``, ...); the
-        two feet share ``feet_xy`` (2, 3, 2) and ``feet_conf`` (2, 3), left foot first."""
-        if self.is_foot:
-            return "feet"
-        return {Group.L_hand: "left_hand", Group.R_hand: "right_hand"}.get(self, self.value)
+        """The prefix of this group's fields in detect records: its name (``L_hand_xy``,
+        ...; since record schema 2, before which the hands were ``left_hand`` /
+        ``right_hand``), but the two feet share ``feet_xy`` (2, 3, 2) and ``feet_conf``
+        (2, 3), left foot first."""
+        return "feet" if self.is_foot else self.value
 
 
 # Every group, in the order the body model and fit stack them.

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import SCHEMA_VERSION, WorkDir
 
 TOY = Path(__file__).resolve().parents[1] / "toy_stage.py"
 sys.path.insert(0, str(TOY.parent))
@@ -44,7 +44,7 @@ def test_run_writes_meta_and_frames(image_dir: Path, tmp_path: Path):
     assert meta["versions"]["monocap"]
     assert sorted(p.name for p in (work / "toy").glob("*.npz"))[:2] == ["000000.npz", "000001.npz"]
     data = WorkDir(work).read_frame("toy", 3)
-    assert int(data["schema_version"]) == 1 and int(data["frame_index"]) == 3
+    assert int(data["schema_version"]) == SCHEMA_VERSION == 2 and int(data["frame_index"]) == 3
     assert str(data["frame_name"]) == "f4.png" and np.isnan(float(data["frame_time"]))
     assert bool(data["warm"]) is True
     assert bool(WorkDir(work).read_frame("toy", 0)["warm"]) is False

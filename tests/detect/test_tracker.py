@@ -54,7 +54,7 @@ def test_detects_then_tracks_then_loses_and_redetects() -> None:
 def test_measurements_match_maps_and_world() -> None:
     rec = _run(fakes.fake_networks(), [(320, 300)])[0]
     assert rec["body_S"].shape == (18, 46, 46) and rec["body_S"].dtype == np.float16
-    assert rec["body_L"].shape == (51, 46, 46) and rec["left_hand_L"].shape == (60, 46, 46)
+    assert rec["body_L"].shape == (51, 46, 46) and rec["L_hand_L"].shape == (60, 46, 46)
     # S from the network's heatmap peaks where the keypoints are (map resolution ~ 4 px here).
     kp = pof.extract_keypoints(rec["body_S"].astype(np.float32))
     img = apply_affine(rec["body_map_to_image"].astype(np.float64), kp.xy)
@@ -87,8 +87,8 @@ def test_feet_and_face_records() -> None:
 def test_hands_flip_right_and_mirror_back() -> None:
     nets = fakes.fake_networks()
     rec = _run(nets, [(320, 300)])[0]
-    assert rec["left_hand_presence"] > 0.9 and rec["right_hand_presence"] > 0.9
-    for side, flipped in (("left_hand", False), ("right_hand", True)):
+    assert rec["L_hand_presence"] > 0.9 and rec["R_hand_presence"] > 0.9
+    for side, flipped in (("L_hand", False), ("R_hand", True)):
         roi = rec[f"{side}_roi"].astype(np.float64)
         c, s = np.cos(roi[4]), np.sin(roi[4])
         local = (rec[f"{side}_xy"] - roi[:2]) @ np.array([[c, -s], [s, c]])  # into ROI axes
@@ -98,19 +98,19 @@ def test_hands_flip_right_and_mirror_back() -> None:
             crop[:, 0] *= -1
         np.testing.assert_allclose(local, crop, atol=0.05 * roi[2])
     # The right hand's world x is mirrored back too: thumb to the other side.
-    lx = rec["left_hand_dir"][0, 0]
-    rx = rec["right_hand_dir"][0, 0]
+    lx = rec["L_hand_dir"][0, 0]
+    rx = rec["R_hand_dir"][0, 0]
     assert np.sign(lx) != np.sign(rx)
 
 
 def test_hidden_wrist_or_unsure_hand_is_missing() -> None:
     rec = _run(fakes.fake_networks(hidden=(15,)), [(320, 300)])[0]
-    assert rec["left_hand_presence"] == 0 and np.isnan(rec["left_hand_xy"]).all()
-    assert (rec["left_hand_conf"] == 0).all() and not rec["left_hand_L"].any()
-    assert rec["right_hand_presence"] > 0.9
+    assert rec["L_hand_presence"] == 0 and np.isnan(rec["L_hand_xy"]).all()
+    assert (rec["L_hand_conf"] == 0).all() and not rec["L_hand_L"].any()
+    assert rec["R_hand_presence"] > 0.9
     rec = _run(fakes.fake_networks(hand_score=0.2), [(320, 300)])[0]
-    assert np.isnan(rec["right_hand_xy"]).all() and rec["right_hand_presence"] < 0.5
-    assert np.isnan(rec["track_right_hand_roi"]).all()
+    assert np.isnan(rec["R_hand_xy"]).all() and rec["R_hand_presence"] < 0.5
+    assert np.isnan(rec["track_R_hand_roi"]).all()
 
 
 def test_recheck_counts_people_but_keeps_tracking() -> None:
@@ -126,10 +126,10 @@ def test_hand_lost_in_its_tracked_region_is_looked_for_again() -> None:
     # Track from the region the hand was found in (it holds the pose's wrist).
     state = replace(
         TrackState.from_record(first),
-        left_hand=roi_or_none(first["left_hand_roi"]),
-        right_hand=roi_or_none(first["right_hand_roi"]),
+        L_hand=roi_or_none(first["L_hand_roi"]),
+        R_hand=roi_or_none(first["R_hand_roi"]),
     )
-    assert state.left_hand is not None
+    assert state.L_hand is not None
 
     class Scripted(fakes.FakeHand):
         # Unsure in the tracked region of the left hand (first call), sure elsewhere.
@@ -143,7 +143,7 @@ def test_hand_lost_in_its_tracked_region_is_looked_for_again() -> None:
     rec = detect_frame(
         nets2, fakes.scene(W, H, (320, 300)), K, state, DetectSettings(recheck_every=0)
     ).to_record()
-    assert rec["left_hand_presence"] > 0.9
+    assert rec["L_hand_presence"] > 0.9
     assert len(nets2.hand_landmarks.seen) == 3  # left tracked, left re-found, right tracked
 
 

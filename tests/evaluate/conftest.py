@@ -79,14 +79,9 @@ def make_work(
             },
         )
         det = {"presence": np.float32(1.0)}
-        for prefix, g in (
-            ("body", "body"),
-            ("left_hand", "L_hand"),
-            ("right_hand", "R_hand"),
-            ("face", "face"),
-        ):
-            det[f"{prefix}_xy"] = xy[f, SLICES[g]].astype(np.float32)
-            det[f"{prefix}_conf"] = conf[f, SLICES[g]].astype(np.float32)
+        for g in ("body", "L_hand", "R_hand", "face"):  # fields prefixed with the group's name
+            det[f"{g}_xy"] = xy[f, SLICES[g]].astype(np.float32)
+            det[f"{g}_conf"] = conf[f, SLICES[g]].astype(np.float32)
         det["feet_xy"] = np.stack([xy[f, SLICES["L_foot"]], xy[f, SLICES["R_foot"]]])
         det["feet_conf"] = np.stack([conf[f, SLICES["L_foot"]], conf[f, SLICES["R_foot"]]])
         write_npz(root / "detect" / f"{f:06d}.npz", det)

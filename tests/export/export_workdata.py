@@ -17,7 +17,7 @@ from monocap.body import load_body_model, point_set, points_forward, posed_joint
 from monocap.body.model import BodyModel, BodyParams
 from monocap.camera import Intrinsics
 from monocap.io.sources import open_source
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import SCHEMA_VERSION, WorkDir
 
 SIZE = (160, 120)  # W, H pixels
 CAMERA = Intrinsics(110.0, 110.0, 80.0, 60.0, "test")
@@ -44,7 +44,7 @@ def fit_record(model: BodyModel, params: BodyParams, index: int) -> dict[str, np
     kp = points_forward(model, params, point_set(model, groups))
     starts = np.cumsum([0] + [len(model.keypoints[g].names) for g in groups])
     return {
-        "schema_version": np.int64(1),
+        "schema_version": np.int64(SCHEMA_VERSION),
         "stage": np.asarray("fit"),
         "frame_index": np.int64(index),
         "fingerprint": np.asarray("0" * 32),

@@ -238,12 +238,8 @@ def body_joints(model: BodyModel) -> np.ndarray:
 def detect_record(meas) -> dict[str, np.ndarray]:
     """The detect-record fields (docs/detect.md) of synthetic measurements, float32."""
     rec: dict[str, np.ndarray] = {}
-    for prefix, group in (
-        ("body", "body"),
-        ("left_hand", "L_hand"),
-        ("right_hand", "R_hand"),
-        ("face", "face"),
-    ):
+    for group in ("body", "L_hand", "R_hand", "face"):
+        prefix = group  # docs/format.md: a group's fields are prefixed with its name
         kp = meas.keypoints[group]
         rec[f"{prefix}_xy"] = kp.uv.astype(np.float32)
         rec[f"{prefix}_conf"] = kp.conf.astype(np.float32)

@@ -18,7 +18,7 @@ from monocap.fit.measurements import from_detect
 from monocap.fit.model import KeypointModel
 from monocap.io.npz import read_npz, write_npz
 from monocap.io.sources import open_source
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import SCHEMA_VERSION, WorkDir
 
 runner = CliRunner()
 N_FRAMES = 6
@@ -83,7 +83,7 @@ def _work(
             {
                 **rec,
                 "fingerprint": f"det{i}",
-                "schema_version": 1,
+                "schema_version": SCHEMA_VERSION,
                 "frame_index": i,
                 "stage": "detect",
             },

@@ -47,7 +47,8 @@ def test_one_vocabulary_of_groups():
     assert POF_GROUPS == (Group.body, Group.L_hand, Group.R_hand)
     assert [g for g in Group if g.is_hand] == [Group.L_hand, Group.R_hand]
     # The stored spelling of detect records' field prefixes (docs/format.md).
-    assert Group.L_hand.record_prefix == "left_hand" and Group.face.record_prefix == "face"
+    assert Group.L_hand.record_prefix == "L_hand" and Group.face.record_prefix == "face"
+    assert Group.L_foot.record_prefix == Group.R_foot.record_prefix == "feet"
     assert {"L_hand": 1}[Group.L_hand] == 1 and f"{Group.R_foot}" == "R_foot"
 
 

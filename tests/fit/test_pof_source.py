@@ -22,7 +22,7 @@ from monocap.fit.pof_source import (
 )
 from monocap.fit.stage import FitStage, SequenceShape
 from monocap.io.sources import open_source
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import SCHEMA_VERSION, WorkDir
 from monocap.lift import normalise as nz
 from monocap.stage import StageContext
 
@@ -130,7 +130,7 @@ def work(tmp_path, human, km):
         wd.write_frame(
             "detect",
             i,
-            {**detect_record(meas), "fingerprint": f"det{i}", "schema_version": 1},
+            {**detect_record(meas), "fingerprint": f"det{i}", "schema_version": SCHEMA_VERSION},
         )
     return wd
 

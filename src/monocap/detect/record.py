@@ -134,8 +134,8 @@ class FrameDetection:
     source: int
     people: int
     body: PartResult
-    left_hand: PartResult
-    right_hand: PartResult
+    L_hand: PartResult
+    R_hand: PartResult
     face: FaceResult
     feet_xy: np.ndarray  # (2, 3, 2) left/right x big toe, small toe, heel; NaN if missing
     feet_conf: np.ndarray  # (2, 3)
@@ -151,8 +151,8 @@ class FrameDetection:
             source=SOURCE_NONE,
             people=people,
             body=PartResult.missing(K_BODY, P_BODY),
-            left_hand=PartResult.missing(K_HAND, P_HAND),
-            right_hand=PartResult.missing(K_HAND, P_HAND),
+            L_hand=PartResult.missing(K_HAND, P_HAND),
+            R_hand=PartResult.missing(K_HAND, P_HAND),
             face=FaceResult.missing(),
             feet_xy=_nan(2, 3, 2),
             feet_conf=np.zeros((2, 3), np.float32),
@@ -176,7 +176,7 @@ class FrameDetection:
             "body_world": self.body_world.astype(np.float32),
         }
         rec.update(self.body.fields(skeleton.Group.body.record_prefix))
-        rec.update(self.left_hand.fields(skeleton.Group.L_hand.record_prefix))
-        rec.update(self.right_hand.fields(skeleton.Group.R_hand.record_prefix))
+        rec.update(self.L_hand.fields(skeleton.Group.L_hand.record_prefix))
+        rec.update(self.R_hand.fields(skeleton.Group.R_hand.record_prefix))
         rec.update(self.face.fields())
         return rec

@@ -161,8 +161,8 @@ class DetectStage:
             flip = self.detect_settings.flip_right_hand
             fd = dataclasses.replace(
                 fd,
-                left_hand=_with_plugin(fd.left_hand, self.hand_plugin, image, HAND_PARTS, False),
-                right_hand=_with_plugin(fd.right_hand, self.hand_plugin, image, HAND_PARTS, flip),
+                L_hand=_with_plugin(fd.L_hand, self.hand_plugin, image, HAND_PARTS, False),
+                R_hand=_with_plugin(fd.R_hand, self.hand_plugin, image, HAND_PARTS, flip),
             )
         return fd
 

@@ -62,8 +62,8 @@ class TrackState:
     """What the previous frame leaves for this one (read back from its record)."""
 
     body: Roi | None = None
-    left_hand: Roi | None = None
-    right_hand: Roi | None = None
+    L_hand: Roi | None = None
+    R_hand: Roi | None = None
     face: Roi | None = None
     age: int = 0
 
@@ -73,8 +73,8 @@ class TrackState:
             return TrackState()
         return TrackState(
             body=roi_or_none(prev.get("track_body_roi")),
-            left_hand=roi_or_none(prev.get("track_left_hand_roi")),
-            right_hand=roi_or_none(prev.get("track_right_hand_roi")),
+            L_hand=roi_or_none(prev.get("track_L_hand_roi")),
+            R_hand=roi_or_none(prev.get("track_R_hand_roi")),
             face=roi_or_none(prev.get("track_face_roi")),
             age=int(prev.get("track_age", 0)),
         )
@@ -290,8 +290,8 @@ def detect_parts(
         return FrameDetection.empty(people=found.people)
     pl, roi = found.pose, found.roi
     jobs = [
-        (_hand, (nets, image, pl, "L", state.left_hand, k, s)),
-        (_hand, (nets, image, pl, "R", state.right_hand, k, s)),
+        (_hand, (nets, image, pl, "L", state.L_hand, k, s)),
+        (_hand, (nets, image, pl, "R", state.R_hand, k, s)),
         (_face, (nets, image, pl, state.face, s)),
     ]
     if pool is None:
@@ -308,8 +308,8 @@ def detect_parts(
         source=found.source,
         people=found.people,
         body=body,
-        left_hand=left,
-        right_hand=right,
+        L_hand=left,
+        R_hand=right,
         face=face,
         feet_xy=feet_xy,
         feet_conf=feet_conf,

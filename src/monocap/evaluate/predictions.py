@@ -101,7 +101,7 @@ def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predicti
             p3[i], v3[i] = pts, have & np.isfinite(pts).all(axis=1)
             p2[i] = project(pts, rec["camera"])
             has_stage[i] = True
-        det = work.read_frame("detect", int(f), DETECT_FIELDS)
+        det = work.read_current("detect", int(f), DETECT_FIELDS, fresh)
         if det is not None:
             d2[i], dc[i] = detect_to_standard(det)
             has_det[i] = True

@@ -172,7 +172,7 @@ def model_keypoints(model: BodyModel, seq: StageSequence, i: int) -> dict[str, n
 
 def detected_keypoints(work: WorkDir, index: int, min_conf: float = 0.3) -> dict[str, np.ndarray]:
     """The detect stage's confident 2D keypoints of a frame (nan where not confident)."""
-    rec = work.read_frame("detect", index, DETECT_FIELDS)
+    rec = work.read_current("detect", index, DETECT_FIELDS)
     if rec is None:
         return {}
     meas = from_detect(rec)

@@ -38,7 +38,9 @@ from monocap.io.sources import MAX_FRAMES, SourceInfo, select
 
 log = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 1
+# 2: detect records name the hands' fields after monocap.skeleton.Group (``L_hand_xy``;
+# 1 had ``left_hand_xy``). A result of another schema is never current: its stage redoes it.
+SCHEMA_VERSION = 2
 META_NAME = "meta.json"
 _FRAME_FILE = re.compile(r"^(\d{6,})\.npz$")
 _FAILED_FILE = re.compile(r"^(\d{6,})\.failed\.json$")

@@ -37,8 +37,8 @@ class FrameRow:
     index: int
     detected: bool = False
     presence: float = float("nan")
-    left_hand: bool = False
-    right_hand: bool = False
+    L_hand: bool = False
+    R_hand: bool = False
     face: bool = False
     reproj_px: float = float("nan")
     box_px: float = float("nan")
@@ -78,14 +78,14 @@ def frame_rows(work: WorkDir, stage: str | None) -> list[FrameRow]:
             msg = work.read_failure(s, row.index)
             if msg is not None:
                 row.failed[s] = msg
-        det = work.read_frame(
-            "detect", row.index, ("presence", "left_hand_conf", "right_hand_conf", "face_conf")
+        det = work.read_current(
+            "detect", row.index, ("presence", "L_hand_conf", "R_hand_conf", "face_conf"), fresh
         )
         if det is not None:
             row.detected = True
             row.presence = float(det.get("presence", np.nan))
-            row.left_hand = _mean_conf(det, "left_hand_conf") >= FOUND
-            row.right_hand = _mean_conf(det, "right_hand_conf") >= FOUND
+            row.L_hand = _mean_conf(det, "L_hand_conf") >= FOUND
+            row.R_hand = _mean_conf(det, "R_hand_conf") >= FOUND
             row.face = _mean_conf(det, "face_conf") >= FOUND
         if stage is None:
             continue
@@ -218,7 +218,7 @@ def render_html(
         cls = " class='bad'" if r.problems else ""
         parts.append(
             f"<tr{cls}><td>{r.index}</td><td>{_fmt(r.presence, 2)}</td>"
-            f"<td>{_yes(r.left_hand)}</td><td>{_yes(r.right_hand)}</td><td>{_yes(r.face)}</td>"
+            f"<td>{_yes(r.L_hand)}</td><td>{_yes(r.R_hand)}</td><td>{_yes(r.face)}</td>"
             f"<td>{_fmt(r.reproj_px)}</td><td>{_fmt(r.jitter_mm)}</td><td>{esc(r.status)}</td>"
             f"<td class='l'>{esc('; '.join(r.problems))}</td></tr>"
         )

@@ -87,7 +87,7 @@ def quality(work: WorkDir, stage: str) -> Quality:
         if rec and "reproj_px" in rec:
             for g, e in zip(rec["reproj_groups"], rec["reproj_px"], strict=True):
                 reproj.setdefault(str(g), np.full(len(frames), np.nan))[i] = float(e)
-        det = work.read_frame("detect", int(f), tuple(f"{p}_conf" for p in CONF_GROUPS))
+        det = work.read_current("detect", int(f), tuple(f"{p}_conf" for p in CONF_GROUPS), fresh)
         for prefix, g in CONF_GROUPS.items():
             if det and f"{prefix}_conf" in det and det[f"{prefix}_conf"].size:
                 conf[g][i] = float(np.nanmean(det[f"{prefix}_conf"]))
