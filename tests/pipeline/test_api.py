@@ -20,9 +20,12 @@ from monocap.cli import refine as refine_cli
 from monocap.cli import synth as synth_cli
 from monocap.cli.app import app
 from monocap.errors import UsageError
+from monocap.pipeline.run import NO_SHARD
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "astronaut.png"
-# `run` takes every stage option but these (run controls that only make sense per stage).
+# `run` takes every stage option but these, which it refuses saying why (docs/cli.md):
+# --shard, since fit estimates one shape from all detections and the lifter reads
+# neighbouring frames, so a cluster runs the stages one by one.
 NOT_IN_RUN = {"shard"}
 
 
@@ -53,6 +56,23 @@ def test_run_takes_every_option_of_each_stage(stage):
         assert run[name] == p, f"--{name} differs between run and {stage}"
     shown = CliRunner().invoke(app, ["run", "--help"], terminal_width=200).output
     assert all(opt in shown for p in options.values() for opt in p["opts"])
+
+
+def test_run_refuses_shard_with_its_reason(tmp_path):
+    run = _params("run")
+    assert set(NOT_IN_RUN) <= set(run)  # declared, so that it can say why
+    hidden = {p.name for p in typer.main.get_command(app).commands["run"].params if p.hidden}
+    assert hidden == NOT_IN_RUN
+    shown = CliRunner().invoke(app, ["run", "--help"], terminal_width=200).output
+    options = shown.split("Options", 1)[1]  # the table, below the command's description
+    assert "--jobs" in options and "--shard" not in options
+    res = CliRunner().invoke(
+        app, ["run", str(tmp_path), "--out", str(tmp_path / "w"), "--shard", "1/2"]
+    )
+    assert res.exit_code == 2
+    lines = res.output.strip().splitlines()
+    assert lines == [f"monocap: error: {NO_SHARD}"] and "one shape" in NO_SHARD
+    assert not (tmp_path / "w").exists()  # refused before anything is written
 
 
 @pytest.mark.parametrize(

@@ -1,8 +1,9 @@
 """``monocap run SOURCE --out WORK``: detect, fit and refine in one resumable command.
 
-It takes every option of the three stage commands (their options builders), except
-``--shard``: fit estimates one shape from the whole sequence's detections, so a cluster
-runs the stages one by one (docs/cli.md).
+It takes every option of the three stage commands (their options builders). ``--shard``
+is refused with the one line :data:`monocap.pipeline.run.NO_SHARD` (exit 2): fit estimates
+one shape from the whole sequence's detections and the lifter reads neighbouring frames,
+so a cluster runs the stages one by one (docs/cli.md).
 """
 
 from __future__ import annotations
@@ -25,8 +26,10 @@ from monocap.cli.detect import detect_options
 from monocap.cli.errors import handle_errors
 from monocap.cli.fit import fit_options
 from monocap.cli.refine import refine_options
+from monocap.errors import UsageError
 from monocap.pipeline import DetectOptions, FitOptions, RefineOptions, RunSummary
 from monocap.pipeline import run as run_pipeline
+from monocap.pipeline.run import NO_SHARD
 
 
 @handle_errors
@@ -46,6 +49,10 @@ def run(
             "are the same for any number."
         ),
     ] = 2,
+    shard: Annotated[
+        str | None,
+        typer.Option(hidden=True, show_default=False, help="Refused, saying why (docs/cli.md)."),
+    ] = None,
     *,
     detect_options: DetectOptions,
     fit_options: FitOptions,
@@ -57,6 +64,8 @@ def run(
     one by one with --shard (docs/cli.md), since fit estimates one shape from the whole
     sequence's detections and so waits for every detect shard.
     """
+    if shard is not None:
+        raise UsageError(NO_SHARD)
     summary = run_pipeline(
         source,
         out,

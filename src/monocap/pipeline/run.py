@@ -10,6 +10,16 @@ from monocap.pipeline.fit import FitOptions, fit
 from monocap.pipeline.refine import RefineOptions, refine
 from monocap.pipeline.summary import RunSummary
 
+# Why `run` takes no shard, in the one line `monocap run --shard` exits with (docs/cli.md):
+# a shard of run would fit its frames with a shape estimated before the other shards'
+# detections exist, and the lifter's windows would read neighbours no shard has yet.
+NO_SHARD = (
+    "run takes no --shard: fit estimates one shape from every frame's detections and the "
+    "lifter reads neighbouring frames, so each stage needs all of the previous one; on a "
+    "cluster run `monocap detect --shard K/N`, then fit, then refine, each with --shard "
+    "(docs/cli.md)"
+)
+
 
 def run(
     source: str | Path,
@@ -25,8 +35,8 @@ def run(
 ) -> RunSummary:
     """Run detect, fit and (``with_refine``) refine on ``source`` into ``work``; a second
     call continues where the first stopped. Same files as the three stage functions, or
-    ``monocap run``, with the same options. For clusters run the stages one by one with
-    ``shard`` (fit estimates one shape from all detections, so it waits for every shard).
+    ``monocap run``, with the same options. It takes no ``shard`` (:data:`NO_SHARD` says
+    why): for clusters run the stages one by one, each with ``shard``.
     Stops after a stage in which every frame failed.
 
     ``jobs`` > 1 refines in that many worker processes, each refine window as soon as fit
