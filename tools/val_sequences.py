@@ -51,6 +51,17 @@ def label_of(kind: str, view: str, size: str, framing: str) -> str:
     return f"{kind}-{view}{upper}-{size.split('x')[1]}p"
 
 
+def current_detections(work: Path) -> bool:
+    """Whether ``work`` has detections and all of them are current (a record of an older
+    schema, docs/format.md, is not: it is detected again)."""
+    from monocap.io.workdir import Freshness, WorkDir
+
+    wd = WorkDir(work)
+    indices = wd.frame_indices("detect") if (work / "detect").is_dir() else []
+    fresh = Freshness(wd)
+    return bool(indices) and all(fresh.current("detect", i) for i in indices)
+
+
 def prepare(data: Path, out: Path) -> None:
     """Pick, retarget, render and detect every validation sequence (skips finished ones)."""
     from monocap.mocap.split import VALIDATION_SUBJECTS
@@ -69,7 +80,7 @@ def prepare(data: Path, out: Path) -> None:
         name, start = segments[kind]
         label = label_of(kind, view, size, framing)
         root = out / label
-        if (root / "work" / "detect").is_dir() and (root / "done").is_file():
+        if (root / "done").is_file() and current_detections(root / "work"):
             continue
         motion = out / "motions" / f"{name}_{start}.npz"
         if not motion.is_file():
