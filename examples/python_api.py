@@ -1,4 +1,4 @@
-"""monocap from Python: detect, fit and refine a clip, then read the results.
+"""monocap from Python: detect, fit and refine a clip, read the results, score them.
 
     python examples/python_api.py [SOURCE] [WORK]
 
@@ -33,6 +33,12 @@ def main(source: Path, work: Path) -> pipeline.RunSummary:
     first = results.frame_indices("refine")[0]
     rec = results.read_frame("refine", first)
     print(f"frame {first}: theta {rec['theta'].shape}, t = {rec['t'].round(2)} m")
+
+    # `monocap eval WORK`: the figures that need no ground truth, in WORK/eval-self.json.
+    own = pipeline.evaluate(work).scores["stages"]["refine"]
+    print(
+        f"refine: body 2D distance to detections {own['reprojection_px']['body']['median']:.1f} px"
+    )
     return summary
 
 

@@ -27,4 +27,6 @@ def test_python_api_example_runs(tmp_path, default_models):
     assert done.returncode == 0, done.stderr
     assert "refine: 3 computed, 0 failed" in done.stdout
     assert "theta (" in done.stdout
+    assert "refine: body 2D distance to detections " in done.stdout
+    assert (work / "eval-self.json").is_file()
     assert WorkDir(work).frame_indices("refine") == [0, 1, 2]
