@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from monocap import pipeline
 from monocap.body import BodyParams
 from monocap.cli.app import app
 from monocap.evaluate import metrics
@@ -37,8 +38,8 @@ def seq(tmp_path_factory):
 
 def test_refine_reduces_acceleration_error_and_keeps_mpjpe(seq):
     work, truths, fits, km = seq
-    res = runner.invoke(app, ["refine", str(work.root), "--quiet"])
-    assert res.exit_code == 0, res.output
+    done = pipeline.refine(work.root)
+    assert done.computed == len(truths) and not done.failed
     refined = load_params(work, "refine", len(truths))
     gt, fit, ref = body_points(km, truths), body_points(km, fits), body_points(km, refined)
     acc_fit, acc_ref = metrics.accel_error(fit, gt), metrics.accel_error(ref, gt)
@@ -54,7 +55,7 @@ def test_refine_reduces_acceleration_error_and_keeps_mpjpe(seq):
 
 def test_a_cut_falls_back_to_the_fit_and_restarts(tmp_path):
     work, truths, fits, km = make_work(tmp_path, n=5, seed=1, cut_at=3)
-    assert runner.invoke(app, ["refine", str(work.root), "--quiet"]).exit_code == 0
+    assert not pipeline.refine(work.root).failed
     rec = work.read_frame("refine", 3)
     assert str(rec["refine_status"]) == "fallback"
     np.testing.assert_allclose(rec["theta"], fits[3].theta, atol=1e-6)
