@@ -47,3 +47,17 @@ def test_readme_block_is_replaced_between_the_markers(tmp_path):
     readme.write_text("no markers")
     with pytest.raises(SystemExit):
         acc_doc.update_readme(readme, [])
+
+
+def test_stage_options_parse_as_the_command_does():
+    from acc_common import stage_options
+
+    from monocap import pipeline
+    from monocap.cli.errors import ClickException
+
+    got = stage_options("fit", ["--pof-source", "mediapipe", "--shape-frames", "3"])
+    assert got == pipeline.FitOptions(pof_source="mediapipe", shape_frames=3)
+    assert stage_options("refine", []) == pipeline.RefineOptions()
+    assert stage_options("eval", ["--stage", "refine"]).stage is pipeline.EvalStage.refine
+    with pytest.raises(ClickException, match="integer"):  # the command's own check
+        stage_options("refine", ["--chunk", "many"])
