@@ -16,7 +16,8 @@ framings (webcam-like shots) and a front walk::
 detections (``OUT/<label>/<name>/``) with the fit options after ``--`` (and refines it
 with ``--refine-options`` when ``--refine``), scores fit, fit + 6 Hz Butterworth and refine
 against gt.npz, prints a Markdown table (body MPJPE / PA-MPJPE / root error / acceleration
-error, mm) and writes ``OUT/<name>.json``.
+error, mm; the fitted stature's error, cm) and writes ``OUT/<name>.json``. ``--true-height``
+fits each sequence with ``--height`` = its true stature (the root error's target).
 """
 
 from __future__ import annotations
@@ -115,8 +116,34 @@ def prepare(data: Path, out: Path) -> None:
         (root / "done").write_text(json.dumps({"clip": name, "start": start}))
 
 
-def score_one(root: Path, name: str, fit_opts: list[str], refine_opts: list[str] | None):
-    """Fit (and refine) a copy of ``root/work`` sharing its detections; body scores."""
+def true_stature(clip: Path) -> float:
+    """The rendered person's stature (m): the body model's rest height with gt.npz's shape."""
+    import numpy as np
+
+    from monocap.body import load_body_model
+    from monocap.fit.stature import stature
+
+    with np.load(clip / "gt.npz", allow_pickle=False) as d:
+        return stature(load_body_model(), d["phi"].astype(np.float64))
+
+
+def fitted_stature(work: Path) -> float:
+    """The stature (m) fit estimated (``fit/shape.npz``)."""
+    import numpy as np
+
+    with np.load(work / "fit" / "shape.npz", allow_pickle=False) as d:
+        return float(d["stature_m"])
+
+
+def score_one(
+    root: Path,
+    name: str,
+    fit_opts: list[str],
+    refine_opts: list[str] | None,
+    true_height: bool = False,
+):
+    """Fit (and refine) a copy of ``root/work`` sharing its detections; body scores, and the
+    fitted stature's error (cm). ``true_height``: fit with ``--height`` = the true stature."""
     work = root / name
     if work.exists():
         shutil.rmtree(work)
@@ -124,7 +151,11 @@ def score_one(root: Path, name: str, fit_opts: list[str], refine_opts: list[str]
     shutil.copy2(root / "work" / "meta.json", work / "meta.json")
     (work / "detect").symlink_to((root / "work" / "detect").resolve())
     clip = root / "clip"
+    height = true_stature(clip)
+    if true_height:
+        fit_opts = [*fit_opts, "--height", f"{height:.4f}"]
     checked(pipeline.fit(work, stage_options("fit", fit_opts), force=True))
+    stature_error_cm = 100.0 * (fitted_stature(work) - height)
     scored = pipeline.EvalOptions(gt=clip, in_image_only=True)
     out = {"fit": pipeline.evaluate(work, scored).scores["groups"]["body"]}
     out["butterworth"] = butterworth_eval(work, clip)["groups"]["body"]
@@ -132,7 +163,9 @@ def score_one(root: Path, name: str, fit_opts: list[str], refine_opts: list[str]
         checked(pipeline.refine(work, stage_options("refine", refine_opts), force=True))
         refined = pipeline.EvalOptions(gt=clip, stage="refine", in_image_only=True)
         out["refine"] = pipeline.evaluate(work, refined).scores["groups"]["body"]
-    return {stage: {m: _round(r.get(m)) for m in METRICS} for stage, r in out.items()}
+    scores = {stage: {m: _round(r.get(m)) for m in METRICS} for stage, r in out.items()}
+    scores["fit"]["stature_error_cm"] = _round(stature_error_cm)
+    return scores
 
 
 def _round(value: float | None) -> float | None:
@@ -140,14 +173,20 @@ def _round(value: float | None) -> float | None:
     return None if value is None else round(float(value), 1)
 
 
-def score(folder: Path, name: str, fit_opts: list[str], refine_opts: list[str] | None) -> dict:
+def score(
+    folder: Path,
+    name: str,
+    fit_opts: list[str],
+    refine_opts: list[str] | None,
+    true_height: bool = False,
+) -> dict:
     roots = sorted(p.parent for p in folder.glob("*/done"))
     if not roots:
         raise SystemExit(f"{folder}: no prepared sequences (run `prepare --out {folder}`)")
     results = {}
     for root in roots:
         print(f"{root.name}: {name} ...", file=sys.stderr, flush=True)
-        results[root.name] = score_one(root, name, fit_opts, refine_opts)
+        results[root.name] = score_one(root, name, fit_opts, refine_opts, true_height)
     stages = list(next(iter(results.values())))
     rows = [f"| sequence | {' | '.join(stages)} |", "|---|" + "---|" * len(stages)]
 
@@ -162,9 +201,18 @@ def score(folder: Path, name: str, fit_opts: list[str], refine_opts: list[str] |
         rows.append(f"| {seq} | " + " | ".join(cell(r[s]) for s in stages) + " |")
     means = {s: {m: avg([r[s][m] for r in results.values()]) for m in METRICS} for s in stages}
     rows.append("| **mean** | " + " | ".join(cell(means[s]) for s in stages) + " |")
-    print(f"\n{name}: fit {' '.join(fit_opts)}; body MPJPE / PA-MPJPE / root / accel (mm)")
+    errors = [abs(r["fit"]["stature_error_cm"]) for r in results.values()]
+    means["fit"]["stature_abs_error_cm"] = _round(mean(errors))
+    height = "; --height = the true stature" if true_height else ""
+    print(f"\n{name}: fit {' '.join(fit_opts)}{height}; body MPJPE / PA-MPJPE / root / accel (mm)")
     print("\n".join(rows))
-    doc = {"fit_options": fit_opts, "refine_options": refine_opts, "sequences": results}
+    print(f"fitted stature: mean |error| {means['fit']['stature_abs_error_cm']:.1f} cm")
+    doc = {
+        "fit_options": fit_opts,
+        "true_height": true_height,
+        "refine_options": refine_opts,
+        "sequences": results,
+    }
     (folder / f"{name}.json").write_text(json.dumps({**doc, "mean": means}, indent=1))
     return means
 
@@ -185,12 +233,15 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--name", required=True, help="a name for this configuration")
     s.add_argument("--refine", action="store_true", help="also refine and score it")
     s.add_argument("--refine-options", default="", help="options for refine, one string")
+    s.add_argument(
+        "--true-height", action="store_true", help="fit with --height = each true stature"
+    )
     args = ap.parse_args(argv)
     if args.command == "prepare":
         prepare(args.data, args.out)
     else:
         refine = shlex.split(args.refine_options) if args.refine else None
-        score(args.folder, args.name, extra, refine)
+        score(args.folder, args.name, extra, refine, args.true_height)
     return 0
 
 
