@@ -84,15 +84,18 @@ class NoiseModel:
         exact_fraction: float = 0.2,
         levels: tuple[float, float] = (0.5, 2.5),
         failures: bool = True,
+        swaps: bool = True,
     ) -> None:
         """``exact_fraction`` of the windows stay exact; the others get the measured errors
         times a level drawn log-uniformly from ``levels`` (training: 0.2, 0.5-2.5, as the
         errors measured on the validation renders are 1-2 times the model's; the evaluation
         of the noise model: 0, 1-1). ``failures``: also the measured failure modes (runs of
-        left/right-swapped frames, legs-only swaps, image borders cutting the person)."""
+        left/right-swapped frames, legs-only swaps, image borders cutting the person); ``swaps``
+        False leaves the two kinds of swaps out of them."""
         self.exact_fraction = float(exact_fraction)
         self.levels = levels
         self.failures = bool(failures)
+        self.swaps = bool(swaps)
         data = json.loads(Path(path).read_text())
         rows = [data["per_keypoint"][n] for n in nz.KEYPOINT_NAMES]
         med = np.array([r["error_median"] or 0.02 for r in rows])
@@ -148,7 +151,7 @@ class NoiseModel:
         of frames (4-18 frames in 36 on front views); rarer single frames and legs alone."""
         n, t = uv.shape[:2]
         swap = rng.random((n, t)) < max(self.swap, 0.01)
-        run = (rng.random(n) < (0.08 if self.failures else 0.0)) & ~exact
+        run = (rng.random(n) < (0.08 if self.failures and self.swaps else 0.0)) & ~exact
         a = rng.integers(0, t, n)
         b = np.minimum(a + rng.integers(1, t + 1, n), t)
         frames = np.arange(t)[None, :]
@@ -156,7 +159,9 @@ class NoiseModel:
         swap &= ~exact[:, None]
         uv = np.where(swap[..., None, None], uv[:, :, nz.MIRROR], uv)
         conf = np.where(swap[..., None], conf[:, :, nz.MIRROR], conf)
-        legs = (rng.random((n, t)) < (0.02 if self.failures else 0.0)) & ~exact[:, None]
+        legs = (rng.random((n, t)) < (0.02 if self.failures and self.swaps else 0.0)) & ~exact[
+            :, None
+        ]
         perm = np.arange(K)
         perm[LEG_SIDE] = nz.MIRROR[LEG_SIDE]
         uv = np.where(legs[..., None, None], uv[:, :, perm], uv)

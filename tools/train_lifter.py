@@ -206,7 +206,8 @@ def provenance(args: argparse.Namespace, argv: list[str] | None) -> dict:
         "batch": args.batch,
         "ema": args.ema,
         "dir_weight": args.dir_weight,
-        "noise": "lifter_samples.NoiseModel defaults (exact 0.2, levels 0.5-2.5, failures on)",
+        "noise": "lifter_samples.NoiseModel (exact 0.2, levels 0.5-2.5, failures on, "
+        + ("no swap runs)" if args.no_swap_runs else "swap runs)"),
     }
 
 
@@ -223,6 +224,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=60000)
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--ema", type=float, default=0.999, help="weight average decay per step")
+    ap.add_argument(
+        "--no-swap-runs",
+        action="store_true",
+        help="train without the left/right swap failure modes (border cuts stay)",
+    )
     ap.add_argument("--dir-weight", type=float, default=2.0, help="of (1 - cos) in the loss")
     ap.add_argument("--eval-every", type=int, default=500)
     ap.add_argument(
@@ -236,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     train = Pieces(args.data / "train.npz")
     val = Pieces(args.data / "validation.npz")
-    noise = NoiseModel(args.noise)
+    noise = NoiseModel(args.noise, swaps=not args.no_swap_runs)
     vrng = np.random.default_rng([args.seed, 1])
     val_noisy = [to_torch(make_batch(val, noise, vrng, 1024, args.window)) for _ in range(4)]
     val_exact = [to_torch(make_batch(val, None, vrng, 1024, args.window)) for _ in range(2)]
