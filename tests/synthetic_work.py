@@ -120,5 +120,7 @@ def make_work(
         work.write_frame(
             "detect", f, {**det, **head, "stage": "detect", "fingerprint": f"det{seed}-{f}"}
         )
+        # Made from the detections' own POFs and the anatomical prior (what refine rebuilds).
+        fit.update(pof_source=np.asarray("mediapipe"), pose_prior=np.asarray("anatomical"))
         work.write_frame("fit", f, {**fit, **head, "stage": "fit", "fingerprint": f"fit{seed}-{f}"})
     return work, truths, fits, km

@@ -93,3 +93,25 @@ def test_banded_blocks_solve_the_normal_equations():
     expect = -np.linalg.solve(h + lam * np.diag(np.diag(h)) + 1e-9 * np.eye(len(h)), jac.T @ res)
     np.testing.assert_allclose(blocks.solve(lam).reshape(-1), expect, rtol=1e-6, atol=1e-9)
     assert blocks.cost == pytest.approx(0.5 * res @ res)
+
+
+def _frame_at(t, box_px=300.0):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(
+        fit=SimpleNamespace(t=np.asarray(t, float)),
+        problem=SimpleNamespace(intrinsics=(1000.0, 1000.0, 320.0, 240.0), box_px=box_px),
+    )
+
+
+def test_a_person_switch_is_a_jump_of_the_projected_root_by_half_a_body_box():
+    from monocap.refine.stage import switched
+
+    a = _frame_at([0.0, 0.0, 4.0])
+    # 0.1 m at 4 m is 25 px: a fast step, the same person.
+    assert not switched(a, _frame_at([0.1, 0.0, 4.0]), 0.5)
+    # 1 m sideways is 250 px, most of a 300 px body box in one frame: another person.
+    assert switched(a, _frame_at([1.0, 0.0, 4.0]), 0.5)
+    # A depth change alone moves nothing in the image.
+    assert not switched(a, _frame_at([0.0, 0.0, 5.0]), 0.5)
+    assert switched(a, _frame_at([0.0, 0.0, -1.0]), 0.5)  # behind the camera: no join

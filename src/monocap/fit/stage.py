@@ -198,7 +198,11 @@ class FitStage:
             previous_cost=cost,
             previous_stage_costs=stage_costs,
         )
-        return frame_record(self.model, fit, problem, warm)
+        record = frame_record(self.model, fit, problem, warm)
+        # What refine needs to build the same frame problem (monocap.refine.stage).
+        record["pof_source"] = np.asarray(self.fit_settings.pof_source)
+        record["pose_prior"] = np.asarray(self.fit_settings.pose_prior)
+        return record
 
 
 def window_lifter(settings: FitSettings) -> WindowLifter | None:

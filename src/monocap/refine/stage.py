@@ -22,11 +22,13 @@ import numpy as np
 from monocap.body import BodyParams, rest_vertices
 from monocap.body.keypoints import JacobianPlan, vertex_point_set
 from monocap.errors import FrameError
+from monocap.fit.frame import FitSettings
 from monocap.fit.measurements import DETECT_FIELDS, from_detect
 from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem, build_problem
+from monocap.fit.pose_prior import with_pose_prior
 from monocap.fit.solver import summarise
-from monocap.fit.stage import frame_record
+from monocap.fit.stage import frame_record, lifted_measurements, window_lifter
 from monocap.io.sources import Frame
 from monocap.refine.pairs import FrameView, PairFlow, make_view, pair_flow
 from monocap.refine.settings import RefineSettings
@@ -43,7 +45,9 @@ from monocap.stage import Shard, StageContext
 log = logging.getLogger(__name__)
 
 PARAM_FIELDS = ("theta", "t", "phi", "sigma")
-FIT_FIELDS = (*PARAM_FIELDS, "upper_body_only")  # reading all of fit's fields took 2x as long
+# Reading all of fit's fields took 2x as long; pof_source / pose_prior: how the fit built
+# its frame problem (absent in older results: the settings' values, the fit's defaults).
+FIT_FIELDS = (*PARAM_FIELDS, "upper_body_only", "pof_source", "pose_prior")
 
 
 def params_of(rec: dict[str, np.ndarray], prefix: str = "") -> BodyParams:
@@ -66,6 +70,25 @@ def spread_vertices(vertices: np.ndarray, n: int) -> np.ndarray:
         chosen[k] = int(np.argmax(dist))
         dist = np.minimum(dist, np.linalg.norm(v - v[chosen[k]], axis=1))
     return np.sort(chosen)
+
+
+def switched(a: _Frame, b: _Frame, max_jump: float) -> bool:
+    """Whether the fitted person of frame b is another one than frame a's: the projected
+    root moves more than ``max_jump`` times the larger body box (px) in one frame.
+
+    The detector follows one person but may switch to another in the same shot (the
+    Sports2D demo, frame 169: 707 px); no flow test sees it, and smoothing across the
+    switch pulled both people's frames off their detections.
+    """
+    uv = []
+    for f in (a, b):
+        fx, fy, cx, cy = f.problem.intrinsics
+        t = np.asarray(f.fit.t, float)
+        if not t[2] > 0:
+            return True
+        uv.append(np.array([fx * t[0] / t[2] + cx, fy * t[1] / t[2] + cy]))
+    box = max(a.problem.box_px, b.problem.box_px, 1.0)
+    return bool(np.linalg.norm(uv[1] - uv[0]) > max_jump * box)
 
 
 @dataclass(frozen=True)
@@ -92,11 +115,14 @@ class Chunking:
 
 @dataclass
 class _Frame:
-    """One window frame's inputs: fit parameters and problem, detection confidences."""
+    """One window frame's inputs: fit parameters and problem, detection confidences, and
+    the POF source and pose prior the problem was built with (the fit's)."""
 
     fit: BodyParams
     problem: FrameProblem
     conf: dict[str, float]
+    pof_source: str
+    pose_prior: str
 
 
 class RefineStage:
@@ -142,6 +168,7 @@ class RefineStage:
         self.layout = self.kmodel.layout(("body",), translation=True)
         self.plan = JacobianPlan.build(m, vertex_point_set(m, self.vertex_ids), self.layout)
         self.solver = WindowSolver(self.kmodel, self.layout, s.weights)
+        self._lifters: dict[str, Any] = {}
         self.segmenter = None
         if s.segmentation:
             from monocap.refine.segment import PersonSegmenter
@@ -192,7 +219,18 @@ class RefineStage:
             return None
         cam = ctx.meta.camera
         upper = "on" if bool(fit.get("upper_body_only", False)) else "off"
+        self._build()
         meas = from_detect(det)
+        # The fit's POFs (the lifter's by default) and pose prior: with MediaPipe's POFs
+        # and the anatomical prior, the window pulled every pose away from the fit's
+        # (validation: MPJPE 115 -> 120 mm, root 514 -> 704 mm on three sequences).
+        s = self.refine_settings
+        pof = str(fit["pof_source"]) if "pof_source" in fit else s.pof_source
+        prior = str(fit["pose_prior"]) if "pose_prior" in fit else s.pose_prior
+        fit_settings = FitSettings(pof_source=pof, pose_prior=prior)
+        if pof not in self._lifters:
+            self._lifters[pof] = window_lifter(fit_settings)
+        meas = lifted_measurements(self._lifters[pof], fit_settings, ctx, index, meas)
         problem = build_problem(
             meas,
             (cam.fx, cam.fy, cam.cx, cam.cy),
@@ -200,12 +238,13 @@ class RefineStage:
             ctx.meta.image_size,
             upper_body=upper,
         )
+        problem = with_pose_prior(problem, self.kmodel.model, prior)
         conf = {}
         for group in ("L_hand", "R_hand", "face"):
             kp = meas.keypoints.get(group)
             c = 0.0 if kp is None else float(np.mean(np.nan_to_num(kp.conf)))
             conf[group] = min(max(c, 0.0), 1.0)
-        return _Frame(params_of(fit), problem, conf)
+        return _Frame(params_of(fit), problem, conf, pof, prior)
 
     def _make_views(self, ctx: StageContext, indices: list[int], frames: list) -> None:
         """Views of the window's frames, reading each frame once and keeping only its view
@@ -283,6 +322,11 @@ class RefineStage:
             for k, f in enumerate(rows)
         ]
 
+    def _anchors(self, base: list[BodyParams]) -> list[np.ndarray]:
+        """The fit's body keypoints per frame, ``(B, 3)`` metres (the ``joints3d`` term)."""
+        rows = self.kmodel.slices["body"]
+        return [self.kmodel.keypoints(p)[rows] for p in base]
+
     def _solve_chunk(self, ctx: StageContext, chunk: int) -> dict[int, dict[str, Any]]:
         self._build()
         ch = self.chunking
@@ -300,7 +344,9 @@ class RefineStage:
                 continue
             pair = self._pair(idx[k], fa, idx[k + 1], fb)
             pairs[k] = pair
-            joined[k] = pair is None or not pair.cut
+            joined[k] = (pair is None or not pair.cut) and not switched(
+                fa, fb, self.refine_settings.max_jump
+            )
         # A frame is solved when its shot within the window spans at least three frames.
         solve = np.zeros(n, bool)
         start = 0
@@ -315,6 +361,7 @@ class RefineStage:
             if pair is not None and len(pair.ids):
                 has_pair[k] = has_pair[k + 1] = True
         base = self._smoothed_base(frames, joined)
+        s_w = self.refine_settings.weights
         result: WindowResult | None = None
         if base:
             wp = WindowProblem(
@@ -328,6 +375,7 @@ class RefineStage:
                 joined=joined,
                 solve=solve,
                 fps=float(ctx.meta.fps) if ctx.meta.fps > 0 else 30.0,
+                anchors=self._anchors(base) if s_w.joints3d > 0 else None,
             )
             result = self.solver.solve(wp)
         out: dict[int, dict[str, Any]] = {}
@@ -355,6 +403,8 @@ class RefineStage:
         record: dict[str, Any] = frame_record(self.kmodel, fit, frame.problem, warm=True)
         record.update(
             {
+                "pof_source": np.asarray(frame.pof_source),
+                "pose_prior": np.asarray(frame.pose_prior),
                 "refine_status": np.asarray(status),
                 "n_tracked": np.int64(0 if incoming is None else len(incoming.ids)),
                 "flow_median_px": np.float64(np.nan if incoming is None else incoming.median_flow),

@@ -7,7 +7,9 @@ Terms, all as least-squares residuals:
   confidence-weighted) under a pseudo-Huber loss, so a detector's outlier pulls with a
   bounded force; ``pof``: the fit's body POF term; ``prior``: the fit's body pose prior.
 * ``root`` per frame: the translation against the fit's, in centimetres: the fit's root
-  keeps pulling, so the window cannot drift away with the flow.
+  keeps pulling, so the window cannot drift away with the flow; ``joints3d`` per frame:
+  the body keypoints (camera coordinates, cm) against the fit's, the same anchor for the
+  pose: what the detections and the flow do not move stays where the fit put it.
 * ``tex`` per consecutive pair: the texture-consistency correspondences
   (:mod:`monocap.refine.pairs`) as displacements, ``pi(v_p(x_b)) - pi(v_p(x_a)) - d_p``,
   in reference pixels, averaged over the pair's vertices, pseudo-Huber. The vertices'
@@ -59,6 +61,7 @@ class WindowWeights:
     pof: float = 7500.0
     prior: float = 100.0
     root: float = 0.05  # per cm^2 of translation from the fit's
+    joints3d: float = 0.0  # per cm^2 of each body keypoint from the fit's (camera frame)
     tex: float = 18.0  # the mean over a pair's vertices counts like this many keypoints
     tex_robust_px: float = 3.0
     accel_rot: float = 6.0e5  # per rad^2 of second difference at 30 fps
@@ -167,7 +170,8 @@ class WindowProblem:
     the correspondences from frame f to f+1 (None: no pair term); ``joined (F-1,) bool``
     whether frames f and f+1 are one shot (acceleration terms only within shots);
     ``solve (F,) bool`` frames whose unknowns are free (the others keep ``base``);
-    ``vertices[f]`` frame f's :class:`VertexLinearisation` (None without a pair).
+    ``vertices[f]`` frame f's :class:`VertexLinearisation` (None without a pair);
+    ``anchors[f] (B, 3)`` metres the body keypoints of the fit (None: no ``joints3d`` term).
     """
 
     base: list[BodyParams]
@@ -177,6 +181,7 @@ class WindowProblem:
     joined: np.ndarray
     solve: np.ndarray
     fps: float
+    anchors: list[np.ndarray | None] | None = None
 
 
 class WindowSolver:
@@ -225,6 +230,12 @@ class WindowSolver:
             jac = np.zeros((3, p))
             jac[:, lay.t_slice] = sw * np.eye(3)
             blocks.add((f,), sw * (params[f].t - wp.base[f].t), [jac])
+            anchor = None if wp.anchors is None else wp.anchors[f]
+            if w.joints3d > 0 and anchor is not None:
+                rows = mk.slices["body"]
+                sj = np.sqrt(w.joints3d) * CM
+                r = (sj * (mk.points[rows] - anchor)).reshape(-1)
+                blocks.add((f,), r, [sj * mk.d_points[rows].reshape(-1, p)])
         for f, pair in enumerate(wp.pairs):
             if w.tex <= 0 or pair is None or not len(pair.ids):
                 continue
