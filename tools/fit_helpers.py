@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from monocap.body import load_body_model
-from monocap.export.helpers import TABLE_NAME, fit_helpers, save_table
+from monocap.export.helpers import TABLE_NAME, fit_helpers, layered, save_table
 from monocap.export.influences import training_poses
 
 REPO = Path(__file__).resolve().parents[1]
@@ -34,12 +34,18 @@ def main() -> None:
     start = time.perf_counter()
     fit = fit_helpers(model, np.zeros(model.n_shape), training_poses(model))
     save_table(args.out, model, fit)
+    layers = layered(fit, model.skin_index, model.skin_weight)
     logging.info(
-        "%d helpers in %.0f s -> %s (%.0f kB)",
+        "%d helpers in %.0f s -> %s (%.0f kB); %d joint copies, %d JOINTS sets, "
+        "set 0's share alpha: min %.3f, median %.3f over the vertices with helpers",
         len(fit.coeff),
         time.perf_counter() - start,
         args.out,
         args.out.stat().st_size / 1000,
+        len(layers.copies),
+        layers.index.shape[1] // 4,
+        layers.alpha[layers.alpha < 1].min(),
+        np.median(layers.alpha[layers.alpha < 1]),
     )
 
 

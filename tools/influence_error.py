@@ -25,12 +25,14 @@ on:
   fitted weights on the generic poses only and on the take's frames too (as ``monocap
   export --max-influences 4`` fits them); nothing is chosen on these numbers.
 
+``--between`` (with ``--cmu``) plays the default file half-way between keys of 30 fps
+stretches of the test takes, against the interpolated joints' full skinning.
 ``--choose`` (with ``--cmu``) instead fits the helpers for several targets and measures them
 on the first take of each CMU *validation* subject: the table ``TARGET_M`` was chosen from.
 The file size and export time of a 300-frame ``.glb`` with and without helpers are printed.
 
-``python tools/influence_error.py [--cmu DIR] [--choose] [--write]``: ``--write`` puts the
-tables into docs/export.md between their markers.
+``python tools/influence_error.py [--cmu DIR] [--choose | --between] [--write]``:
+``--write`` puts the tables into docs/export.md between their markers.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ MARKERS = {
     "influence-table": ("<!-- influence-table:begin -->", "<!-- influence-table:end -->"),
     "helper-choice": ("<!-- helper-choice:begin -->", "<!-- helper-choice:end -->"),
     "helper-cost": ("<!-- helper-cost:begin -->", "<!-- helper-cost:end -->"),
+    "between-keys": ("<!-- between-keys:begin -->", "<!-- between-keys:end -->"),
 }
 FIT_GROUPS = ("torso", "head", "legs", "feet", "arms", "L_hand", "R_hand")
 CHOICES = (1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3)
@@ -264,6 +267,56 @@ def rig_motion_slice(motion, n: int):
     )
 
 
+def between_table(data_dir: Path, rate: float = 30.0, n_keys: int = 31) -> str:
+    """Between keys, players interpolate every node: the default file played half-way
+    between keys (JOINTS_0 alone, and all sets) against the full skinning of the
+    interpolated joints (the ``--no-helpers`` file played at the same times), on ``n_keys``
+    consecutive frames at ``rate`` from the middle of each CMU test subject's first take."""
+    from dataclasses import replace
+
+    from monocap.mocap.cmu import clip_names, load_clip, subject_file
+    from monocap.mocap.retarget import retarget_clip
+    from monocap.mocap.split import TEST_SUBJECTS
+
+    model = load_body_model()
+    src = split_at_seams(model).source
+    four, full = [], []
+    for subject in TEST_SUBJECTS:
+        clip = load_clip(data_dir, clip_names(subject_file(data_dir, subject))[0])
+        step = max(1, round(clip.fps / rate))
+        mid = max(0, len(clip.positions) // 2 - n_keys * step // 2)
+        cut = slice(mid, mid + n_keys * step, step)
+        part = replace(clip, positions=clip.positions[cut], rotations=clip.rotations[cut])
+        rc = retarget_clip(model, part)
+        n = len(rc.theta)
+        motion = rig_motion(model, rc.theta, np.zeros((n, 3)), rc.phi, np.arange(n) / rate)
+        files = []
+        for helpers in (True, False):
+            content = glb.GlbContent(
+                motion, np.zeros((n, model.n_expr)), rc.phi, {}, helpers=helpers
+            )
+            files.append(glb.read_glb(glb.glb_bytes(model, content)))
+        (doc, blob), (plain_doc, plain_blob) = files
+        for t in (np.arange(n - 1) + 0.5) / rate:
+            ref = skinned_vertices(plain_doc, plain_blob, t)
+            for out, sets in ((four, 1), (full, None)):
+                e = 1000 * np.linalg.norm(skinned_vertices(doc, blob, t, sets) - ref, axis=1)
+                per_vertex = np.zeros(model.n_vertices)
+                np.maximum.at(per_vertex, src, e)
+                out.append(per_vertex)
+    label = (
+        f"CMU test subjects' first takes, half-way between keys ({len(TEST_SUBJECTS)} takes, "
+        f"{len(four)} times, keys at {rate:g} fps)"
+    )
+    return "\n".join(
+        HEADER
+        + [
+            row(f"{label}, **helpers, JOINTS_0 (default file)**", np.array(four)),
+            row(f"{label}, default file, all sets", np.array(full)),
+        ]
+    )
+
+
 def write(name: str, text: str) -> None:
     begin, end = MARKERS[name]
     doc = DOC.read_text()
@@ -277,11 +330,14 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="update docs/export.md")
     ap.add_argument("--cmu", type=Path, help="CMU data folder: add rows on real motion")
     ap.add_argument("--choose", action="store_true", help="the target choice on validation")
+    ap.add_argument("--between", action="store_true", help="half-way between keys")
     args = ap.parse_args()
+    if (args.choose or args.between) and args.cmu is None:
+        ap.error("--choose and --between need --cmu")
     if args.choose:
-        if args.cmu is None:
-            ap.error("--choose needs --cmu")
         out = {"helper-choice": choice_table(args.cmu)}
+    elif args.between:
+        out = {"between-keys": between_table(args.cmu)}
     else:
         out = {"influence-table": table(cmu=args.cmu), "helper-cost": cost_table()}
     for name, text in out.items():

@@ -6,12 +6,13 @@ Public API:
   stage's per-frame files stacked ``(F, ...)`` with the frames present and the gaps;
   ``pick_stage(work, None)`` picks refine, else fit; ``parse_frame_range("A:B")``.
 - ``export_work(work_dir, target, model, stage=None, frames=None, fps=None,
-  max_influences=None, up=None, timecode_start=None) -> ExportResult`` (:mod:`.target`):
-  the format comes from ``target``'s extension.
+  max_influences=None, up=None, timecode_start=None, helpers=True) -> ExportResult``
+  (:mod:`.target`): the format comes from ``target``'s extension.
 - The pieces, for other callers: ``rig.rig_motion`` (local rotations in Y-up axes, names
   made safe by ``rig.export_name``), ``bvh.bvh_text``, ``glb.glb_bytes`` /
   ``glb.read_glb``, ``influences.fit_influences`` (the best N skinning influences per
-  vertex), ``fbx.glb_to_fbx`` (through Blender's bpy), ``mesh.split_at_seams``,
+  vertex), ``helpers.helper_table`` / ``helpers.layered`` / ``helpers.bake`` (the helper
+  joints of the default .glb), ``fbx.glb_to_fbx`` (through Blender's bpy), ``mesh.split_at_seams``,
   ``livelink.livelink_csv``, ``data.export_arrays``.
 
 docs/export.md describes every format.

@@ -6,8 +6,11 @@ What the file holds (Y-up metres, subject facing +Z, see :mod:`monocap.export.ri
   rotations, names made safe for three.js: ``wrist_L``), node J (``capture``): the mesh,
   parent of the root joint (so that Blender makes it the armature and the mesh its child,
   with no empty left behind), bound to the joints by a skin whose inverse bind matrices undo
-  the rest heads; all skinning influences are kept, largest first, or with
-  ``max_influences`` the best that many per vertex (:mod:`monocap.export.influences`);
+  the rest heads; by default also helper joints (two nodes each, after the camera, and
+  joint copies: :mod:`monocap.export.helpers`) so that JOINTS_0 / WEIGHTS_0 alone are a
+  four-influence skinning and all sets together the model's exact one; with ``helpers``
+  False all the model's influences as they are, largest first; with ``max_influences``
+  the best that many per vertex (:mod:`monocap.export.influences`), no helpers;
 - the mesh split at UV seams (TEXCOORD_0, v down as glTF wants), normals, and one morph
   target per expression channel (the 52 ARKit names in ``mesh.extras.targetNames``), stored
   as sparse accessors since each moves only face vertices;
