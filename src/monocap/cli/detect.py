@@ -42,6 +42,13 @@ CardOpt = Annotated[
         help="JSON card of the plug-in network (docs/detect.md).",
     ),
 ]
+MaxPeopleOpt = Annotated[
+    int,
+    typer.Option(
+        help="People to detect and track (0: everyone); 1 is the one-person tracker "
+        "(docs/multi.md).",
+    ),
+]
 DebugVisOpt = Annotated[
     bool, typer.Option("--debug-vis", help="Also write WORK/detect/vis/NNNNNN.png overlays.")
 ]
@@ -61,6 +68,7 @@ def detect_options(
     hand_card: CardOpt = None,
     debug_vis: DebugVisOpt = False,
     max_pixels: MaxPixelsOpt = None,
+    max_people: MaxPeopleOpt = 1,
 ) -> DetectOptions:
     """The options of detect (and run): one parameter per field of DetectOptions."""
     return DetectOptions(
@@ -77,6 +85,7 @@ def detect_options(
         hand_card=hand_card,
         debug_vis=debug_vis,
         max_pixels=max_pixels,
+        max_people=max_people,
     )
 
 

@@ -19,11 +19,14 @@ from monocap.detect import vis
 from monocap.detect.card import NetworkCard, run_card_network
 from monocap.detect.geometry import Roi
 from monocap.detect.measure import BODY_PARTS, HAND_PARTS
+from monocap.detect.multi import find_people
 from monocap.detect.networks import DEFAULT_MODELS, DefaultNetworks, Model
+from monocap.detect.people import pack
 from monocap.detect.record import FrameDetection, PartResult
 from monocap.detect.tracker import BodyFound, DetectSettings, TrackState, detect_parts, find_body
 from monocap.errors import FrameError
 from monocap.stage import FRAME_FAILURES, StageContext
+from monocap.track.assign import TrackerSettings
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +87,15 @@ class DetectStage:
         debug_vis: bool = False,
         model_ids: dict[str, str] | None = None,
         workers: int = 3,
+        max_people: int = 1,
+        tracker: TrackerSettings | None = None,
     ) -> None:
+        if max_people < 0:
+            raise ValueError(f"max_people must be >= 0 (0: everyone), got {max_people}")
+        # 1: today's one-person tracker, records and fingerprints unchanged; otherwise the
+        # person axis (detect/multi.py, docs/multi.md).
+        self.max_people = max_people
+        self.tracker = tracker or TrackerSettings()
         self.nets = nets
         self.detect_settings = settings or DetectSettings()
         self.body_plugin = body_plugin
@@ -106,6 +117,8 @@ class DetectStage:
         for label, p in (("body_net", self.body_plugin), ("hand_net", self.hand_plugin)):
             if p is not None:
                 plug[label] = {"name": p.name, "card": p.card.to_dict()}
+        if self.max_people != 1:  # absent at 1, so that one-person fingerprints stay as they were
+            plug["people"] = {"max_people": self.max_people, **self.tracker.to_dict()}
         # debug_vis is left out: pictures on the side do not change the records.
         return {**self.detect_settings.to_dict(), "models": self.model_ids, **plug}
 
@@ -120,6 +133,7 @@ class DetectStage:
         uses that search only if it started from the very region and age its ``previous``
         record holds, so the records are the same with or without hints."""
         ok = image is not None and image.ndim == 3 and image.shape[2] == 3
+        ok = ok and self.max_people == 1  # several people: each frame searched in turn
         self._ahead = (index, image) if ok and self.pose_pool is not None else None
 
     def _body(self, index: int, image: np.ndarray, state: TrackState) -> BodyFound:
@@ -151,6 +165,9 @@ class DetectStage:
             )
             self._guess = _Guess(ahead[0], body, age, future)
         fd = detect_parts(self.nets, image, k, state, found, self.detect_settings, self.pool)
+        return self._with_plugins(fd, image)
+
+    def _with_plugins(self, fd: FrameDetection, image: np.ndarray) -> FrameDetection:
         if fd.presence <= 0:
             return fd
         if self.body_plugin is not None:
@@ -166,6 +183,21 @@ class DetectStage:
             )
         return fd
 
+    def detect_people(
+        self, ctx: StageContext, image: np.ndarray, previous: dict[str, np.ndarray] | None
+    ) -> dict[str, np.ndarray]:
+        """The record of every person in the frame (``max_people`` != 1), with the person
+        axis of :mod:`monocap.detect.people`."""
+        k = ctx.meta.camera.matrix()
+        s = self.detect_settings
+        pf = find_people(self.nets, image, previous, s, self.tracker, self.max_people)
+        people = []
+        for p in pf.people:
+            fd = detect_parts(self.nets, image, k, p.state, p.found, s, self.pool)
+            people.append((p.pid, self._with_plugins(fd, image).to_record()))
+        empty = FrameDetection.empty(people=pf.detected).to_record()
+        return pack(people, empty, pf.lost, pf.next_id)
+
     def process(
         self,
         ctx: StageContext,
@@ -175,7 +207,10 @@ class DetectStage:
     ) -> dict[str, np.ndarray]:
         if image is None or image.ndim != 3 or image.shape[2] != 3:
             raise FrameError(f"frame {index}: no colour image to detect on")
-        rec = self.detect(ctx, image, previous, index).to_record()
+        if self.max_people == 1:
+            rec = self.detect(ctx, image, previous, index).to_record()
+        else:
+            rec = self.detect_people(ctx, image, previous)
         if self.debug_vis:
             folder = Path(ctx.work.stage_dir(self.name)) / "vis"
             folder.mkdir(parents=True, exist_ok=True)

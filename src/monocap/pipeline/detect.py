@@ -38,10 +38,13 @@ class DetectOptions:
     hand_card: Path | None = None
     debug_vis: bool = False
     max_pixels: int | None = None
+    max_people: int = 1
 
     def __post_init__(self) -> None:
         if self.step < 1:
             raise UsageError(f"--step must be at least 1, not {self.step}")
+        if self.max_people < 0:
+            raise UsageError(f"--max-people must be 0 (everyone) or more, not {self.max_people}")
         for what in ("body", "hand"):
             if (getattr(self, f"{what}_net") is None) != (getattr(self, f"{what}_card") is None):
                 raise UsageError(f"--{what}-net and --{what}-card go together")
@@ -102,6 +105,7 @@ def detect(
         hand_plugin=hand,
         debug_vis=o.debug_vis,
         model_ids=default_model_ids(o.models_dir),
+        max_people=o.max_people,
     )
     report = run_stage(stage, ctx, frames_to_run(ctx, shard), force=force, progress=progress)
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)

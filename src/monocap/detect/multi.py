@@ -1,0 +1,178 @@
+"""Several people per frame (``--max-people N`` != 1): find everyone, keep their identities.
+
+Each frame (docs/multi.md):
+
+1. every person of the previous record is searched again in the region its landmarks
+   left (``track_body_roi``), as the one-person tracker does;
+2. the person detector runs on the whole frame, and each detection whose region is not
+   already one of those tracked regions (``covered_iou``) is searched too (someone who
+   entered, or a tracked person who was lost);
+3. of crops that landed on the same person (keypoint boxes overlapping by
+   ``duplicate_iou``) the tracked one is kept;
+4. the people found are paired with the previous frame's people and with those lost in the
+   last ``max_lost`` frames by an optimal assignment on region overlap and keypoint
+   similarity (:mod:`monocap.track.assign`); the unpaired get new ids;
+5. at most ``max_people`` are kept (0: all), continuing tracks first (by id), then the new
+   ones in the detector's order.
+
+Everything the next frame needs is in the record (:mod:`monocap.detect.people`), so the
+result depends only on the frame and the previous record: resumable like the one-person
+tracker. The hands, face and feet of each person are then measured by
+:func:`monocap.detect.tracker.detect_parts`, from that person's own previous regions.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from monocap.detect import blazepose as bp
+from monocap.detect import measure as ms
+from monocap.detect import tracker as tr
+from monocap.detect.geometry import Roi, roi_iou
+from monocap.detect.networks import DefaultNetworks
+from monocap.detect.people import Lost, is_multi, persons
+from monocap.detect.record import SOURCE_DETECTOR, SOURCE_TRACKED, roi_or_none
+from monocap.track.assign import Body, TrackerSettings, associate, duplicates
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """A person the pose network confirmed in crop ``roi`` (found by ``source``)."""
+
+    pose: bp.PoseLandmarks
+    roi: Roi
+    source: int
+    body: Body
+
+
+@dataclass(frozen=True)
+class PersonFound:
+    """One person of this frame: its track id, where its body is, and the previous
+    frame's regions of its hands and face (empty for a new or re-found person)."""
+
+    pid: int
+    found: tr.BodyFound
+    state: tr.TrackState
+
+
+@dataclass(frozen=True)
+class PeopleFound:
+    """This frame's people (ascending ids), the tracks out of view, the next free id and
+    how many people the detector saw."""
+
+    people: list[PersonFound]
+    lost: Lost
+    next_id: int
+    detected: int
+
+
+def _candidate(
+    nets: DefaultNetworks, image: np.ndarray, roi: Roi, source: int, s: tr.DetectSettings
+) -> _Candidate | None:
+    pl = tr._pose(nets, image, roi)
+    if pl.score < s.min_body:
+        return None
+    xy, conf = ms.body_keypoints(pl.xy[:33], pl.visibility[:33])
+    return _Candidate(pl, roi, source, Body(bp.roi_from_landmarks(pl.xy), xy, conf))
+
+
+def _body_of(fields: dict[str, np.ndarray]) -> Body:
+    return Body(
+        roi_or_none(fields["track_body_roi"]),
+        np.asarray(fields["body_xy"], np.float64),
+        np.asarray(fields["body_conf"], np.float64),
+    )
+
+
+def find_people(
+    nets: DefaultNetworks,
+    image: np.ndarray,
+    previous: dict[str, np.ndarray] | None,
+    s: tr.DetectSettings,
+    t: TrackerSettings,
+    max_people: int,
+) -> PeopleFound:
+    """Steps 1-5 above for ``image`` (BGR uint8 ``(H, W, 3)``) after the ``previous``
+    record (None, or a one-person record: start afresh)."""
+    multi = previous is not None and is_multi(previous)
+    prev = persons(previous) if multi else []
+    lost = Lost.from_record(previous) if multi else Lost.none()
+    next_id = int(previous["next_person_id"]) if multi else 0
+
+    cands: list[_Candidate] = []
+    for _, fields in prev:
+        roi = roi_or_none(fields["track_body_roi"])
+        c = None if roi is None else _candidate(nets, image, roi, SOURCE_TRACKED, s)
+        if c is not None:
+            cands.append(c)
+    tracked = [c.roi for c in cands]
+    detections = tr._detect_people(nets, image, s)
+    for det in detections:
+        roi = bp.roi_from_detection(det)
+        if any(roi_iou(roi, r) >= t.covered_iou for r in tracked):
+            continue
+        c = _candidate(nets, image, roi, SOURCE_DETECTOR, s)
+        if c is not None:
+            cands.append(c)
+    cands = [cands[i] for i in duplicates([c.body for c in cands], t)]
+
+    track_ids = [pid for pid, _ in prev] + [int(i) for i in lost.ids]
+    tracks = [_body_of(f) for _, f in prev] + [
+        Body(roi_or_none(lost.roi[i]), lost.body_xy[i], lost.body_conf[i])
+        for i in range(len(lost.ids))
+    ]
+    match = associate(tracks, [c.body for c in cands], t)
+    chosen = sorted(
+        ((track_ids[match[i]], c) for i, c in enumerate(cands) if i in match), key=lambda p: p[0]
+    )
+    unmatched = [c for i, c in enumerate(cands) if i not in match]
+    if max_people > 0:
+        chosen = chosen[:max_people]
+        unmatched = unmatched[: max_people - len(chosen)]
+    for c in unmatched:
+        chosen.append((next_id, c))
+        next_id += 1
+
+    prev_fields = dict(prev)
+    people = [
+        PersonFound(
+            pid,
+            tr.BodyFound(c.pose, c.roi, c.source, len(detections), 0),
+            tr.TrackState.from_record(prev_fields.get(pid)),
+        )
+        for pid, c in chosen
+    ]
+    seen = {pid for pid, _ in chosen}
+    ids, frames, xy, conf, rois = [], [], [], [], []
+    for pid, fields in prev:
+        if pid not in seen:
+            ids.append(pid)
+            frames.append(1)
+            xy.append(fields["body_xy"])
+            conf.append(fields["body_conf"])
+            rois.append(fields["track_body_roi"])
+    for i, pid in enumerate(lost.ids):
+        if int(pid) not in seen and lost.frames[i] + 1 <= t.max_lost:
+            ids.append(int(pid))
+            frames.append(int(lost.frames[i]) + 1)
+            xy.append(lost.body_xy[i])
+            conf.append(lost.body_conf[i])
+            rois.append(lost.roi[i])
+    order = np.argsort(np.asarray(ids, np.int64), kind="stable")
+    still_lost = Lost.none()
+    if ids:
+        still_lost = Lost(
+            np.asarray(ids, np.int32)[order],
+            np.asarray(frames, np.int32)[order],
+            np.asarray(xy, np.float32)[order],
+            np.asarray(conf, np.float32)[order],
+            np.asarray(rois, np.float32)[order],
+        )
+    if len(people) > 1:
+        log.debug("%d people in view: ids %s", len(people), [p.pid for p in people])
+    return PeopleFound(people, still_lost, next_id, len(detections))
