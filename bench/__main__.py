@@ -23,6 +23,7 @@ import numpy as np
 MODULES: tuple[str, ...] = (
     "nets",
     "detect",
+    "people",
     "body",
     "render",
     "fit",
