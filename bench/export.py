@@ -20,7 +20,7 @@ from monocap.camera import default_intrinsics
 from monocap.export.target import export_work
 from monocap.export.video import render_work
 from monocap.io.sources import open_source
-from monocap.io.workdir import WorkDir
+from monocap.io.workdir import SCHEMA_VERSION, WorkDir
 
 N_FRAMES = 30
 SIZE = (1280, 720)
@@ -48,6 +48,11 @@ def _work(root: Path, model) -> WorkDir:
             "fit",
             i,
             {
+                # The head fields of a current record: export reads only current results.
+                "schema_version": np.int64(SCHEMA_VERSION),
+                "stage": np.asarray("fit"),
+                "frame_index": np.int64(i),
+                "fingerprint": np.asarray("0" * 32),
                 "theta": p.theta.astype(np.float32),
                 "t": p.t.astype(np.float32),
                 "phi": p.phi.astype(np.float32),
