@@ -16,6 +16,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -60,6 +61,39 @@ def stage_options(command: str, args: Sequence[str]):
     # Every one of these commands takes one argument (SOURCE, WORK or OUT) before them.
     params = typer.main.get_command(app).commands[command].make_context(command, ["_", *args])
     return build(**{n: params.params[n] for n in inspect.signature(build).parameters})
+
+
+def linked_work(source: Path, target: Path, stages: Sequence[str] = ("detect",)) -> Path:
+    """``target`` made afresh as a work directory with ``source``'s meta.json and links to
+    its ``stages`` folders (results shared, not copied), so other options can be run there."""
+    if target.exists():
+        shutil.rmtree(target)
+    target.mkdir(parents=True)
+    shutil.copy2(source / "meta.json", target / "meta.json")
+    for stage in stages:
+        (target / stage).symlink_to((source / stage).resolve())
+    return target
+
+
+def stage_predictions(work: Path):
+    """A work directory's meta, its selected frames ``(F,)`` and the predictions of fit,
+    fit + the 6 Hz Butterworth baseline and refine (``monocap.evaluate.predictions``)."""
+    import numpy as np
+
+    from monocap.evaluate.predictions import load_predictions
+    from monocap.evaluate.selfcheck_work import filtered
+    from monocap.io.workdir import WorkDir
+
+    meta = WorkDir(work).read_meta()
+    frames = np.asarray(meta.selected())
+    cam = np.array([meta.camera.fx, meta.camera.fy, meta.camera.cx, meta.camera.cy])
+    fit = load_predictions(work, "fit", frames)
+    preds = {
+        "fit": fit,
+        "butterworth": filtered(fit, cam, meta.fps),
+        "refine": load_predictions(work, "refine", frames),
+    }
+    return meta, frames, preds
 
 
 def file_digest(path: Path) -> str:

@@ -86,30 +86,34 @@ def heights(gt_path: Path, shape_path: Path) -> dict:
     return out
 
 
-def run_sequence(seq: Sequence, root: Path, oracle: bool) -> dict:
-    """Synthesise, capture and score one sequence; its timings and eval.json contents."""
-    clip, work = root / seq.name / "clip", root / seq.name / "work"
+def synth_and_detect(seq: Sequence, clip: Path, work: Path) -> dict[str, float]:
+    """Render ``seq`` into ``clip`` and detect it into ``work`` as a user would (both
+    redone); the seconds each took."""
     times = {}
     t0 = time.perf_counter()
-    pipeline.synth(
-        clip,
-        pipeline.SynthOptions(
-            frames=seq.frames,
-            motion=seq.motion,
-            seed=seq.seed,
-            view=seq.view,
-            framing=seq.framing,
-            size=seq.size,
-            fps=seq.fps,
-            travel=seq.travel,
-        ),
-        force=True,
+    synth = pipeline.SynthOptions(
+        frames=seq.frames,
+        motion=seq.motion,
+        seed=seq.seed,
+        view=seq.view,
+        framing=seq.framing,
+        size=seq.size,
+        fps=seq.fps,
+        travel=seq.travel,
     )
+    pipeline.synth(clip, synth, force=True)
     times["synth"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     detect_options = pipeline.DetectOptions(intrinsics=clip / "camera.json", fps=seq.fps)
     checked(pipeline.detect(clip / "frames", work, detect_options, force=True))
     times["detect"] = time.perf_counter() - t0
+    return times
+
+
+def run_sequence(seq: Sequence, root: Path, oracle: bool) -> dict:
+    """Synthesise, capture and score one sequence; its timings and eval.json contents."""
+    clip, work = root / seq.name / "clip", root / seq.name / "work"
+    times = synth_and_detect(seq, clip, work)
     t0 = time.perf_counter()
     checked(pipeline.fit(work, force=True))
     times["fit"] = time.perf_counter() - t0

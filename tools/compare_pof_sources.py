@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 from pathlib import Path
+
+from acc_common import linked_work
 
 from monocap import pipeline
 
@@ -26,13 +27,7 @@ SOURCES = ("mediapipe", "lifter", "both")
 
 def prepare(folder: Path, name: str) -> Path:
     """A work directory sharing FOLDER/work's meta.json and detections, without fit results."""
-    work = folder / name
-    if work.exists():
-        shutil.rmtree(work)
-    work.mkdir()
-    shutil.copy2(folder / "work" / "meta.json", work / "meta.json")
-    (work / "detect").symlink_to((folder / "work" / "detect").resolve())
-    return work
+    return linked_work(folder / "work", folder / name)
 
 
 def run_one(folder: Path, source: str, weight: float) -> dict:

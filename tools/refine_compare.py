@@ -23,13 +23,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from acc_common import stage_options
+from acc_common import stage_options, stage_predictions
 
 from monocap import pipeline
 from monocap.evaluate import score
 from monocap.evaluate.groundtruth import load_ground_truth
-from monocap.evaluate.predictions import load_predictions
-from monocap.evaluate.selfcheck_work import check_arrays, filtered
+from monocap.evaluate.selfcheck_work import check_arrays
 from monocap.io.workdir import WorkDir
 
 STAGES = ("fit", "butterworth", "refine")
@@ -68,15 +67,7 @@ def snaps(work: Path, stage: str, frames: np.ndarray, hand_joints: list[int]) ->
 
 def compare(folder: Path) -> dict:
     work = folder / "work"
-    meta = WorkDir(work).read_meta()
-    frames = np.asarray(meta.selected())
-    cam = np.array([meta.camera.fx, meta.camera.fy, meta.camera.cx, meta.camera.cy])
-    fit = load_predictions(work, "fit", frames)
-    preds = {
-        "fit": fit,
-        "butterworth": filtered(fit, cam, meta.fps),
-        "refine": load_predictions(work, "refine", frames),
-    }
+    meta, frames, preds = stage_predictions(work)
     out: dict = {"frames": len(frames), "fps": meta.fps}
     from monocap.body import load_body_model
 

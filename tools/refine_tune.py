@@ -25,12 +25,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from acc_common import linked_work, stage_predictions
 
 GT_METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "root_error_mm", "accel_error_mm")
 STAGES = ("fit", "butterworth", "refine")
@@ -69,12 +69,7 @@ def with_overrides(settings, assignments: list[str]):
 
 def linked_copy(fitted: Path, target: Path) -> None:
     """``target`` with fitted's meta.json and links to its detect/ and fit/ (no refine/)."""
-    if target.exists():
-        shutil.rmtree(target)
-    target.mkdir(parents=True)
-    shutil.copy2(fitted / "meta.json", target / "meta.json")
-    for stage in ("detect", "fit"):
-        (target / stage).symlink_to((fitted / stage).resolve())
+    linked_work(fitted, target, ("detect", "fit"))
 
 
 def fit_missing(root: Path, fitted: Path) -> None:
@@ -83,9 +78,7 @@ def fit_missing(root: Path, fitted: Path) -> None:
     from monocap import pipeline
 
     if not (fitted / "meta.json").is_file():
-        fitted.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(root / "work" / "meta.json", fitted / "meta.json")
-        (fitted / "detect").symlink_to((root / "work" / "detect").resolve())
+        linked_work(root / "work", fitted)
     pipeline.fit(fitted)
 
 
@@ -144,17 +137,9 @@ def score(work: Path, gt_path: Path | None) -> dict:
     from monocap.evaluate.predictions import load_predictions
     from monocap.evaluate.score import evaluate
     from monocap.evaluate.selfcheck_work import check_arrays, filtered
-    from monocap.io.workdir import WorkDir
 
-    meta = WorkDir(work).read_meta()
-    frames = np.asarray(meta.selected())
+    meta, _, preds = stage_predictions(work)
     cam = np.array([meta.camera.fx, meta.camera.fy, meta.camera.cx, meta.camera.cy])
-    fit = load_predictions(work, "fit", frames)
-    preds = {
-        "fit": fit,
-        "butterworth": filtered(fit, cam, meta.fps),
-        "refine": load_predictions(work, "refine", frames),
-    }
     truth = load_ground_truth(gt_path) if gt_path is not None else None
     out = {}
     for name, pred in preds.items():

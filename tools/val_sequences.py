@@ -25,14 +25,13 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
-import shutil
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from acc_common import REPO, checked, mean, stage_options
-from acc_synthetic import Sequence, butterworth_eval
+from acc_common import REPO, checked, linked_work, mean, stage_options
+from acc_synthetic import Sequence, butterworth_eval, synth_and_detect
 from acc_unseen import FPS, PLAN, WINDOW, pick_segments, retarget_segment
 
 from monocap import pipeline
@@ -99,20 +98,7 @@ def prepare(data: Path, out: Path) -> None:
             travel=travel,
         )
         print(f"{label}: synth + detect ...", file=sys.stderr, flush=True)
-        clip, work = root / "clip", root / "work"
-        synth = pipeline.SynthOptions(
-            frames=seq.frames,
-            motion=seq.motion,
-            seed=seq.seed,
-            view=seq.view,
-            framing=seq.framing,
-            size=seq.size,
-            fps=seq.fps,
-            travel=seq.travel,
-        )
-        pipeline.synth(clip, synth, force=True)
-        detect = pipeline.DetectOptions(intrinsics=clip / "camera.json", fps=seq.fps)
-        checked(pipeline.detect(clip / "frames", work, detect, force=True))
+        synth_and_detect(seq, root / "clip", root / "work")
         (root / "done").write_text(json.dumps({"clip": name, "start": start}))
 
 
@@ -144,12 +130,7 @@ def score_one(
 ):
     """Fit (and refine) a copy of ``root/work`` sharing its detections; body scores, and the
     fitted stature's error (cm). ``true_height``: fit with ``--height`` = the true stature."""
-    work = root / name
-    if work.exists():
-        shutil.rmtree(work)
-    work.mkdir()
-    shutil.copy2(root / "work" / "meta.json", work / "meta.json")
-    (work / "detect").symlink_to((root / "work" / "detect").resolve())
+    work = linked_work(root / "work", root / name)
     clip = root / "clip"
     height = true_stature(clip)
     if true_height:
