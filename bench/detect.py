@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import resource
-import subprocess
 import sys
 import tempfile
 import time
@@ -20,6 +19,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
+from bench import child_json
 
 SIZE = (1280, 720)
 SHORT, LONG = 40, 160
@@ -95,9 +96,7 @@ def run_once(video: Path, work: Path) -> dict:
 
 
 def _child(frames: int) -> dict:
-    cmd = [sys.executable, "-m", "bench.detect", str(frames)]
-    done = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return child_json("detect", str(frames))
 
 
 def run() -> list[str]:

@@ -11,7 +11,6 @@ column divides the time per frame by the people tracked. Needs the default netwo
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -19,6 +18,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
+from bench import child_json
 
 SIZE = (1280, 720)
 FRAMES = 30
@@ -59,9 +60,7 @@ def run_once(video: Path, work: Path, max_people: int) -> dict:
 
 
 def _child(people: int, max_people: int) -> dict:
-    cmd = [sys.executable, "-m", "bench.people", str(people), str(max_people)]
-    done = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return child_json("people", str(people), str(max_people))
 
 
 def run() -> list[str]:

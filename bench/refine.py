@@ -18,13 +18,14 @@ from __future__ import annotations
 import json
 import os
 import resource
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from bench import child_json
 
 N_FRAMES = 48
 SIZE = (1920, 1080)
@@ -139,22 +140,8 @@ def _run_child(n_frames: int, size: tuple[int, int] = SIZE) -> dict:
     }
     with tempfile.TemporaryDirectory() as tmp:
         for mode in ("make", "stage"):
-            out = subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "bench.refine",
-                    mode,
-                    tmp,
-                    str(n_frames),
-                    "x".join(map(str, size)),
-                ],
-                env=env,
-                check=True,
-                capture_output=True,
-                text=True,
-            ).stdout
-    return json.loads(out.strip().splitlines()[-1])
+            out = child_json("refine", mode, tmp, str(n_frames), "x".join(map(str, size)), env=env)
+    return out
 
 
 def run() -> list[str]:
