@@ -47,8 +47,8 @@ PALM_PARTS = _mask(20, [0, 4, 8, 12, 16])
 COLD_ONLY_NAMES = ("torso", "limbs", "feet_init")
 
 # A restart stage is solved a second time only when its warm solve ends this much above
-# the previous frame's cost: on a real clip (Sports2D, 87 warm hand solves) the restart
-# won by over 10 % in 7 of 174 warm hand solves, 6 of them with the warm cost above 1.3x
+# the previous frame's cost: on a real clip (Sports2D, 87 warm frames) the restart won
+# by over 10 % in 7 of the 174 warm hand solves, 6 of them with the warm cost above 1.3x
 # the previous frame's, where only 21 % of the solves are; the others cost a second solve
 # for nothing (a hand stage is about half of a warm frame's time).
 RESTART_COST_RATIO = 1.3

@@ -185,8 +185,8 @@ class FitStage:
         if start is not None and "term_values" in previous:
             cost = float(np.sum(previous["term_values"]))
         if start is not None and "stage_cost" in previous:
-            names = (str(n) for n in previous["stage_names"])
-            stage_costs = dict(zip(names, previous["stage_cost"].tolist(), strict=False))
+            stage_names = (str(n) for n in previous["stage_names"])
+            stage_costs = dict(zip(stage_names, previous["stage_cost"].tolist(), strict=False))
         fit, problem, warm = fit_measurements(
             self.model,
             meas,
