@@ -32,6 +32,7 @@ from monocap.fit.measurements import Measurements, Orientations
 from monocap.lift import normalise as nz
 from monocap.lift.runtime import Lifter
 from monocap.stage import StageContext
+from monocap.track.visibility import multi_fields, visible_person
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +50,10 @@ POF_SOURCES: tuple[str, ...] = tuple(s.value for s in PofSource)
 DEFAULT_POF_SOURCE = PofSource.lifter.value
 # The detect fields the lifter reads from every frame of its window.
 LIFT_FIELDS: tuple[str, ...] = ("body_xy", "body_conf", "feet_xy", "feet_conf")
+# With several people: what the occlusion rule needs besides (monocap.track.visibility).
+PERSON_LIFT_FIELDS: tuple[str, ...] = multi_fields(
+    (*LIFT_FIELDS, "L_hand_xy", "L_hand_conf", "R_hand_xy", "R_hand_conf")
+)
 _CACHE_FRAMES = 64
 # Parts whose lifter direction gives way to MediaPipe's where MediaPipe has one (lifter and
 # both): the head's, neck -> nose and the eyes and ears (``skeleton.BODY_PARTS`` 12-16). The
@@ -152,7 +157,7 @@ class WindowLifter:
         self.lifter = lifter
         self.lifter_weight = float(lifter_weight)
         self.digest = file_digest(lifter.path)
-        self._records: OrderedDict[int, dict[str, np.ndarray] | None] = OrderedDict()
+        self._records: OrderedDict[tuple[int, bool], dict[str, np.ndarray] | None] = OrderedDict()
         self._fingerprints: dict[int, str] = {}
         self._selected: tuple[int, ...] | None = None
         self._position: dict[int, int] = {}
@@ -186,21 +191,32 @@ class WindowLifter:
             parts.append(fp)
         return ",".join(parts)
 
-    def _record(self, ctx: StageContext, index: int | None) -> dict[str, np.ndarray] | None:
+    def _record(
+        self, ctx: StageContext, index: int | None, person: int | None = None
+    ) -> dict[str, np.ndarray] | None:
+        """Frame ``index``'s lifter fields: of the flat person, or (``person``, a track id
+        of a record of several people) of that person with its occluded keypoints missing."""
         if index is None:
             return None
-        if index in self._records:
-            self._records.move_to_end(index)
-            return self._records[index]
-        rec = ctx.load("detect", index, LIFT_FIELDS)
-        self._records[index] = rec
-        if len(self._records) > _CACHE_FRAMES:
-            self._records.popitem(last=False)
-        return rec
+        fields = LIFT_FIELDS if person is None else PERSON_LIFT_FIELDS
+        key = (index, person is not None)
+        if key in self._records:
+            self._records.move_to_end(key)
+            rec = self._records[key]
+        else:
+            rec = ctx.load("detect", index, fields)
+            self._records[key] = rec
+            if len(self._records) > _CACHE_FRAMES:
+                self._records.popitem(last=False)
+        return rec if person is None else visible_person(rec, person)
 
-    def orientations(self, ctx: StageContext, index: int) -> Orientations | None:
-        """The lifter's body part directions for frame ``index`` (None: nothing to lift)."""
-        uv, conf = window_inputs([self._record(ctx, i) for i in self.neighbours(ctx, index)])
+    def orientations(
+        self, ctx: StageContext, index: int, person: int | None = None
+    ) -> Orientations | None:
+        """The lifter's body part directions for frame ``index`` (None: nothing to lift),
+        of the flat person or of track ``person`` (records of several people)."""
+        window = [self._record(ctx, i, person) for i in self.neighbours(ctx, index)]
+        uv, conf = window_inputs(window)
         conf = mask_outside(uv, conf, ctx.meta.image_size)
         cam = ctx.meta.camera
         lifted = self.lifter.lift(uv, conf, (cam.fx, cam.fy, cam.cx, cam.cy))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,9 @@ from monocap.fit.pof_source import PofSource, WindowLifter, apply_source, load_l
 from monocap.fit.shape import ShapeEstimate, check_phi
 from monocap.io.npz import read_npz, write_npz
 from monocap.io.workdir import SCHEMA_VERSION
-from monocap.stage import StageContext
+from monocap.stage import FRAME_FAILURES, StageContext
+from monocap.track.records import fit_persons, pack_fits
+from monocap.track.visibility import multi_fields, visibility_settings, visible_people
 
 log = logging.getLogger(__name__)
 
@@ -134,8 +137,12 @@ class FitStage:
         model_name: str,
         shape: SequenceShape,
         fit_settings: FitSettings | None = None,
+        people: Mapping[int, SequenceShape] | None = None,
     ) -> None:
         self.model = model
+        # Several people (detect's person axis): each fitted track id's own shape; None is
+        # the one-person fit of the records' flat fields (docs/multi.md).
+        self.people = None if people is None else dict(sorted(people.items()))
         self.model_name = model_name
         # The model's content, not only its name, decides whether a frame is up to date.
         self.model_digest = model_digest(model.model)
@@ -151,6 +158,8 @@ class FitStage:
         }
         if self.lifter is not None:
             out["lifter_digest"] = self.lifter.digest
+        if self.people is not None:
+            out["people"] = visibility_settings()
         return out
 
     def input_fingerprint(self, ctx: StageContext, index: int) -> str:
@@ -159,6 +168,13 @@ class FitStage:
         cam = ctx.meta.camera
         camera = f"{cam.fx},{cam.fy},{cam.cx},{cam.cy}"
         out = f"detect={det_fp}|shape={self.shape.digest}|camera={camera}"
+        if self.people is not None:
+            # Who is fitted in this frame, each with their own shape.
+            ids = ctx.load("detect", index, ("person_ids",)) or {}
+            here = [int(i) for i in np.asarray(ids.get("person_ids", ())).reshape(-1)]
+            out += "|people=" + ",".join(
+                f"{i}:{self.people[i].digest}" for i in here if i in self.people
+            )
         if self.lifter is not None:
             # The lifter reads the neighbouring frames' detections too.
             out += f"|window={self.lifter.fingerprint(ctx, index)}"
@@ -171,6 +187,8 @@ class FitStage:
         image: np.ndarray | None,
         previous: dict[str, np.ndarray] | None,
     ) -> dict[str, Any]:
+        if self.people is not None:
+            return self._process_people(ctx, index, previous)
         rec = ctx.load("detect", index, DETECT_FIELDS)
         if rec is None:
             raise FrameError(f"no detect result for frame {index} (run monocap detect first)")
@@ -178,6 +196,16 @@ class FitStage:
         if not has_person(meas):
             raise FrameError("no person detected in this frame")
         meas = lifted_measurements(self.lifter, self.fit_settings, ctx, index, meas)
+        return self._fit_one(ctx, meas, self.shape.phi, previous)
+
+    def _fit_one(
+        self,
+        ctx: StageContext,
+        meas: Measurements,
+        phi: np.ndarray,
+        previous: dict[str, np.ndarray] | None,
+    ) -> dict[str, Any]:
+        """One person's fit record from its measurements, shape and previous record."""
         cam = ctx.meta.camera
         intr = (cam.fx, cam.fy, cam.cx, cam.cy)
         start = _params_from(previous, self.model)
@@ -192,7 +220,7 @@ class FitStage:
             meas,
             intr,
             ctx.meta.image_size,
-            self.shape.phi,
+            phi,
             self.fit_settings,
             start,
             previous_cost=cost,
@@ -203,6 +231,36 @@ class FitStage:
         record["pof_source"] = np.asarray(self.fit_settings.pof_source)
         record["pose_prior"] = np.asarray(self.fit_settings.pose_prior)
         return record
+
+    def _process_people(
+        self, ctx: StageContext, index: int, previous: dict[str, np.ndarray] | None
+    ) -> dict[str, Any]:
+        """Every fitted person of the frame, each with its own shape, warm-started from its
+        own previous fit, its occluded keypoints missing; one record on the person axis
+        (monocap.track.records). A person whose fit fails is left out of the frame; the
+        frame fails when nobody is fitted."""
+        rec = ctx.load("detect", index, multi_fields(DETECT_FIELDS))
+        if rec is None:
+            raise FrameError(f"no detect result for frame {index} (run monocap detect first)")
+        before = {} if previous is None else dict(fit_persons(previous))
+        fits, why = [], []
+        for pid, det in visible_people(rec):
+            if pid not in self.people:
+                continue
+            try:
+                meas = from_detect(det)
+                if not has_person(meas):
+                    why.append(f"person {pid}: too few visible keypoints")
+                    continue
+                meas = lifted_measurements(self.lifter, self.fit_settings, ctx, index, meas, pid)
+                fits.append((pid, self._fit_one(ctx, meas, self.people[pid].phi, before.get(pid))))
+            except FRAME_FAILURES as err:
+                log.warning("fit: frame %d, person %d failed: %s", index, pid, err)
+                why.append(f"person {pid}: {err}")
+        if not fits:
+            detail = f" ({'; '.join(why)})" if why else ""
+            raise FrameError(f"no person detected in this frame{detail}")
+        return pack_fits(fits)
 
 
 def window_lifter(settings: FitSettings) -> WindowLifter | None:
@@ -218,11 +276,13 @@ def lifted_measurements(
     ctx: StageContext,
     index: int,
     meas: Measurements,
+    person: int | None = None,
 ) -> Measurements:
-    """Frame ``index``'s measurements with the body POFs of ``settings.pof_source``."""
+    """Frame ``index``'s measurements with the body POFs of ``settings.pof_source``; the
+    lifter follows track ``person`` in records of several people (None: the flat person)."""
     if lifter is None:
         return meas
-    return apply_source(meas, lifter.orientations(ctx, index), settings.pof_source)
+    return apply_source(meas, lifter.orientations(ctx, index, person), settings.pof_source)
 
 
 def frame_record(model: KeypointModel, fit, problem, warm: bool) -> dict[str, np.ndarray]:

@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
 
+import numpy as np
+
 from monocap.errors import UsageError
 from monocap.fit.pof_source import DEFAULT_POF_SOURCE, PofSource
 from monocap.pipeline.context import context_for_work, frames_to_run, model_label
 from monocap.pipeline.summary import StageSummary
 from monocap.stage import Shard, run_stage
+
+log = logging.getLogger(__name__)
 
 __all__ = ["FitOptions", "PofSource", "PosePrior", "Projection", "UpperBody", "fit"]
 
@@ -108,8 +113,14 @@ def fit(
     from monocap.body import load_body_model
     from monocap.fit.frame import FitSettings
     from monocap.fit.model import KeypointModel
-    from monocap.fit.sequence import detected_frames, prepare_shape
-    from monocap.fit.stage import FitStage
+    from monocap.fit.sequence import (
+        detected_frames,
+        is_multi_work,
+        prepare_person_shapes,
+        prepare_shape,
+    )
+    from monocap.fit.stage import FitStage, SequenceShape
+    from monocap.fit.stature import shape_centre
     from monocap.fit.terms import Weights
 
     t0 = time.perf_counter()
@@ -127,8 +138,18 @@ def fit(
         pof_source=o.pof_source.value,
         lifter_weight=o.lifter_weight,
     )
-    seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
-    stage = FitStage(body, model_label(o.model), seq_shape, settings)
+    if is_multi_work(ctx):
+        # Several people (detect --max-people): each tracked person its own shape.
+        shapes = prepare_person_shapes(ctx, body, settings, o.shape, o.shape_frames, force)
+        if shapes:
+            first = shapes[min(shapes)]
+        else:
+            log.warning("no track is long enough to fit: every frame fails")
+            first = SequenceShape(np.array(shape_centre(body.model, o.height)), "prior centre")
+        stage = FitStage(body, model_label(o.model), first, settings, people=shapes)
+    else:
+        seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
+        stage = FitStage(body, model_label(o.model), seq_shape, settings)
     indices = frames_to_run(ctx, shard)
     report = run_stage(stage, ctx, indices, force=force, progress=progress, on_settled=on_settled)
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)
