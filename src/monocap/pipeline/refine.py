@@ -8,6 +8,7 @@ from pathlib import Path
 
 from monocap.errors import StageInputMissing, UsageError
 from monocap.pipeline.context import context_for_work, model_label
+from monocap.pipeline.people import PeopleStage, stage_people
 from monocap.pipeline.summary import StageSummary
 from monocap.stage import Shard, run_stage
 
@@ -62,6 +63,7 @@ def refine(
     from monocap.refine.settings import RefineSettings
     from monocap.refine.stage import RefineStage
     from monocap.refine.window import WindowWeights
+    from monocap.track.records import REFINE_PERSON_FIELDS
 
     t0 = time.perf_counter()
     o = options or RefineOptions()
@@ -80,7 +82,16 @@ def refine(
         ),
     )
     kmodel = KeypointModel(load_body_model(o.model, o.model_dir))
-    stage = RefineStage(kmodel, model_label(o.model), settings, selected, o.models_dir)
+    label = model_label(o.model)
+    stage = RefineStage(kmodel, label, settings, selected, o.models_dir)
     indices = stage.chunking.shard_blocks(selected, Shard.parse(shard))
+    people = stage_people(ctx, "fit", selected)
+    if people:
+        # Several people (docs/multi.md): one refine per track, everyone in one record.
+        inner = {
+            pid: RefineStage(kmodel, label, settings, selected, o.models_dir, person=pid)
+            for pid in people
+        }
+        stage = PeopleStage(inner, REFINE_PERSON_FIELDS)
     report = run_stage(stage, ctx, indices, force=force, progress=progress)
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)

@@ -41,6 +41,8 @@ from monocap.refine.window import (
     linearise_vertices,
 )
 from monocap.stage import Shard, StageContext
+from monocap.track.records import fit_person
+from monocap.track.visibility import multi_fields, visible_person
 
 log = logging.getLogger(__name__)
 
@@ -139,8 +141,12 @@ class RefineStage:
         settings: RefineSettings | None = None,
         selected: list[int] | None = None,
         models_dir: Path | str | None = None,
+        person: int | None = None,
     ) -> None:
         self.kmodel = kmodel
+        # Records of several people: the track id this stage refines (None: the flat person;
+        # monocap.pipeline.people runs one stage per person).
+        self.person = person
         self.model_name = model_name
         self.refine_settings = settings or RefineSettings()
         s = self.refine_settings
@@ -213,8 +219,15 @@ class RefineStage:
         return self._lins[index]
 
     def _read(self, ctx: StageContext, index: int) -> _Frame | None:
-        fit = ctx.load("fit", index, FIT_FIELDS)
-        det = ctx.load("detect", index, DETECT_FIELDS)
+        if self.person is None:
+            fit = ctx.load("fit", index, FIT_FIELDS)
+            det = ctx.load("detect", index, DETECT_FIELDS)
+        else:  # that person's fit, and detections with what others hide missing
+            fit = ctx.load("fit", index)
+            fit = None if fit is None else fit_person(fit, self.person)
+            det = visible_person(
+                ctx.load("detect", index, multi_fields(DETECT_FIELDS)), self.person
+            )
         if fit is None or det is None:
             return None
         cam = ctx.meta.camera
@@ -230,7 +243,7 @@ class RefineStage:
         fit_settings = FitSettings(pof_source=pof, pose_prior=prior)
         if pof not in self._lifters:
             self._lifters[pof] = window_lifter(fit_settings)
-        meas = lifted_measurements(self._lifters[pof], fit_settings, ctx, index, meas)
+        meas = lifted_measurements(self._lifters[pof], fit_settings, ctx, index, meas, self.person)
         problem = build_problem(
             meas,
             (cam.fx, cam.fy, cam.cx, cam.cy),
