@@ -11,6 +11,7 @@ import pytest
 from monocap.detect.people import Lost, pack
 from monocap.detect.record import FrameDetection
 from monocap.fit.measurements import DETECT_FIELDS
+from monocap.fit.stage import SequenceShape, write_shape
 from monocap.io.workdir import WorkDir
 from monocap.pipeline import RefineOptions, refine
 from monocap.track.records import fit_person, fit_persons, pack_fits
@@ -23,6 +24,9 @@ HEAD = ("schema_version", "frame_index", "stage", "fingerprint")
 def _as_people(work: WorkDir) -> None:
     """The work directory's one person as tracks 4 and 6 (6 only in frames 0-3)."""
     empty = FrameDetection.empty(people=2).to_record()
+    phi = work.read_frame("fit", 0)["phi"]
+    for pid in (4, 6):  # what fit of several people writes first: the people it fits
+        write_shape(work.root / "fit" / f"shape_{pid}.npz", SequenceShape(phi, "test"), "default")
     for f in range(N):
         det = work.read_frame("detect", f)
         person = {**empty, **{k: det[k] for k in DETECT_FIELDS if k in det}}

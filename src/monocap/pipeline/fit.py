@@ -129,6 +129,7 @@ def fit(
     ctx = context_for_work(Path(work))
     detected_frames(ctx)  # fail early, and clearly, without detections
     body = KeypointModel(load_body_model(o.model, o.model_dir))
+    fit_dir = ctx.work.stage_dir("fit")
     settings = FitSettings(
         projection=o.projection.value,
         upper_body=o.upper_body.value,
@@ -138,7 +139,11 @@ def fit(
         pof_source=o.pof_source.value,
         lifter_weight=o.lifter_weight,
     )
-    if is_multi_work(ctx):
+    multi = is_multi_work(ctx)
+    # The other layout's shape files are stale (results on disk are current or absent);
+    # removed once the shapes are read (--shape may name one of them).
+    stale = ("shape.npz",) if multi else tuple(p.name for p in fit_dir.glob("shape_*.npz"))
+    if multi:
         # Several people (detect --max-people): each tracked person its own shape.
         shapes = prepare_person_shapes(ctx, body, settings, o.shape, o.shape_frames, force)
         if shapes:
@@ -150,6 +155,8 @@ def fit(
     else:
         seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
         stage = FitStage(body, model_label(o.model), seq_shape, settings)
+    for name in stale:
+        (fit_dir / name).unlink(missing_ok=True)
     indices = frames_to_run(ctx, shard)
     report = run_stage(stage, ctx, indices, force=force, progress=progress, on_settled=on_settled)
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)

@@ -11,32 +11,28 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from monocap.errors import FrameError
 from monocap.stage import Stage, StageContext
-from monocap.track.records import fit_persons, is_multi, pack_fits
+from monocap.track.records import fit_persons, pack_fits
 
 log = logging.getLogger(__name__)
 
 
-def stage_people(ctx: StageContext, stage: str, indices: list[int]) -> list[int] | None:
-    """The track ids in ``stage``'s records of these frames, ascending; None when its
-    records have no person axis (a one-person run)."""
-    ids: set[int] = set()
-    multi = False
-    for i in indices:
-        rec = ctx.work.read_frame(stage, i, ("person_ids", "fingerprint"))
-        if rec is None:
-            continue
-        if is_multi(rec):
-            multi = True
-            ids.update(int(p) for p in np.asarray(rec["person_ids"]).reshape(-1))
-        else:
-            return None
-    return sorted(ids) if multi else None
+def fitted_people(work_root: Path) -> list[int] | None:
+    """The track ids fit fitted, from its per-person shape files (``fit/shape_<ID>.npz``,
+    written before any frame, so every refine chunk, even one started while fit is still
+    running, finds the same people); None for a one-person fit (docs/multi.md)."""
+    ids = []
+    for path in Path(work_root, "fit").glob("shape_*.npz"):
+        tail = path.stem.removeprefix("shape_")
+        if tail.isdigit():
+            ids.append(int(tail))
+    return sorted(ids) or None
 
 
 class PeopleStage:

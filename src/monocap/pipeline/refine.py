@@ -8,7 +8,7 @@ from pathlib import Path
 
 from monocap.errors import StageInputMissing, UsageError
 from monocap.pipeline.context import context_for_work, model_label
-from monocap.pipeline.people import PeopleStage, stage_people
+from monocap.pipeline.people import PeopleStage, fitted_people
 from monocap.pipeline.summary import StageSummary
 from monocap.stage import Shard, run_stage
 
@@ -85,7 +85,7 @@ def refine(
     label = model_label(o.model)
     stage = RefineStage(kmodel, label, settings, selected, o.models_dir)
     indices = stage.chunking.shard_blocks(selected, Shard.parse(shard))
-    people = stage_people(ctx, "fit", selected)
+    people = fitted_people(ctx.work.root)
     if people:
         # Several people (docs/multi.md): one refine per track, everyone in one record.
         inner = {
