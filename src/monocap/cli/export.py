@@ -26,6 +26,18 @@ class StageChoice(str, Enum):
     fit = "fit"
 
 
+PersonOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--person",
+        min=0,
+        help="With several people (detect --max-people): only this track id (default: "
+        "everyone; .glb one character each, other formats a file per person, NAME_personID).",
+        show_default=False,
+    ),
+]
+
+
 class UpChoice(str, Enum):
     y = "y"
     z = "z"
@@ -92,6 +104,7 @@ def export(
             show_default=False,
         ),
     ] = None,
+    person: PersonOpt = None,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary line.")] = False,
@@ -119,6 +132,7 @@ def export(
         None if up is None else up.value,
         timecode_start,
         helpers,
+        person,
     )
     if not quiet:
         typer.echo(result.summary(), err=True)

@@ -9,7 +9,7 @@ import typer
 
 from monocap.cli.common import ModelDirOpt, ModelOpt, QuietOpt, WorkArg
 from monocap.cli.errors import handle_errors
-from monocap.cli.export import FramesOpt, StageOpt
+from monocap.cli.export import FramesOpt, PersonOpt, StageOpt
 
 
 @handle_errors
@@ -36,6 +36,7 @@ def render(
     stage: StageOpt = None,
     frames: FramesOpt = None,
     opacity: Annotated[float, typer.Option(help="Mesh opacity over the frame, 0 to 1.")] = 0.7,
+    person: PersonOpt = None,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
     quiet: QuietOpt = False,
@@ -43,7 +44,8 @@ def render(
     """Overlay WORK's mesh (refine, else fit) on its source frames, shaded in software.
 
     Every selected frame is written, so the overlay keeps the video's timing; frames
-    without a result are shown plain and labelled.
+    without a result are shown plain and labelled. With several people (detect
+    --max-people) each is drawn in its own colour with its track number.
     """
     from monocap.body import load_body_model
     from monocap.errors import UsageError
@@ -66,6 +68,7 @@ def render(
         keypoints=keypoints,
         style=OverlayStyle(opacity=opacity),
         progress=not quiet,
+        person=person,
     )
     if not quiet:
         typer.echo(result.summary(), err=True)

@@ -20,6 +20,7 @@ import numpy as np
 from monocap.body.model import BodyParams
 from monocap.errors import NoFrames, StageInputMissing, UsageError
 from monocap.io.workdir import Freshness, WorkDir
+from monocap.track.records import fit_person, is_multi
 
 log = logging.getLogger(__name__)
 
@@ -192,11 +193,14 @@ def load_sequence(
     stage: str,
     frames: FrameRange | None = None,
     required: tuple[str, ...] = REQUIRED_FIELDS,
+    person: int | None = None,
 ) -> StageSequence:
     """Read ``stage``'s results for the selected frames in ``frames`` (see the module doc).
 
     A frame file missing a ``required`` field counts as a gap. Raises NoFrames when no frame
-    of the range has a result.
+    of the range has a result. ``person``: that track's results in records of several
+    people (docs/multi.md; a frame without that person is a gap); None reads the flat
+    fields (the one person, or the first of each frame).
     """
     meta = work.read_meta()
     rng = FrameRange() if frames is None else frames
@@ -215,6 +219,10 @@ def load_sequence(
                 "%s frame %d is out of date (its inputs changed); treated as a gap", stage, i
             )
             continue
+        if person is not None:
+            data = fit_person(data, person)
+            if data is None:
+                continue
         missing = [f for f in required if f not in data]
         if missing:
             log.warning("%s frame %d lacks %s; treated as a gap", stage, i, ", ".join(missing))
@@ -227,8 +235,9 @@ def load_sequence(
         i: work.read_failure(stage, i) or "" for i in gaps if work.failed_path(stage, i).is_file()
     }
     if not records:
+        who = "" if person is None else f" of person {person}"
         raise NoFrames(
-            f"{work.root}/{stage} has no readable results in the frames {rng} "
+            f"{work.root}/{stage} has no readable results{who} in the frames {rng} "
             f"({len(expected)} selected frames there)"
         )
     arrays, constants = _stack([d for _, d in records])
@@ -287,3 +296,21 @@ def _stack(datas: list[dict[str, np.ndarray]]) -> tuple[dict, dict]:
         else:
             log.debug("field %s differs in shape between frames; not stacked", name)
     return arrays, constants
+
+
+def sequence_people(
+    work: WorkDir, stage: str, frames: FrameRange | None = None
+) -> list[int] | None:
+    """The track ids in ``stage``'s records of the selected frames in ``frames``, ascending;
+    None when the records have no person axis (a one-person run, docs/multi.md)."""
+    rng = FrameRange() if frames is None else frames
+    ids: set[int] = set()
+    multi = False
+    for i in work.frame_indices(stage):
+        if i not in rng:
+            continue
+        rec = work.read_frame(stage, i, ("person_ids",))
+        if rec is not None and is_multi(rec):
+            multi = True
+            ids.update(int(p) for p in np.asarray(rec["person_ids"]).reshape(-1))
+    return sorted(ids) if multi else None

@@ -29,6 +29,7 @@ import numpy as np
 from monocap.body.model import BodyModel
 from monocap.errors import PermissionDenied, UsageError
 from monocap.export import bvh, data, fbx, glb, livelink, mesh
+from monocap.export.people import merge_glbs, person_path
 from monocap.export.rig import fill_gaps, rig_motion
 from monocap.export.sequence import (
     FrameRange,
@@ -36,6 +37,7 @@ from monocap.export.sequence import (
     format_ranges,
     load_sequence,
     pick_stage,
+    sequence_people,
 )
 from monocap.io.npz import write_bytes_atomic, write_npz
 from monocap.io.output import refuse_own_paths, staged_folder
@@ -73,6 +75,8 @@ class ExportResult:
     fps: float
     fps_assumed: bool
     files: tuple[Path, ...]
+    # Several people (docs/multi.md): the track ids exported, one character each.
+    people: tuple[int, ...] = ()
 
     def summary(self) -> str:
         """One line for the user: what, how many frames, which gaps."""
@@ -87,6 +91,11 @@ class ExportResult:
                 line += f" ({len(self.failed)} failed)"
         if self.filled:
             line += f"; interpolated in the {self.kind.upper()}: {format_ranges(self.filled)}"
+        if self.people:
+            ids = ", ".join(str(p) for p in self.people)
+            line += f"; people {ids}" + (
+                f" in {len(self.files)} files" if len(self.files) > 1 else ""
+            )
         return line
 
 
@@ -146,8 +155,13 @@ def export_work(
     up: str | None = None,
     timecode_start: str | None = None,
     helpers: bool = True,
+    person: int | None = None,
 ) -> ExportResult:
     """Export ``stage`` (default: refine if present, else fit) of ``work_dir`` to ``target``.
+
+    With several people (docs/multi.md) ``person`` exports that track alone; without it a
+    ``.glb`` holds every person as its own character and the other formats write a file per
+    person (:func:`monocap.export.people.person_path`).
 
     ``max_influences`` (glb, fbx) fits that many skinning influences per vertex; ``helpers``
     False (glb only) writes the model's influences with no helper joints; ``up``
@@ -176,7 +190,20 @@ def export_work(
     work = WorkDir(work_dir)
     meta = work.read_meta()
     refuse_own_paths(out, work, meta.source.get("path"))
-    seq = load_sequence(work, pick_stage(work, stage), frames)
+    stage_name = pick_stage(work, stage)
+    people = sequence_people(work, stage_name, frames)
+    if person is not None:
+        have = people if people is not None else [0]
+        if person not in have:
+            listed = ", ".join(str(p) for p in have)
+            raise UsageError(
+                f"--person {person}: {stage_name} has no such person (people: {listed})"
+            )
+    elif people is not None:
+        opts = {"fps": fps, "max_influences": max_influences, "up": up}
+        opts.update(timecode_start=timecode_start, helpers=helpers)
+        return _export_people(work_dir, target, model, stage_name, frames, people, opts)
+    seq = load_sequence(work, stage_name, frames, person=None if people is None else person)
     check_model(model, seq)
     rate, assumed = _rate(fps, seq.fps)
     if seq.gaps:
@@ -254,6 +281,93 @@ def export_work(
         fps=rate,
         fps_assumed=assumed,
         files=files,
+    )
+
+
+def _export_people(
+    work_dir: Path,
+    target: Path,
+    model: BodyModel,
+    stage: str,
+    frames: FrameRange | None,
+    people: list[int],
+    opts: dict,
+) -> ExportResult:
+    """Every person of a work directory of several: one ``.glb`` of all the characters on
+    one clock (:func:`monocap.export.people.merge_glbs`), or one file per person."""
+    kind = format_of(target)
+    if kind != "glb":
+        results = [
+            export_work(work_dir, person_path(target, p), model, stage, frames, **opts, person=p)
+            for p in people
+        ]
+        return _combined(output_path(Path(target), kind), results, people)
+    work = WorkDir(work_dir)
+    meta = work.read_meta()
+    seqs = [load_sequence(work, stage, frames, person=p) for p in people]
+    for seq in seqs:
+        check_model(model, seq)
+    rate, assumed = _rate(opts["fps"], seqs[0].fps)
+    t0 = min(int(seq.frames[0]) for seq in seqs)
+    parts = []
+    for k, (p, seq) in enumerate(zip(people, seqs, strict=True)):
+        # One capture camera for the file: the first character's.
+        size = meta.image_size if k == 0 else (0, 0)
+        blob, _ = _encode(
+            "glb",
+            model,
+            seq,
+            meta.camera,
+            rate,
+            size,
+            opts["max_influences"],
+            assumed,
+            helpers=opts["helpers"],
+        )
+        parts.append((p, blob, (int(seq.frames[0]) - t0) / rate))
+    out = Path(target)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(out, merge_glbs(parts))
+    except PermissionError as err:
+        raise PermissionDenied(f"cannot write {out}: {err.strerror or err}") from err
+    results = [
+        ExportResult(
+            out,
+            kind,
+            s.stage,
+            tuple(int(i) for i in s.frames),
+            s.gaps,
+            s.failed,
+            (),
+            rate,
+            assumed,
+            (out,),
+        )
+        for s in seqs
+    ]
+    return _combined(out, results, people)
+
+
+def _combined(target: Path, results: list[ExportResult], people: list[int]) -> ExportResult:
+    """One result for the exports of several people: frames anyone has, gaps nobody fills."""
+    frames = sorted({i for r in results for i in r.frames})
+    gaps = sorted(set.intersection(*(set(r.gaps) for r in results)) - set(frames))
+    failed = {i: m for r in results for i, m in r.failed.items() if i in gaps}
+    files = tuple(dict.fromkeys(f for r in results for f in r.files))
+    first = results[0]
+    return ExportResult(
+        target=target,
+        kind=first.kind,
+        stage=first.stage,
+        frames=tuple(frames),
+        gaps=tuple(gaps),
+        failed=failed,
+        filled=(),
+        fps=first.fps,
+        fps_assumed=first.fps_assumed,
+        files=files,
+        people=tuple(people),
     )
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from monocap.body import BodyModel, skin_mesh
 from monocap.body.keypoints import point_set, points_forward
+from monocap.detect.people import is_multi, persons
 from monocap.errors import (
     FrameError,
     NoFrames,
@@ -32,7 +33,13 @@ from monocap.errors import (
     UsageError,
     WorkDirMismatch,
 )
-from monocap.export.sequence import FrameRange, StageSequence, load_sequence, pick_stage
+from monocap.export.sequence import (
+    FrameRange,
+    StageSequence,
+    load_sequence,
+    pick_stage,
+    sequence_people,
+)
 from monocap.export.target import DEFAULT_FPS, check_model, check_writable
 from monocap.fit.measurements import DETECT_FIELDS, from_detect
 from monocap.io.npz import write_bytes_atomic
@@ -40,6 +47,7 @@ from monocap.io.output import check_video, frame_files, refuse_own_paths, staged
 from monocap.io.sources import open_source
 from monocap.io.workdir import WorkDir
 from monocap.render import project_points
+from monocap.track.visibility import multi_fields
 from monocap.viz import overlay
 
 log = logging.getLogger(__name__)
@@ -170,9 +178,15 @@ def model_keypoints(model: BodyModel, seq: StageSequence, i: int) -> dict[str, n
     return {g: pts[starts_i[k] : starts_i[k + 1]] for k, g in enumerate(groups)}
 
 
-def detected_keypoints(work: WorkDir, index: int, min_conf: float = 0.3) -> dict[str, np.ndarray]:
-    """The detect stage's confident 2D keypoints of a frame (nan where not confident)."""
-    rec = work.read_current("detect", index, DETECT_FIELDS)
+def detected_keypoints(
+    work: WorkDir, index: int, min_conf: float = 0.3, person: int | None = None
+) -> dict[str, np.ndarray]:
+    """The detect stage's confident 2D keypoints of a frame (nan where not confident): of
+    the flat person, or of track ``person`` of a record of several people."""
+    fields = DETECT_FIELDS if person is None else multi_fields(DETECT_FIELDS)
+    rec = work.read_current("detect", index, fields)
+    if rec is not None and person is not None:
+        rec = next((p for pid, p in persons(rec) if pid == person), None) if is_multi(rec) else rec
     if rec is None:
         return {}
     meas = from_detect(rec)
@@ -192,15 +206,32 @@ def render_work(
     fps: float | None = None,
     style: overlay.OverlayStyle | None = None,
     progress: bool = False,
+    person: int | None = None,
 ) -> RenderResult:
-    """Draw ``stage``'s mesh (default refine, else fit) over WORK's frames into ``target``."""
+    """Draw ``stage``'s mesh (default refine, else fit) over WORK's frames into ``target``.
+
+    With several people (docs/multi.md) every person is drawn in its own colour with its
+    track number over its head, or only track ``person``.
+    """
     kind, out = output_kind(Path(target))
     check_writable(out, kind == "png")
     work = WorkDir(work_dir)
     meta = work.read_meta()
     refuse_own_paths(out, work, meta.source.get("path"))
-    seq = load_sequence(work, pick_stage(work, stage), frames)
-    check_model(model, seq)
+    stage_name = pick_stage(work, stage)
+    people = sequence_people(work, stage_name, frames)
+    if person is not None and person not in (people or [0]):
+        listed = ", ".join(str(p) for p in (people or [0]))
+        raise UsageError(f"--person {person}: {stage_name} has no such person (people: {listed})")
+    if people is None:
+        seqs = [(None, load_sequence(work, stage_name, frames))]
+    else:
+        chosen = people if person is None else [person]
+        seqs = [(p, load_sequence(work, stage_name, frames, person=p)) for p in chosen]
+    for _, seq in seqs:
+        check_model(model, seq)
+    seq = seqs[0][1]
+    tagged = people is not None and person is None
     try:
         src = open_source(meta.source["path"], fps=meta.fps or None, max_pixels=meta.max_pixels)
     except (SourceNotFound, SourceUnreadable, NoFrames) as err:
@@ -210,9 +241,10 @@ def render_work(
             f"the source {meta.source['path']} changed since {work.root} was made"
         )
     rng = FrameRange() if frames is None else frames
-    wanted = sorted({i for i in meta.selected() if i in rng} | set(int(i) for i in seq.frames))
+    present = {int(i) for _, s in seqs for i in s.frames}
+    wanted = sorted({i for i in meta.selected() if i in rng} | present)
     rate = fps if fps and fps > 0 else (meta.fps if meta.fps > 0 else DEFAULT_FPS)
-    where = {int(f): k for k, f in enumerate(seq.frames)}
+    where = [{int(f): k for k, f in enumerate(s.frames)} for _, s in seqs]
     cam = meta.camera
     written, meshed, unreadable = [], [], []
     with _staged_sink(kind, out, rate) as sink:
@@ -226,25 +258,43 @@ def render_work(
                 continue
             image = item.image
             side = None
-            k = where.get(index)
-            if k is None:
+            here = [
+                (pid, sq, w[index]) for (pid, sq), w in zip(seqs, where, strict=True) if index in w
+            ]
+            if not here:
                 image = overlay.label(image, f"{index}: no {seq.stage} result")
                 if side_view:
                     side = np.full_like(image, overlay.SIDE_BACKGROUND)
             else:
-                verts = skin_mesh(model, seq.params(k))
-                image = overlay.draw_mesh(image, verts, model.faces, cam, style)
-                if keypoints:
-                    uv = {
-                        g: project_points(p, cam) for g, p in model_keypoints(model, seq, k).items()
-                    }
-                    radius = max(2, round(image.shape[0] / 270))  # ~4 px dots on 1080p
-                    image = overlay.draw_keypoints(
-                        image, uv, detected_keypoints(work, index), radius
-                    )
+                meshes = []
+                for pid, sq, k in here:
+                    verts = skin_mesh(model, sq.params(k))
+                    meshes.append(verts)
+                    look = style
+                    if tagged:
+                        base = style or overlay.OverlayStyle()
+                        look = replace(base, color=overlay.person_color(pid))
+                    image = overlay.draw_mesh(image, verts, model.faces, cam, look)
+                    if keypoints:
+                        uv = {
+                            g: project_points(p, cam)
+                            for g, p in model_keypoints(model, sq, k).items()
+                        }
+                        radius = max(2, round(image.shape[0] / 270))  # ~4 px dots on 1080p
+                        rings = detected_keypoints(work, index, person=pid)
+                        image = overlay.draw_keypoints(image, uv, rings, radius)
+                if tagged:
+                    for (pid, _, _), verts in zip(here, meshes, strict=True):
+                        uv = project_points(verts, cam)
+                        top = uv[np.argmin(uv[:, 1])]
+                        image = overlay.tag(
+                            image, str(pid), (top[0], top[1]), overlay.person_color(pid)
+                        )
                 if side_view:
                     w, h = image.shape[1], image.shape[0]
-                    side = overlay.side_panel(verts, model.faces, cam, (w, h), style)
+                    n_v = len(meshes[0])
+                    faces = np.concatenate([model.faces + n_v * m for m in range(len(meshes))])
+                    side = overlay.side_panel(np.concatenate(meshes), faces, cam, (w, h), style)
                 image = overlay.label(image, str(index))
                 meshed.append(index)
             sink.write(index, overlay.compose(image, side))

@@ -33,6 +33,17 @@ GROUP_BGR: dict[str, tuple[int, int, int]] = {
     "R_foot": (60, 60, 235),
     "face": (255, 140, 200),
 }
+# With several people each track has its own mesh colour (BGR, [0, 1]), by track id.
+PERSON_BGR: tuple[tuple[float, float, float], ...] = (
+    MESH_BGR,
+    (0.45, 0.75, 0.98),  # orange
+    (0.55, 0.92, 0.55),  # green
+    (0.85, 0.55, 0.90),  # violet
+    (0.50, 0.90, 0.95),  # yellow
+    (0.95, 0.95, 0.55),  # cyan
+    (0.60, 0.60, 0.95),  # red
+    (0.80, 0.80, 0.80),  # grey
+)
 # Light travelling forward and a little down: lit from above-front, like a studio key light.
 LIGHT_DIR = (0.0, 0.35, 1.0)
 SIDE_BACKGROUND = 48  # grey level of the side-view panel
@@ -150,6 +161,27 @@ def label(frame: np.ndarray, text: str) -> np.ndarray:
     org = (6, int(8 + 18 * scale))
     cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
     cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def person_color(person: int) -> tuple[float, float, float]:
+    """The mesh colour of track ``person`` (BGR, [0, 1]): :data:`PERSON_BGR`, cycled."""
+    return PERSON_BGR[int(person) % len(PERSON_BGR)]
+
+
+def tag(
+    frame: np.ndarray, text: str, at: tuple[float, float], color: tuple[float, float, float]
+) -> np.ndarray:
+    """A copy of ``frame`` with ``text`` centred above the pixel ``at`` (x, y), in ``color``
+    (BGR, [0, 1]) on a dark outline: a person's track number over its head."""
+    out = frame.copy()
+    scale = max(0.5, frame.shape[0] / 700.0)
+    (w, h), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 2)
+    x = int(np.clip(at[0] - w / 2, 0, max(frame.shape[1] - w, 0)))
+    y = int(np.clip(at[1] - 6, h + 2, frame.shape[0] - 2))
+    bgr = tuple(int(round(255 * c)) for c in color)
+    cv2.putText(out, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 4, cv2.LINE_AA)
+    cv2.putText(out, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, scale, bgr, 2, cv2.LINE_AA)
     return out
 
 
