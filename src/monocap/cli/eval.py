@@ -45,9 +45,19 @@ def eval_options(
             "is inside the image (upper-body framings).",
         ),
     ] = False,
+    person: Annotated[
+        int | None,
+        typer.Option(
+            "--person",
+            min=0,
+            help="With several people (detect --max-people): score this track id "
+            "(default name WORK/eval-person<ID>.json).",
+            show_default=False,
+        ),
+    ] = None,
 ) -> EvalOptions:
     """The options of eval: one parameter per field of EvalOptions."""
-    return EvalOptions(gt=gt, stage=stage, out=out, in_image_only=in_image_only)
+    return EvalOptions(gt=gt, stage=stage, out=out, in_image_only=in_image_only, person=person)
 
 
 @handle_errors

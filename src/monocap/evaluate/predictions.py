@@ -13,10 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from monocap.detect.people import persons
 from monocap.errors import StageInputMissing
 from monocap.evaluate.groundtruth import K_STANDARD, SLICES, standard_from_groups
 from monocap.io.workdir import Freshness, WorkDir
 from monocap.skeleton import KEYPOINT_GROUPS
+from monocap.track.records import fit_person
+from monocap.track.visibility import multi_fields
 
 log = logging.getLogger(__name__)
 
@@ -73,8 +76,23 @@ def detect_to_standard(rec: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarr
     return xy, conf
 
 
-def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predictions:
-    """Read ``stage`` and detect results of ``frames (F,)`` from the work directory."""
+def _person_of(rec: dict[str, np.ndarray] | None, person: int | None, fit: bool):
+    """Track ``person``'s one-person record of a stage (``fit``) or detect record of several
+    people; the record itself for None or a one-person record (person 0)."""
+    if rec is None or person is None:
+        return rec
+    if fit:
+        return fit_person(rec, person)
+    if "person_ids" not in rec:
+        return rec if person == 0 else None
+    return next((p for pid, p in persons(rec) if pid == person), None)
+
+
+def load_predictions(
+    work_dir: Path, stage: str, frames: np.ndarray, person: int | None = None
+) -> Predictions:
+    """Read ``stage`` and detect results of ``frames (F,)`` from the work directory: of the
+    flat person, or of track ``person`` in records of several people (docs/multi.md)."""
     work = WorkDir(work_dir)
     if not work.stage_dir(stage).is_dir() and not work.stage_dir("detect").is_dir():
         raise StageInputMissing(
@@ -93,7 +111,8 @@ def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predicti
     fresh = Freshness(work)
     for i, f in enumerate(frames):
         # A stage's record is scored only while it is current (io.workdir.Freshness).
-        rec = work.read_current(stage, int(f), STAGE_FIELDS, fresh)
+        fields = STAGE_FIELDS if person is None else None
+        rec = _person_of(work.read_current(stage, int(f), fields, fresh), person, fit=True)
         if rec is not None and "keypoints" in rec:
             pts, have = standard_from_groups(
                 rec["keypoints"], [str(g) for g in rec["keypoint_groups"]], rec["keypoint_starts"]
@@ -101,7 +120,8 @@ def load_predictions(work_dir: Path, stage: str, frames: np.ndarray) -> Predicti
             p3[i], v3[i] = pts, have & np.isfinite(pts).all(axis=1)
             p2[i] = project(pts, rec["camera"])
             has_stage[i] = True
-        det = work.read_current("detect", int(f), DETECT_FIELDS, fresh)
+        fields = DETECT_FIELDS if person is None else multi_fields(DETECT_FIELDS)
+        det = _person_of(work.read_current("detect", int(f), fields, fresh), person, fit=False)
         if det is not None:
             d2[i], dc[i] = detect_to_standard(det)
             has_det[i] = True

@@ -38,6 +38,8 @@ class EvalOptions:
     stage: EvalStage = EvalStage.fit
     out: Path | None = None
     in_image_only: bool = False
+    # Several people (docs/multi.md): score this track id (default name eval-person<ID>.json).
+    person: int | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -74,7 +76,7 @@ def evaluate(work: str | Path, options: EvalOptions | None = None) -> EvalSummar
     if o.gt is None:
         return _self_check(work, o.out)
     truth = load_ground_truth(o.gt)
-    pred = load_predictions(work, o.stage.value, truth.frames)
+    pred = load_predictions(work, o.stage.value, truth.frames, o.person)
     if not (pred.has_stage.any() or pred.has_detect.any()):
         # Scores of nothing would all be null: say why instead (wrong file, or frames offset).
         f = truth.frames
@@ -88,9 +90,12 @@ def evaluate(work: str | Path, options: EvalOptions | None = None) -> EvalSummar
 
         people = read_coco_people(o.gt)
     result = score(truth, pred, in_image_only=o.in_image_only, people=people)
-    name = "eval.json" if o.stage is EvalStage.fit else f"eval-{o.stage.value}.json"
+    name = "eval" if o.stage is EvalStage.fit else f"eval-{o.stage.value}"
+    name += ("" if o.person is None else f"-person{o.person}") + ".json"
     path = o.out if o.out is not None else work / name
     scores = {"schema_version": EVAL_VERSION, **result.to_json(), "gt_path": str(o.gt)}
+    if o.person is not None:
+        scores["person"] = o.person
     write_json_atomic(path, scores)
     return EvalSummary(path, json.loads(path.read_text()), markdown_table(result))
 

@@ -1,0 +1,51 @@
+"""tools/people_eval.py: every annotated person is scored against the captured person that
+overlaps it most, each person through `monocap eval --person`."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "tools"))
+sys.path.insert(0, str(REPO / "tests" / "export"))
+sys.path.insert(0, str(REPO / "tests"))
+import people_eval  # noqa: E402
+from export_workdata import default_model  # noqa: E402
+from people_workdata import make_people_work  # noqa: E402
+
+from evaluate.test_groundtruth import _coco_annotation  # noqa: E402
+from monocap.evaluate.groundtruth import standard_from_groups  # noqa: E402
+from monocap.evaluate.predictions import project  # noqa: E402
+from monocap.fit.stage import SequenceShape, write_shape  # noqa: E402
+from monocap.track.records import fit_person  # noqa: E402
+
+
+def test_each_annotation_gets_its_own_person(tmp_path: Path, capsys) -> None:
+    model = default_model()
+    work = make_people_work(tmp_path, model, n_frames=4)
+    for pid in (2, 5):
+        phi = np.zeros(model.n_shape)
+        write_shape(work.root / "fit" / f"shape_{pid}.npz", SequenceShape(phi, "t"), model.name)
+    frame = 3
+    rec = work.read_frame("fit", frame)
+    anns = []
+    for aid, pid in ((1, 5), (2, 2)):
+        one = fit_person(rec, pid)
+        groups = [str(g) for g in one["keypoint_groups"]]
+        pts, _ = standard_from_groups(one["keypoints"], groups, one["keypoint_starts"])
+        ann = _coco_annotation(project(pts, one["camera"]), frame)
+        anns.append({**ann, "id": aid})
+    labels = tmp_path / "labels.json"
+    images = [{"id": i, "file_name": f"img{i:03d}.png"} for i in range(4)]
+    labels.write_text(json.dumps({"images": images, "annotations": anns}))
+    out = tmp_path / "scores.json"
+    assert people_eval.main([str(work.root), str(labels), "--json", str(out)]) == 0
+    captured = json.loads(out.read_text())["captured"]
+    assert {k: v["person"] for k, v in captured.items()} == {"1": 5, "2": 2}
+    assert all(v["pck"] == 1.0 and v["iou"] > 0.99 for v in captured.values())
+    assert "annotation 1: person 5" in capsys.readouterr().out
+    assert (work.root / "eval-person5.json").is_file()
