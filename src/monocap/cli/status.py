@@ -27,6 +27,8 @@ class StageStatus:
     failed: int
     missing: int
     stale: int = 0
+    # Several people (docs/multi.md): (track id, frames done with that person), by id.
+    people: tuple[tuple[int, int], ...] = ()
 
 
 def stage_status(
@@ -39,7 +41,14 @@ def stage_status(
     done = {i for i in present if fresh.current(stage, i)}
     failed = (wanted & set(work.failed_indices(stage))) - done
     stale = len(present - done - failed)
-    return StageStatus(stage, len(done), len(failed), len(wanted) - len(done) - len(failed), stale)
+    counts: dict[int, int] = {}
+    for i in sorted(done):
+        rec = work.read_frame(stage, i, ("person_ids",))
+        for pid in [] if rec is None or "person_ids" not in rec else rec["person_ids"].tolist():
+            counts[int(pid)] = counts.get(int(pid), 0) + 1
+    missing = len(wanted) - len(done) - len(failed)
+    people = tuple(sorted(counts.items()))
+    return StageStatus(stage, len(done), len(failed), missing, stale, people)
 
 
 def source_frames(meta: Meta) -> Callable[[int], str] | None:
@@ -80,6 +89,10 @@ def status(work_dir: WorkArg) -> None:
         typer.echo(f"{r.stage:<10}{r.done:>8}{r.failed:>8}{r.missing:>9}")
     if not rows:
         typer.echo("(no stage has run yet)")
+    for r in rows:
+        if r.people:
+            listed = ", ".join(f"{pid}: {n}" for pid, n in r.people)
+            typer.echo(f"{r.stage} frames per person (track: frames): {listed}")
     stale = sum(r.stale for r in rows)
     if stale:
         typer.echo(
