@@ -91,7 +91,7 @@ def test_missing_keypoints_and_pof_matters(default):
 def test_learned_pose_prior_term_is_used_and_keeps_the_fit_exact(default):
     from monocap.body.mixture import load_mixture
     from monocap.fit.objective import frame_residuals
-    from monocap.fit.pose_prior import with_pose_prior
+    from monocap.fit.pose_prior import clavicle_mean, with_pose_prior
 
     model, km = default
     # A pose the mixture finds typical (its heaviest component's mean), fingers from the
@@ -102,6 +102,10 @@ def test_learned_pose_prior_term_is_used_and_keeps_the_fit_exact(default):
     truth = prior_pose(model, 2, spread=0.3)
     theta = truth.theta.copy()
     theta[mix.joints(model)] = mix.means[np.argmax(mix.weights)].reshape(-1, 3)
+    # The clavicles, which the mixture leaves out, where the learned prior centres them.
+    names = list(model.joint_names)
+    for name, value in clavicle_mean().items():
+        theta[names.index(name)] = value
     truth = truth.replace(theta=theta)
     fit = _fit(km, truth, FitSettings(pose_prior="learned"))
     assert "body_learned_prior" in fit.terms and fit.converged

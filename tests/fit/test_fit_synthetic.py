@@ -195,3 +195,18 @@ def test_upper_body_only_legs_hang_down(human, km):
     a, b = km.joints(truth), km.joints(fit.params)
     err = np.linalg.norm((a[upper] - a[neck]) - (b[upper] - b[neck]), axis=1)
     assert err.mean() < 0.03
+
+
+def test_keypoints_outside_the_image_are_dropped(human, km):
+    """A detector's guess beyond the border (here an ankle 150 px below it, confidence 1)
+    must not pull the fit: it is no measurement of where the body projects."""
+    truth = random_pose(human, 3)
+    meas = synthetic.synthetic_measurements(km, truth, INTR)
+    body = meas.keypoints["body"]
+    uv = body.uv.copy()
+    uv[13] = (uv[13, 0] + 80.0, SIZE[1] + 150.0)
+    bad = type(meas)({**meas.keypoints, "body": type(body)(uv, body.conf)}, meas.pofs)
+    fit, problem, _ = _fit(km, bad, truth.phi, FitSettings(upper_body="off"))
+    assert problem.meas.keypoints["body"].conf[13] == 0.0
+    assert np.count_nonzero(problem.meas.keypoints["body"].conf) == np.count_nonzero(body.conf) - 1
+    assert root_relative_errors(human, km, truth, fit.params).mean() < 0.01

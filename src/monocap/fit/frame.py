@@ -124,7 +124,9 @@ def fit_measurements(
             total(warm),
             previous_cost,
         )
-        cold = fit_frame(problem, model, initial_params(model, meas, intrinsics, phi), stages)
+        cold = fit_frame(
+            problem, model, initial_params(model, problem.meas, intrinsics, phi), stages
+        )
         return (warm, problem, True) if total(warm) <= total(cold) else (cold, problem, False)
-    cold = fit_frame(problem, model, initial_params(model, meas, intrinsics, phi), stages)
+    cold = fit_frame(problem, model, initial_params(model, problem.meas, intrinsics, phi), stages)
     return cold, problem, False

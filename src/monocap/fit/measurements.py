@@ -74,6 +74,27 @@ class Measurements:
         return 0.0 if kp is None else float(np.nansum(np.clip(kp.conf, 0.0, 1.0)))
 
 
+def inside_image(uv: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
+    """(K,) bool: points ``uv`` (K, 2) pixels inside the image of size (W, H); NaN: False."""
+    uv = np.nan_to_num(np.asarray(uv, dtype=np.float64), nan=-1.0)
+    w, h = image_size
+    return (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+
+
+def drop_outside_image(meas: Measurements, image_size: tuple[int, int]) -> Measurements:
+    """``meas`` with the confidence of every keypoint outside the image set to 0.
+
+    The default detector extrapolates what the frame cuts off (legs below the border at
+    confidence ~0.6, 0.4 box off on the validation renders, docs/fit.md); such a guess is
+    no measurement of where the body projects. POFs are kept (the lifter masks its own
+    inputs the same way)."""
+    kps = {
+        g: Keypoints2D(kp.uv, np.where(inside_image(kp.uv, image_size), kp.conf, 0.0))
+        for g, kp in meas.keypoints.items()
+    }
+    return Measurements(kps, meas.pofs)
+
+
 def box_size(meas: Measurements, fallback: float) -> float:
     """Larger side in pixels of the box around the confident keypoints (body first).
 

@@ -20,7 +20,7 @@ from monocap.body.keypoints import ParamLayout
 from monocap.body.mixture import PoseMixture
 from monocap.body.model import BodyParams, PriorBlock
 from monocap.fit import names, projection, terms
-from monocap.fit.measurements import PART_GROUPS, Measurements, box_size
+from monocap.fit.measurements import PART_GROUPS, Measurements, box_size, drop_outside_image
 from monocap.fit.names import Term
 from monocap.fit.upper_body import assume_vertical_legs, is_upper_body_only
 from monocap.skeleton import Group
@@ -238,14 +238,16 @@ def build_problem(
 ) -> FrameProblem:
     """A frame's problem; ``image_size`` (W, H) pixels; ``upper_body``: "auto" (the legs'
     vertical assumption where no knee or ankle is seen, :mod:`monocap.fit.upper_body`),
-    "on" or "off". The person's box is measured after the assumption dropped the legs, as
-    the paper's keypoint detector would box an upper body."""
+    "on" or "off". Keypoints outside the image are then dropped
+    (:func:`monocap.fit.measurements.drop_outside_image`). The person's box is measured
+    after that, as the paper's keypoint detector would box an upper body."""
     if upper_body not in ("auto", "on", "off"):
         raise ValueError(f"upper_body must be auto, on or off, not {upper_body!r}")
     weights = terms.Weights() if weights is None else weights
     upper = is_upper_body_only(meas, image_size) if upper_body == "auto" else upper_body == "on"
     if upper:
         meas = assume_vertical_legs(meas, weights.vertical_assumption, image_size)
+    meas = drop_outside_image(meas, image_size)
     box = box_size(meas, float(image_size[1]))
     return FrameProblem(
         meas=meas,

@@ -6,12 +6,21 @@
 the body joints it leaves out (root rows are zero anyway; clavicles, toes). ``both``: the
 mixture added to the full anatomical prior. A body model without the mixture's joints (the
 mixture was learned on the default model's rig) keeps the anatomical prior.
+
+With ``learned`` and ``both`` the anatomical block's clavicles are also centred where real
+motion puts them (:func:`clavicle_mean`): the mixture leaves them out because they are rigid
+in every CMU take, but rigid at about 40 degrees from the rest pose (shoulders 13-15 %
+narrower than at rest), not at the anatomical prior's zero; a fit whose shoulders are too
+wide covers the detected shoulders only further away (docs/fit.md, "Scale").
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import json
 import logging
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +31,36 @@ from monocap.fit.objective import FrameProblem
 log = logging.getLogger(__name__)
 
 POSE_PRIORS: tuple[str, ...] = ("anatomical", "learned", "both")
+CLAVICLE_PRIOR = Path(__file__).resolve().parent.parent / "data" / "clavicle_prior.json"
+# Mirroring left <-> right (x -> -x) maps an axis-angle vector (x, y, z) to (x, -y, -z).
+_MIRROR = np.array([1.0, -1.0, -1.0])
+
+
+@functools.lru_cache(maxsize=4)
+def clavicle_mean(path: Path = CLAVICLE_PRIOR) -> dict[str, np.ndarray]:
+    """Joint name -> mean axis-angle (3,) radians of the clavicles over CMU training-subject
+    retargets (``src/monocap/data/clavicle_prior.json``, tools/clavicle_prior.py); the right
+    one is the left mirrored."""
+    doc = json.loads(Path(path).read_text())
+    try:
+        left = np.asarray(doc["mean_axis_angle"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"{path}: mean_axis_angle must be 3 finite numbers") from err
+    if left.shape != (3,) or not np.all(np.isfinite(left)):
+        raise ValueError(f"{path}: mean_axis_angle must be 3 finite numbers")
+    return {str(doc["joint"]): left, str(doc["mirrored"]): left * _MIRROR}
+
+
+def recentred(block: PriorBlock, model: BodyModel, means: dict[str, np.ndarray]) -> PriorBlock:
+    """``block`` with the mean of each joint named in ``means`` (that model has) replaced."""
+    names = list(model.joint_names)
+    rows = {int(j): i for i, j in enumerate(block.joints)}
+    mu = np.array(block.mu, dtype=np.float64)
+    for name, value in means.items():
+        j = names.index(name) if name in names else -1
+        if j in rows:
+            mu[3 * rows[j] : 3 * rows[j] + 3] = value
+    return PriorBlock(joints=block.joints, mu=mu, A=block.A)
 
 
 def without_joints(block: PriorBlock, joints: set[int]) -> PriorBlock:
@@ -51,6 +90,8 @@ def with_pose_prior(
         return problem
     joints = tuple(int(j) for j in mix.joints(model))
     priors = dict(problem.priors)
+    if "body" in priors:
+        priors["body"] = recentred(priors["body"], model, clavicle_mean())
     if choice == "learned" and "body" in priors:
         priors["body"] = without_joints(priors["body"], set(joints))
     return dataclasses.replace(problem, priors=priors, mixture=mix, mixture_joints=joints)

@@ -128,7 +128,7 @@ class FitStage:
     """Per-frame staged LM fit of the body model with the sequence's shape fixed."""
 
     name = "fit"
-    version = 1
+    version = 2  # 2: keypoints outside the image no longer enter the 2D terms
     needs_frames = False
 
     def __init__(

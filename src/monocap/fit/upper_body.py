@@ -17,6 +17,7 @@ from monocap.fit.measurements import (
     Keypoints2D,
     Measurements,
     Orientations,
+    inside_image,
 )
 
 VERTICAL_DOWN = np.array([0.0, 1.0, 0.0])
@@ -30,9 +31,7 @@ def seen(meas: Measurements, group: str, image_size: tuple[int, int] | None) -> 
     """(K,) bool: confident keypoints, inside the image when its (W, H) is given."""
     ok = meas.confident(group, BOX_MIN_CONF)
     if image_size is not None and group in meas.keypoints:
-        uv = np.nan_to_num(meas.keypoints[group].uv, nan=-1.0)
-        w, h = image_size
-        ok &= (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        ok &= inside_image(meas.keypoints[group].uv, image_size)
     return ok
 
 
