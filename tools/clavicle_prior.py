@@ -86,7 +86,11 @@ def main(argv: list[str] | None = None) -> int:
         "mean_axis_angle": [round(float(v), 4) for v in allr.mean(axis=0)],
         "std_axis_angle": [round(float(v), 4) for v in allr.std(axis=0)],
         "samples": len(allr),
-        "subjects": subjects,
+        "frames": len(allr) // 2,
+        "subjects": [s for s, r in zip(subjects, rots, strict=True) if len(r)],
+        "subjects_without_clean_frames": [
+            s for s, r in zip(subjects, rots, strict=True) if not len(r)
+        ],
         "training_data": "CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), "
         "TRAIN subjects of monocap.mocap.split, retargeted by monocap.mocap.retarget",
         "command": "python tools/clavicle_prior.py DATA --frames " + str(args.frames),
