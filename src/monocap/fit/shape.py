@@ -25,7 +25,6 @@ from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem
 from monocap.fit.solver import stacked
 from monocap.fit.stature import (
-    ADULT_STATURE_M,
     HEIGHT_WEIGHT,
     shape_centre,
     stature,
@@ -66,23 +65,18 @@ def _phi_step(
     weight: float,
     max_nfev: int,
     height: float | None = None,
-    stature_weight: float = 0.0,
 ) -> tuple[np.ndarray, float]:
     """Solve phi alone against every frame's terms, poses held fixed; R^phi about the
-    adult (or ``height``) centre; the stature term (fit.stature) towards ``height`` with
-    HEIGHT_WEIGHT, or without one towards the adult stature with ``stature_weight``."""
+    adult (or ``height``) centre, and with ``height`` its stature term (fit.stature)."""
     layout = model.layout((), translation=False, shape=True)
     n_s = len(phi)
     centre = shape_centre(model.model, height)
-    target, w_stature = (
-        (ADULT_STATURE_M, stature_weight) if height is None else (height, HEIGHT_WEIGHT)
-    )
 
     def fun_jac(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rs, js = [np.sqrt(weight) * (x - centre)], [np.sqrt(weight) * np.eye(n_s)]
-        if w_stature > 0:
-            s = np.sqrt(w_stature)
-            rs.append(np.array([s * (stature(model.model, x) - target)]))
+        if height is not None:
+            s = np.sqrt(HEIGHT_WEIGHT)
+            rs.append(np.array([s * (stature(model.model, x) - height)]))
             js.append(s * stature_gradient(model.model, x)[None, :])
         for prob, pose in zip(problems, poses, strict=True):
             p = pose.replace(phi=x)
@@ -149,14 +143,7 @@ def estimate_shape(
         if done == 1:
             phi = np.mean([p.phi for p in poses], axis=0)
         new_phi, cost = _phi_step(
-            model,
-            problems,
-            poses,
-            phi,
-            settings.weights.shape,
-            settings.max_nfev,
-            settings.height,
-            settings.weights.stature_prior,
+            model, problems, poses, phi, settings.weights.shape, settings.max_nfev, settings.height
         )
         moved = float(np.max(np.abs(new_phi - phi)))
         phi = new_phi

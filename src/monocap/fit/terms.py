@@ -57,10 +57,6 @@ class Weights:
     # gesture clip; 1000 keeps |phi| under 0.5 and gave 88 mm there, 48 mm (from 70) on a
     # walk (the mean shape: 82 mm; the true one: 77 mm). See docs/fit.md.
     shape: float = 1000.0
-    # Without --height: weight of sqrt(w) (stature(phi) - ADULT_STATURE_M) in the shape
-    # estimate (monocap.fit.stature); 0 leaves the stature to R^phi alone. Chosen on
-    # validation (docs/fit.md, "Scale").
-    stature_prior: float = 0.0
     expression: float = 100.0
     # Weight of the assumed vertical torso/leg directions for upper-body-only frames,
     # relative to a detected POF of confidence 1; the paper gives no figure, and a smaller
