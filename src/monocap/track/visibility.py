@@ -6,15 +6,19 @@ find the nearer body's limb). Fitting it would pull the person behind onto the o
 so such a keypoint counts as **missing** (confidence 0) for the person behind. The rule is
 deliberately simple and uses only the frame's detections:
 
-* each person's box is the extent of its confident body and feet keypoints, padded by
-  ``OCCLUSION_PAD`` of its height;
+* each person's **body** is a set of capsules: the segments of its skeleton between
+  confident keypoints (the body's bones, the torso's sides, diagonals and midline, the
+  feet, the hands' bones), each widened by ``LIMB_RADIUS`` of the person's size (the longer
+  side of the box of its confident body and feet keypoints), roughly its silhouette;
 * of two people, the **nearer** is the one whose box reaches lower in the image (on a
   common floor the feet of the nearer person are lower), and where the two bottoms are
   within ``SAME_BOTTOM`` of the taller box's height, the one with the taller box;
-* a keypoint of person A is **occluded** when it lies inside the box of a nearer person B,
-  or when it lies within ``CLAIM_FRACTION`` of B's box height of one of B's own confident
-  keypoints of the same group kind (both detections claim that image point; the nearer one
-  keeps it).
+* a keypoint of person A is **occluded** when it lies on the body of a nearer person B,
+  or within ``CLAIM_FRACTION`` of B's size of one of B's own confident keypoints of the
+  same group kind (both detections claim that image point; the nearer one keeps it).
+
+A box would not do: a person kicking or reaching spans a box that holds a whole other
+person standing beside them, in full view (Pose2Sim's two-person scene).
 
 A body or hand part's orientation (POF) measurement goes with its keypoints: a part with an
 occluded end is missing too. Pure functions on the flat per-person dicts of
@@ -31,12 +35,12 @@ from monocap import skeleton
 from monocap.detect.people import is_multi, persons
 from monocap.skeleton import Group
 
-# Padding of a person's keypoint box (fraction of its height): keypoints are joint centres,
-# the silhouette reaches a little beyond them.
-OCCLUSION_PAD = 0.05
+# Half the width of a person's limbs (fraction of its size, the longer side of its keypoint
+# box: about 10 cm of a standing person), with a margin for the keypoints' error.
+LIMB_RADIUS = 0.06
 # Bottoms closer than this (fraction of the taller box's height) do not decide who is nearer.
 SAME_BOTTOM = 0.05
-# Two people's keypoints of one kind this close (fraction of the nearer box's height) are
+# Two people's keypoints of one kind this close (fraction of the nearer one's size) are
 # the same image point claimed twice.
 CLAIM_FRACTION = 0.03
 # Keypoints at or above this confidence make a person's box and can claim a point.
@@ -57,6 +61,13 @@ _PART_FIELDS: dict[str, tuple[str, np.ndarray]] = {
     f"{g.record_prefix}_dir_conf": (f"{g.record_prefix}_conf", skeleton.parts_array(g.parts))
     for g in (Group.body, Group.L_hand, Group.R_hand)
 }
+# The body's capsules: its bones, then the torso's sides, diagonals and midline (neck to
+# mid-hip is drawn as neck to each hip and the hips' segment), rows of BODY_KEYPOINTS.
+_TORSO = ((2, 5), (8, 11), (2, 8), (5, 11), (2, 11), (5, 8))
+_BODY_SEGMENTS = np.concatenate([skeleton.parts_array(skeleton.BODY_PARTS), np.array(_TORSO)])
+_HAND_SEGMENTS = skeleton.parts_array(Group.L_hand.parts)
+# feet_xy rows (big toe, small toe, heel) joined to the body's ankle (10 right, 13 left).
+_FOOT_ANKLE = {0: 13, 1: 10}
 # The box is made of these: the body's own extent. A hand crop may find its hand on someone
 # else (that point is then claimed twice, see above), so the hands do not stretch the box;
 # the face adds nothing the body's head points do not.
@@ -102,10 +113,48 @@ def is_nearer(b: np.ndarray, a: np.ndarray) -> bool:
     return bool(hb > ha)
 
 
+def _segments(person: Mapping[str, np.ndarray]) -> np.ndarray:
+    """``(N, 2, 2)`` pixels: the person's capsule axes between confident keypoints."""
+    out = [np.zeros((0, 2, 2))]
+    body, bc = _points(person, "body_xy", "body_conf")
+    ok = (bc >= BOX_MIN_CONF) & np.isfinite(body).all(axis=1)
+    if len(body) == len(skeleton.BODY_KEYPOINTS):
+        seg = _BODY_SEGMENTS[ok[_BODY_SEGMENTS].all(axis=1)]
+        out.append(body[seg])
+        feet, fc = _points(person, "feet_xy", "feet_conf")
+        if len(feet) == 6:
+            for side, ankle in _FOOT_ANKLE.items():
+                for k in range(3):
+                    p = feet[3 * side + k]
+                    if ok[ankle] and fc[3 * side + k] >= BOX_MIN_CONF and np.isfinite(p).all():
+                        out.append(np.stack([body[ankle], p])[None])
+    for hand in ("L_hand", "R_hand"):
+        hp, hc = _points(person, f"{hand}_xy", f"{hand}_conf")
+        if len(hp) == int(_HAND_SEGMENTS.max()) + 1:
+            good = (hc >= BOX_MIN_CONF) & np.isfinite(hp).all(axis=1)
+            out.append(hp[_HAND_SEGMENTS[good[_HAND_SEGMENTS].all(axis=1)]])
+    return np.concatenate(out)
+
+
+def _distance_to(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """``(N,)`` pixels from each point ``(N, 2)`` to the nearest segment ``(M, 2, 2)``
+    (inf without segments)."""
+    if len(segments) == 0 or len(points) == 0:
+        return np.full(len(points), np.inf)
+    a, b = segments[None, :, 0], segments[None, :, 1]
+    ab = b - a
+    t = np.einsum("nmk,nmk->nm", points[:, None] - a, ab) / np.maximum(
+        np.einsum("nmk,nmk->nm", ab, ab), 1e-9
+    )
+    closest = a + np.clip(t, 0.0, 1.0)[..., None] * ab
+    return np.linalg.norm(points[:, None] - closest, axis=2).min(axis=1)
+
+
 def occluded(people: list[Mapping[str, np.ndarray]]) -> list[dict[str, np.ndarray]]:
     """Per person, ``{conf field: bool mask of its shape}``: True where another, nearer
     person hides that keypoint (module docstring). Fields a person lacks are left out."""
     boxes = [keypoint_box(p) for p in people]
+    bodies = [_segments(p) for p in people]
     out: list[dict[str, np.ndarray]] = []
     for a, person in enumerate(people):
         masks: dict[str, np.ndarray] = {}
@@ -119,21 +168,19 @@ def occluded(people: list[Mapping[str, np.ndarray]]) -> list[dict[str, np.ndarra
             box = boxes[b]
             if b == a or box is None or not is_nearer(box, boxes[a]):
                 continue
-            height = max(box[3] - box[1], 1.0)
-            pad = OCCLUSION_PAD * height
-            lo, hi = box[:2] - pad, box[2:] + pad
+            size = max(box[2] - box[0], box[3] - box[1], 1.0)
             for xy, conf, kind in KEYPOINT_FIELDS:
                 if conf not in masks:
                     continue
                 p, _ = _points(person, xy, conf)
                 finite = np.isfinite(p).all(axis=1)
                 q = np.nan_to_num(p)
-                inside = finite & np.all((q >= lo) & (q <= hi), axis=1)
+                hidden = finite & (_distance_to(q, bodies[b]) <= LIMB_RADIUS * size)
                 theirs = _confident(other, (kind,))
                 if len(theirs):
                     dist = np.linalg.norm(q[:, None, :] - theirs[None, :, :], axis=2).min(axis=1)
-                    inside |= finite & (dist <= CLAIM_FRACTION * height)
-                masks[conf] |= inside.reshape(masks[conf].shape)
+                    hidden |= finite & (dist <= CLAIM_FRACTION * size)
+                masks[conf] |= hidden.reshape(masks[conf].shape)
     return out
 
 
@@ -191,7 +238,7 @@ def visible_person(rec: Mapping[str, np.ndarray] | None, person: int) -> dict | 
 def visibility_settings() -> dict[str, float]:
     """The rule's constants, for the fingerprints of results that depend on them."""
     return {
-        "occlusion_pad": OCCLUSION_PAD,
+        "limb_radius": LIMB_RADIUS,
         "same_bottom": SAME_BOTTOM,
         "claim_fraction": CLAIM_FRACTION,
         "box_min_conf": BOX_MIN_CONF,
