@@ -4,9 +4,10 @@ Each frame (docs/multi.md):
 
 1. every person of the previous record is searched again in the region its landmarks
    left (``track_body_roi``), as the one-person tracker does;
-2. the person detector runs on the whole frame, and each detection whose region is not
-   already one of those tracked regions (``covered_iou``) is searched too (someone who
-   entered, or a tracked person who was lost);
+2. the person detector runs on the whole frame and on square tiles of it
+   (:func:`detect_everyone`), and each detection whose region is not centred on one of
+   those tracked people's regions (:func:`same_place`, ``covered_distance``) is searched
+   too (someone who entered, or a tracked person who was lost);
 3. of crops that landed on the same person (keypoint boxes overlapping by
    ``duplicate_iou``) the tracked one is kept;
 4. the people found are paired with the previous frame's people and with those lost in the
@@ -31,13 +32,16 @@ import numpy as np
 from monocap.detect import blazepose as bp
 from monocap.detect import measure as ms
 from monocap.detect import tracker as tr
-from monocap.detect.geometry import Roi, roi_iou
+from monocap.detect.geometry import Roi
 from monocap.detect.networks import DefaultNetworks
 from monocap.detect.people import Lost, is_multi, persons
 from monocap.detect.record import SOURCE_DETECTOR, SOURCE_TRACKED, roi_or_none
 from monocap.track.assign import Body, TrackerSettings, associate, duplicates
 
 log = logging.getLogger(__name__)
+
+# Two body regions of sides differing by more than this ratio are two people (same_place).
+SAME_SIZE = 0.6
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,60 @@ def _candidate(
     return _Candidate(pl, roi, source, Body(bp.roi_from_landmarks(pl.xy), xy, conf))
 
 
+def same_place(a: Roi, b: Roi, fraction: float) -> bool:
+    """Whether two body regions are one person's: their centres (the mid-hip, for regions
+    of BlazePose's alignment) closer than ``fraction`` of the smaller region's side, and
+    their sides within ``SAME_SIZE`` of each other. Region overlap cannot tell: a full-body
+    region is a square about twice the person's height, so two people side by side have
+    regions overlapping by half; and one person right behind another has the centre of the
+    other's region, but a smaller one."""
+    small = min(a.width, a.height, b.width, b.height)
+    large = max(min(a.width, a.height), min(b.width, b.height))
+    near = np.hypot(a.cx - b.cx, a.cy - b.cy) < fraction * small
+    return bool(near and small >= SAME_SIZE * large)
+
+
+def tile_squares(width: int, height: int) -> list[tuple[int, int, int]]:
+    """``(x0, y0, side)`` pixels of the square tiles along the frame's long side (side the
+    short side, neighbours overlapping by at least a quarter); none for a square frame.
+    The detector sees the whole frame letterboxed to 224 px, where a person far away is a
+    few pixels; each tile shows them ``long / short`` times larger."""
+    side = min(width, height)
+    long = max(width, height)
+    if long - side < 0.1 * side:
+        return []
+    n = int(np.ceil((long - side) / (0.75 * side))) + 1
+    starts = np.linspace(0, long - side, n).round().astype(int)
+    if width >= height:
+        return [(int(x), 0, side) for x in starts]
+    return [(0, int(y), side) for y in starts]
+
+
+def detect_everyone(
+    nets: DefaultNetworks, image: np.ndarray, s: tr.DetectSettings, t: TrackerSettings
+) -> list[bp.PersonDetection]:
+    """The person detector's people on the whole frame, then (``t.tiles``) on each tile of
+    :func:`tile_squares`; a tile's detection in the place of one already found
+    (:func:`same_place`, ``covered_distance``) is that person again. Image pixels, the
+    whole frame's first."""
+    found = tr._detect_people(nets, image, s)
+    if not t.tiles:
+        return found
+    rois = [bp.roi_from_detection(d) for d in found]
+    h, w = image.shape[:2]
+    for x0, y0, side in tile_squares(w, h):
+        tile = np.ascontiguousarray(image[y0 : y0 + side, x0 : x0 + side])
+        shift = np.array([x0, y0], np.float32)
+        for d in tr._detect_people(nets, tile, s):
+            moved = bp.PersonDetection(d.box + np.tile(shift, 2), d.keypoints + shift, d.score)
+            roi = bp.roi_from_detection(moved)
+            if any(same_place(roi, r, t.covered_distance) for r in rois):
+                continue
+            found.append(moved)
+            rois.append(roi)
+    return found
+
+
 def _body_of(fields: dict[str, np.ndarray]) -> Body:
     return Body(
         roi_or_none(fields["track_body_roi"]),
@@ -110,11 +168,12 @@ def find_people(
         c = None if roi is None else _candidate(nets, image, roi, SOURCE_TRACKED, s)
         if c is not None:
             cands.append(c)
-    tracked = [c.roi for c in cands]
-    detections = tr._detect_people(nets, image, s)
+    # Where the tracked people are now: the regions of this frame's landmarks.
+    tracked = [c.body.roi if c.body.roi is not None else c.roi for c in cands]
+    detections = detect_everyone(nets, image, s, t)
     for det in detections:
         roi = bp.roi_from_detection(det)
-        if any(roi_iou(roi, r) >= t.covered_iou for r in tracked):
+        if any(same_place(roi, r, t.covered_distance) for r in tracked):
             continue
         c = _candidate(nets, image, roi, SOURCE_DETECTOR, s)
         if c is not None:

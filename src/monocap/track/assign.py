@@ -23,9 +23,15 @@ class TrackerSettings:
 
     max_lost: int = 30  # frames a track out of view is remembered (then its id is retired)
     min_similarity: float = 0.25  # weakest pairing of a track and a person that is accepted
-    covered_iou: float = 0.3  # a detection this close to a tracked region is that person
+    # A detection whose region's centre is this close to a tracked region's (a fraction of
+    # the smaller region's side) is that person (detect.multi.same_place).
+    covered_distance: float = 0.25
     duplicate_iou: float = 0.6  # two people whose keypoint boxes overlap this much are one
+    duplicate_oks: float = 0.5  # ... or whose confident keypoints are this similar
     oks_sigma: float = 0.1  # keypoint distance scale, a fraction of the person's box size
+    # The person detector also runs on square tiles of the frame (detect.multi.tile_squares):
+    # people far away, a few pixels in the whole frame's 224-px view, are found.
+    tiles: bool = True
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -95,12 +101,32 @@ def associate(tracks: list[Body], cands: list[Body], s: TrackerSettings) -> dict
     }
 
 
+def confident_similarity(a: Body, b: Body, sigma: float, min_conf: float = 0.5) -> float:
+    """:func:`keypoint_similarity` over the keypoints of confidence >= ``min_conf`` in both
+    (at least 4; else 0): the points the landmark network is sure of. Two crops of one
+    person agree on those even where they guess the unseen ones (an upper-body shot's legs)
+    differently."""
+    keep = (a.conf >= min_conf) & (b.conf >= min_conf)
+    if keep.sum() < 4:
+        return 0.0
+    return keypoint_similarity(
+        Body(a.roi, a.xy, np.where(keep, a.conf, 0.0)),
+        Body(b.roi, b.xy, np.where(keep, b.conf, 0.0)),
+        sigma,
+    )
+
+
 def duplicates(bodies: list[Body], s: TrackerSettings) -> list[int]:
     """Indices of ``bodies`` to keep when several crops landed on one person: in order,
     each body is dropped when its keypoint box overlaps a kept one's by
-    ``s.duplicate_iou`` or more (so list the preferred ones first)."""
+    ``s.duplicate_iou`` or more, or their confident keypoints coincide
+    (:func:`confident_similarity` >= ``s.duplicate_oks``); so list the preferred ones first."""
     kept: list[int] = []
     for i, b in enumerate(bodies):
-        if all(box_iou(b.box(), bodies[j].box()) < s.duplicate_iou for j in kept):
+        if all(
+            box_iou(b.box(), bodies[j].box()) < s.duplicate_iou
+            and confident_similarity(b, bodies[j], s.oks_sigma) < s.duplicate_oks
+            for j in kept
+        ):
             kept.append(i)
     return kept
