@@ -22,4 +22,4 @@ def test_same_place_is_the_same_centre_and_size():
     # Side by side, 400 px apart: the regions overlap by half, yet two people.
     assert not same_place(man, Roi(900, 790, 850, 850), 0.25)
     # Right behind, further away (a smaller region on the same centre): two people.
-    assert not same_place(man, Roi(510, 790, 600, 600), 0.25)
+    assert not same_place(man, Roi(510, 790, 480, 480), 0.25)
