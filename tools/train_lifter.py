@@ -36,6 +36,7 @@ import copy
 import json
 import logging
 import math
+import os
 import subprocess
 import sys
 import time
@@ -53,6 +54,7 @@ log = logging.getLogger("train_lifter")
 
 K, P = nz.N_KEYPOINTS, nz.N_PARTS
 CONF_SIGMA = math.radians(20.0)
+WORKER_NICE = 15
 
 
 # ----------------------------------------------------------------------------- network
@@ -122,6 +124,8 @@ class BatchStream(torch.utils.data.IterableDataset):
         self.pieces, self.noise, self.seed, self.n, self.window = pieces, noise, seed, n, window
 
     def __iter__(self):
+        # The worker is the run's second process: niced, so the run holds one core only.
+        os.nice(WORKER_NICE)
         rng = np.random.default_rng([self.seed, 2])
         while True:
             yield to_torch(make_batch(self.pieces, self.noise, rng, self.n, self.window))
@@ -186,6 +190,14 @@ def git_commit() -> str:
         return "unknown"
 
 
+def data_info(data: Path) -> str:
+    """How the training data was made: ``train.json`` of tools/lifter_data.py when present."""
+    info = data / "train.json"
+    if info.is_file():
+        return f"{data}: " + json.dumps(json.loads(info.read_text()), sort_keys=True)
+    return f"{data} from python tools/lifter_data.py CMU_DIR --source transfer --shapes 2 --seed 0"
+
+
 def provenance(args: argparse.Namespace, argv: list[str] | None) -> dict:
     """What the network was trained from and how (stored in the ONNX metadata)."""
     return {
@@ -193,7 +205,7 @@ def provenance(args: argparse.Namespace, argv: list[str] | None) -> dict:
         "posed through monocap's default body model by tools/lifter_data.py",
         "split": "monocap.mocap.split: TRAIN subjects for training, VALIDATION subjects for "
         "choosing the weights; TEST subjects never read",
-        "data": f"{args.data} from python tools/lifter_data.py CMU_DIR --shapes 2 --seed 0",
+        "data": data_info(args.data),
         "noise_model": str(args.noise),
         "seed": args.seed,
         "command": "python tools/train_lifter.py "
