@@ -69,10 +69,14 @@ def load(root: Path) -> dict[str, np.ndarray]:
     return {**out, "det_uv": uv, "det_conf": conf, "mp_dirs": mp}
 
 
-def lift_sequence(lifter: Lifter, uv: np.ndarray, conf: np.ndarray, camera) -> np.ndarray:
-    """The lifter's directions ``(F, P, 3)`` (NaN where it gives none), windows as fit's."""
+def lift_sequence(
+    lifter: Lifter, uv: np.ndarray, conf: np.ndarray, camera
+) -> tuple[np.ndarray, np.ndarray]:
+    """The lifter's directions ``(F, P, 3)`` and root-relative keypoints ``(F, K, 3)``
+    metres, camera axes (NaN where it gives none), windows as fit's."""
     f = len(uv)
     out = np.full((f, nz.N_PARTS, 3), np.nan)
+    kps = np.full((f, nz.N_KEYPOINTS, 3), np.nan)
     for i in range(f):
         idx = i + lifter.offsets
         ok = (idx >= 0) & (idx < f)
@@ -81,8 +85,16 @@ def lift_sequence(lifter: Lifter, uv: np.ndarray, conf: np.ndarray, camera) -> n
         wu[ok], wc[ok] = uv[idx[ok]], conf[idx[ok]]
         lifted = lifter.lift(wu, wc, tuple(camera))
         if lifted is not None:
-            out[i] = lifted.directions
-    return out
+            out[i], kps[i] = lifted.directions, lifted.keypoints
+    return out, kps
+
+
+def mpjpe_mm(kps: np.ndarray, true_3d: np.ndarray) -> float:
+    """Mean distance (mm) of root-relative keypoints ``(F, K, 3)`` from the truth's (the
+    mid-hip point subtracted), over the frames lifted."""
+    hips = [N("R_hip"), N("L_hip")]
+    rel = true_3d - true_3d[:, hips].mean(axis=1, keepdims=True)
+    return 1000.0 * float(np.nanmean(np.linalg.norm(kps - rel, axis=-1)))
 
 
 def angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -112,10 +124,10 @@ def measure(root: Path, lifter: Lifter) -> dict:
     outside = seen & ~s["in_image"]
     true_dirs = nz.part_directions(s["true_3d"])
     conf = mask_outside(s["det_uv"], s["det_conf"], s["size"])
-    lifted = lift_sequence(lifter, s["det_uv"], conf, s["camera"])
+    lifted, kp_l = lift_sequence(lifter, s["det_uv"], conf, s["camera"])
     exact_conf = s["in_image"].astype(np.float64)
     exact_conf[:, [N("L_small_toe"), N("R_small_toe")]] = 0.0  # the detector has none
-    exact = lift_sequence(lifter, t_uv, exact_conf, s["camera"])
+    exact, kp_e = lift_sequence(lifter, t_uv, exact_conf, s["camera"])
     a_l, a_e, a_m = (angles(d, true_dirs) for d in (lifted, exact, s["mp_dirs"]))
     return {
         "in_image_body": round(float(s["in_image"][:, :18].mean()), 2),
@@ -134,6 +146,8 @@ def measure(root: Path, lifter: Lifter) -> dict:
         "lifter_deg": round(float(np.nanmean(a_l)), 1),
         "lifter_exact_2d_deg": round(float(np.nanmean(a_e)), 1),
         "mediapipe_deg": round(float(np.nanmean(a_m)), 1),
+        "lifter_mpjpe_mm": round(mpjpe_mm(kp_l, s["true_3d"]), 1),
+        "lifter_exact_2d_mpjpe_mm": round(mpjpe_mm(kp_e, s["true_3d"]), 1),
         "per_part": {
             "lifter": [round(float(v), 1) for v in np.nanmean(a_l, axis=0)],
             "lifter_exact_2d": [round(float(v), 1) for v in np.nanmean(a_e, axis=0)],
@@ -164,16 +178,27 @@ def main(argv: list[str] | None = None) -> int:
         )
         for src in ("lifter", "lifter_exact_2d", "mediapipe")
     }
+    seqs = list(result["sequences"].values())
+    for key in ("lifter_deg", "lifter_exact_2d_deg", "mediapipe_deg", "lifter_mpjpe_mm",
+                "lifter_exact_2d_mpjpe_mm"):  # fmt: skip
+        result[f"mean_{key}"] = round(float(np.mean([v[key] for v in seqs])), 1)
     print("| sequence | 2D error median / p90 (box) | swapped frames | outside: seen, conf, "
-          "error | lifter | lifter, exact 2D | MediaPipe (degrees) |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|")
+          "error | lifter | lifter, exact 2D | MediaPipe (degrees) | lifter MPJPE, detections "
+          "/ exact 2D (mm) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     for name, v in result["sequences"].items():
         print(
             f"| {name} | {v['error_median_box']:.3f} / {v['error_p90_box']:.3f} | "
             f"{v['swapped_frames']}/{v['frames']} | {v['outside_seen']}, "
             f"{v['outside_conf_mean']}, {v['outside_error_median_box']} | {v['lifter_deg']} | "
-            f"{v['lifter_exact_2d_deg']} | {v['mediapipe_deg']} |"
+            f"{v['lifter_exact_2d_deg']} | {v['mediapipe_deg']} | {v['lifter_mpjpe_mm']} / "
+            f"{v['lifter_exact_2d_mpjpe_mm']} |"
         )
+    print(
+        f"| mean | | | | {result['mean_lifter_deg']} | {result['mean_lifter_exact_2d_deg']} | "
+        f"{result['mean_mediapipe_deg']} | {result['mean_lifter_mpjpe_mm']} / "
+        f"{result['mean_lifter_exact_2d_mpjpe_mm']} |"
+    )
     print("\n| part (full-body sequences) | lifter | lifter, exact 2D | MediaPipe |")
     print("|---|---|---|---|")
     per = result["full_body_per_part"]

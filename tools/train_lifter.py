@@ -124,8 +124,9 @@ class BatchStream(torch.utils.data.IterableDataset):
         self.pieces, self.noise, self.seed, self.n, self.window = pieces, noise, seed, n, window
 
     def __iter__(self):
-        # The worker is the run's second process: niced, so the run holds one core only.
-        os.nice(WORKER_NICE)
+        if torch.utils.data.get_worker_info() is not None:
+            # A worker is the run's second process: niced, so the run holds one core only.
+            os.nice(WORKER_NICE)
         rng = np.random.default_rng([self.seed, 2])
         while True:
             yield to_torch(make_batch(self.pieces, self.noise, rng, self.n, self.window))
@@ -246,6 +247,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--threads", type=int, default=1, help="torch threads (1: fastest on a busy machine)"
     )
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        help="batch-drawing processes (0: in the training process, one core in all)",
+    )
     ap.add_argument("--checkpoint", type=Path, default=None, help="export the best so far here")
     ap.add_argument("--max-minutes", type=float, default=85.0, help="stop early past this")
     args = ap.parse_args(argv)
@@ -281,8 +288,8 @@ def main(argv: list[str] | None = None) -> int:
         torch.utils.data.DataLoader(
             BatchStream(train, noise, args.seed, args.batch, args.window),
             batch_size=None,
-            num_workers=1,
-            prefetch_factor=4,
+            num_workers=args.workers,
+            prefetch_factor=4 if args.workers else None,
         )
     )
     for step in range(1, args.steps + 1):
