@@ -48,7 +48,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "export"))
 
 from export_workdata import known_params  # noqa: E402
-from gltf_player import key_times, skinned_vertices  # noqa: E402
+from gltf_player import Player, key_times  # noqa: E402
 
 from monocap.body import BodyParams, load_body_model, skin_mesh  # noqa: E402
 from monocap.export import glb  # noqa: E402
@@ -70,6 +70,15 @@ MARKERS = {
     "helper-choice": ("<!-- helper-choice:begin -->", "<!-- helper-choice:end -->"),
     "helper-cost": ("<!-- helper-cost:begin -->", "<!-- helper-cost:end -->"),
     "between-keys": ("<!-- between-keys:begin -->", "<!-- between-keys:end -->"),
+    "fbx-four": ("<!-- fbx-four:begin -->", "<!-- fbx-four:end -->"),
+    "fbx-four-validation": (
+        "<!-- fbx-four-validation:begin -->",
+        "<!-- fbx-four-validation:end -->",
+    ),
+    "between-keys-validation": (
+        "<!-- between-keys-validation:begin -->",
+        "<!-- between-keys-validation:end -->",
+    ),
 }
 FIT_GROUPS = ("torso", "head", "legs", "feet", "arms", "L_hand", "R_hand")
 CHOICES = (1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3)
@@ -103,10 +112,11 @@ def file_errors_mm(model, params: list[BodyParams]) -> tuple[np.ndarray, np.ndar
     four = np.zeros((len(params), model.n_vertices))
     full = np.zeros((len(params), model.n_vertices))
     times = key_times(doc, blob)
+    player = Player(doc, blob)
     for i, p in enumerate(params):
         ours = to_y_up(skin_mesh(model, p))[src]
-        for out, sets in ((four, 1), (full, None)):
-            e = 1000 * np.linalg.norm(skinned_vertices(doc, blob, times[i], sets) - ours, axis=1)
+        for out, played in zip((four, full), player.skinned(times[i], (1, None)), strict=True):
+            e = 1000 * np.linalg.norm(played - ours, axis=1)
             np.maximum.at(out[i], src, e)
     return four, full
 
@@ -267,52 +277,175 @@ def rig_motion_slice(motion, n: int):
     )
 
 
-def between_table(data_dir: Path, rate: float = 30.0, n_keys: int = 31) -> str:
-    """Between keys, players interpolate every node: the default file played half-way
-    between keys (JOINTS_0 alone, and all sets) against the full skinning of the
-    interpolated joints (the ``--no-helpers`` file played at the same times), on ``n_keys``
-    consecutive frames at ``rate`` from the middle of each CMU test subject's first take."""
+# Where between two keys the players are sampled: at a display rate of four times the keys'
+# (120 Hz for 30 fps keys) a player draws these fractions of the key interval.
+BETWEEN = (0.25, 0.5, 0.75)
+# Readers of the default file between keys: JOINTS_0 alone (three.js, Unity at 4 bones),
+# the first two sets (8 influences: Godot, Unity at 8 through glTFast) and all sets.
+READERS = ((1, "**helpers, JOINTS_0 (default file)**"), (2, "first two sets"), (None, "all sets"))
+
+
+def _subjects(validation: bool) -> tuple[str, ...]:
+    from monocap.mocap.split import TEST_SUBJECTS, VALIDATION_SUBJECTS
+
+    return tuple(VALIDATION_SUBJECTS if validation else TEST_SUBJECTS)
+
+
+def middle_keys(model, data_dir: Path, subject: str, rate: float, n_keys: int):
+    """The retargeted clip and its motion (keys at ``rate``, times from 0) of ``n_keys``
+    frames from the middle of ``subject``'s first take."""
     from dataclasses import replace
 
     from monocap.mocap.cmu import clip_names, load_clip, subject_file
     from monocap.mocap.retarget import retarget_clip
-    from monocap.mocap.split import TEST_SUBJECTS
 
+    clip = load_clip(data_dir, clip_names(subject_file(data_dir, subject))[0])
+    step = max(1, round(clip.fps / rate))
+    mid = max(0, len(clip.positions) // 2 - n_keys * step // 2)
+    cut = slice(mid, mid + n_keys * step, step)
+    part = replace(clip, positions=clip.positions[cut], rotations=clip.rotations[cut])
+    rc = retarget_clip(model, part)
+    n = len(rc.theta)
+    return rc, rig_motion(model, rc.theta, np.zeros((n, 3)), rc.phi, np.arange(n) / rate)
+
+
+def between_table(
+    data_dir: Path, rate: float = 30.0, n_keys: int = 31, validation: bool = False
+) -> str:
+    """Between keys, players interpolate every node (translations and scales lerped,
+    rotations slerped, as ``tests/export/gltf_player.py`` and three.js do): the default file
+    played at :data:`BETWEEN` of each key interval, by each of :data:`READERS`, against the
+    full skinning of the interpolated joints (the ``--no-helpers`` file played at the same
+    times, all its sets), on ``n_keys`` consecutive frames at ``rate`` from the middle of
+    each CMU test subject's first take (``validation``: each validation subject's)."""
+    subjects = _subjects(validation)
     model = load_body_model()
     src = split_at_seams(model).source
-    four, full = [], []
-    for subject in TEST_SUBJECTS:
-        clip = load_clip(data_dir, clip_names(subject_file(data_dir, subject))[0])
-        step = max(1, round(clip.fps / rate))
-        mid = max(0, len(clip.positions) // 2 - n_keys * step // 2)
-        cut = slice(mid, mid + n_keys * step, step)
-        part = replace(clip, positions=clip.positions[cut], rotations=clip.rotations[cut])
-        rc = retarget_clip(model, part)
+    errs: list[list[np.ndarray]] = [[] for _ in READERS]
+    for subject in subjects:
+        rc, motion = middle_keys(model, data_dir, subject, rate, n_keys)
         n = len(rc.theta)
-        motion = rig_motion(model, rc.theta, np.zeros((n, 3)), rc.phi, np.arange(n) / rate)
         files = []
         for helpers in (True, False):
             content = glb.GlbContent(
                 motion, np.zeros((n, model.n_expr)), rc.phi, {}, helpers=helpers
             )
             files.append(glb.read_glb(glb.glb_bytes(model, content)))
-        (doc, blob), (plain_doc, plain_blob) = files
-        for t in (np.arange(n - 1) + 0.5) / rate:
-            ref = skinned_vertices(plain_doc, plain_blob, t)
-            for out, sets in ((four, 1), (full, None)):
-                e = 1000 * np.linalg.norm(skinned_vertices(doc, blob, t, sets) - ref, axis=1)
-                per_vertex = np.zeros(model.n_vertices)
-                np.maximum.at(per_vertex, src, e)
-                out.append(per_vertex)
+        player, plain = (Player(*f) for f in files)
+        readers = tuple(sets for sets, _ in READERS)
+        for k in range(n - 1):
+            for u in BETWEEN:
+                t = (k + u) / rate
+                ref = plain.skinned(t)[0]
+                for out, played in zip(errs, player.skinned(t, readers), strict=True):
+                    e = 1000 * np.linalg.norm(played - ref, axis=1)
+                    per_vertex = np.zeros(model.n_vertices)
+                    np.maximum.at(per_vertex, src, e)
+                    out.append(per_vertex)
+    side = "validation" if validation else "test"
     label = (
-        f"CMU test subjects' first takes, half-way between keys ({len(TEST_SUBJECTS)} takes, "
-        f"{len(four)} times, keys at {rate:g} fps)"
+        f"CMU {side} subjects' first takes between keys ({len(subjects)} takes, "
+        f"{len(errs[0])} times at {', '.join(f'{u:g}' for u in BETWEEN)} of the key "
+        f"interval, keys at {rate:g} fps)"
     )
     return "\n".join(
         HEADER
+        + [row(f"{label}, {name}", np.array(e)) for e, (_, name) in zip(errs, READERS, strict=True)]
+    )
+
+
+# Where Blender is sampled in the FBX check: every key, and half-way between keys.
+FBX_BETWEEN = (0.0, 0.5)
+
+
+def _blender_meshes(bpy, path: Path, model, phi: np.ndarray, n: int) -> tuple[np.ndarray, float]:
+    """(n * len(FBX_BETWEEN), V, 3) metres, Z-up: the FBX's mesh as Blender's importer and
+    evaluation show it, per model vertex, at each key and half-way to the next (the last
+    key's half-way time is that key). Vertices are matched to the model's by their rest
+    positions (the mesh before the armature, shape ``phi``: seam copies share a position);
+    also the largest distance of that match, metres."""
+    from scipy.spatial import cKDTree
+
+    from monocap.body import rest_vertices
+    from monocap.export.rig import Z_UP
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.fbx(filepath=str(path))
+    obj = next(o for o in bpy.data.objects if o.type == "MESH" and o.data.shape_keys)
+    arm = next(o for o in bpy.data.objects if o.type == "ARMATURE")
+    start = round(arm.animation_data.action.frame_range[0])
+    world = np.array(obj.matrix_world)
+    rest = np.empty(len(obj.data.vertices) * 3)
+    obj.data.vertices.foreach_get("co", rest)
+    rest = rest.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+    ours = rest_vertices(model, phi) @ Z_UP.T
+    dist, match = cKDTree(ours).query(rest)
+    out = []
+    for k in range(n):
+        for u in FBX_BETWEEN:
+            frame, sub = (start + k, u) if k < n - 1 else (start + k, 0.0)
+            bpy.context.scene.frame_set(frame, subframe=sub)
+            ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+            mesh = ev.to_mesh()
+            co = np.empty(len(mesh.vertices) * 3)
+            mesh.vertices.foreach_get("co", co)
+            ev.to_mesh_clear()
+            got = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+            per_model = np.zeros((model.n_vertices, 3))
+            per_model[match] = got
+            out.append(per_model)
+    return np.array(out), float(dist.max())
+
+
+def fbx_table(data_dir: Path, rate: float = 30.0, n_keys: int = 31, validation: bool = False):
+    """The FBX for readers of four influences (``--max-influences 4``: the helper joints as
+    bones, four influences through them) through Blender: written by Blender's FBX exporter
+    (``monocap.export.fbx``), imported back by its FBX importer and evaluated at every key
+    and half-way between keys, against the plain FBX (every influence: exact) evaluated
+    at the same times (Blender interpolates the joints of both alike), on ``n_keys`` frames
+    at ``rate`` from the middle of each CMU test (``validation``) subject's first take.
+    Blender at 4 influences is the stand-in for Unity at 4 bones, which cannot run here."""
+    import tempfile
+
+    from monocap.export import fbx
+
+    bpy = fbx.require_bpy()
+    subjects = _subjects(validation)
+    model = load_body_model()
+    at_keys, between = [], []
+    offset = 0.0
+    for subject in subjects:
+        rc, motion = middle_keys(model, data_dir, subject, rate, n_keys)
+        n = len(rc.theta)
+        played = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            for name, kw in (
+                ("four", {"max_influences": 4, "helpers": True, "helper_four": True}),
+                ("plain", {"helpers": False}),
+            ):
+                content = glb.GlbContent(motion, np.zeros((n, model.n_expr)), rc.phi, {}, **kw)
+                path = Path(tmp) / f"{name}.fbx"
+                fbx.glb_to_fbx(glb.glb_bytes(model, content), path, rate, n)
+                played[name], d = _blender_meshes(bpy, path, model, rc.phi, n)
+                offset = max(offset, d)
+        e = 1000 * np.linalg.norm(played["four"] - played["plain"], axis=2)
+        e = e.reshape(n, len(FBX_BETWEEN), -1)
+        at_keys.append(e[:, 0])
+        between.append(e[:-1, 1])
+    side = "validation" if validation else "test"
+    label = f"CMU {side} subjects' first takes ({len(subjects)} takes, keys at {rate:g} fps)"
+    print(f"(rest positions matched to the model's within {1000 * offset:.4f} mm)")
+    return "\n".join(
+        HEADER
         + [
-            row(f"{label}, **helpers, JOINTS_0 (default file)**", np.array(four)),
-            row(f"{label}, default file, all sets", np.array(full)),
+            row(
+                f"{label}, FBX `--max-influences 4` in Blender, at the keys",
+                np.concatenate(at_keys),
+            ),
+            row(
+                f"{label}, FBX `--max-influences 4` in Blender, half-way between keys",
+                np.concatenate(between),
+            ),
         ]
     )
 
@@ -330,14 +463,22 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="update docs/export.md")
     ap.add_argument("--cmu", type=Path, help="CMU data folder: add rows on real motion")
     ap.add_argument("--choose", action="store_true", help="the target choice on validation")
-    ap.add_argument("--between", action="store_true", help="half-way between keys")
+    ap.add_argument("--between", action="store_true", help="between keys")
+    ap.add_argument("--fbx", action="store_true", help="the 4-influence FBX through Blender")
+    ap.add_argument(
+        "--validation", action="store_true", help="with --between: the validation subjects"
+    )
     args = ap.parse_args()
-    if (args.choose or args.between) and args.cmu is None:
-        ap.error("--choose and --between need --cmu")
+    if (args.choose or args.between or args.fbx) and args.cmu is None:
+        ap.error("--choose, --between and --fbx need --cmu")
     if args.choose:
         out = {"helper-choice": choice_table(args.cmu)}
+    elif args.fbx:
+        name = "fbx-four-validation" if args.validation else "fbx-four"
+        out = {name: fbx_table(args.cmu, validation=args.validation)}
     elif args.between:
-        out = {"between-keys": between_table(args.cmu)}
+        name = "between-keys-validation" if args.validation else "between-keys"
+        out = {name: between_table(args.cmu, validation=args.validation)}
     else:
         out = {"influence-table": table(cmu=args.cmu), "helper-cost": cost_table()}
     for name, text in out.items():

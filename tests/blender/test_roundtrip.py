@@ -45,6 +45,7 @@ def files(tmp_path_factory) -> dict[str, Path]:
     for kind in ("glb", "bvh", "fbx", "json", "ply"):
         export_work(work.root, root / f"capture.{kind}", model)
         out[kind] = root / f"capture.{kind}"
+    out["work"] = work.root
     return out
 
 
@@ -108,7 +109,7 @@ def body_mesh():
     return meshes[0]
 
 
-def check_mesh(obj, first_frame: int) -> None:
+def check_mesh(obj, first_frame: int, tol: float = MESH_TOL) -> None:
     """The evaluated (skinned, shape-keyed) mesh lies on monocap's own, frame by frame."""
     model = default_model()
     for f in (0, 5):
@@ -123,9 +124,9 @@ def check_mesh(obj, first_frame: int) -> None:
         got = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
         ours = skin_mesh(model, known_params(model, f)) @ Z_UP.T
         dist, _ = cKDTree(ours).query(got)
-        assert dist.max() < MESH_TOL, (f, dist.max())
+        assert dist.max() < tol, (f, dist.max())
         back, _ = cKDTree(got).query(ours)
-        assert back.max() < MESH_TOL  # and every vertex of ours is there
+        assert back.max() < tol  # and every vertex of ours is there
 
 
 def check_shape_keys(obj, first_frame: int) -> None:
@@ -143,7 +144,7 @@ def test_glb_in_blender(files, reference) -> None:
     bpy.ops.import_scene.gltf(filepath=str(files["glb"]))
     arm = armature()
     assert arm.name == "capture" and len(skeleton_bones(arm)) == 104
-    # The helper joints come in as bones too: two per helper, one per joint copy.
+    # The helper joints come in as bones too: three per helper, one per joint copy.
     doc, _ = read_glb(files["glb"].read_bytes())
     helpers = [n["name"] for n in doc["nodes"] if n["name"].startswith(HELPER_PREFIX)]
     assert len(helpers) > 100 and len(arm.data.bones) == 104 + len(helpers)
@@ -185,6 +186,24 @@ def test_fbx_in_blender(files, reference) -> None:
     check_joints(arm, reference, start)
     check_shape_keys(mesh, start)
     check_mesh(mesh, start)
+
+
+def test_fbx_for_four_influences_in_blender(files, reference, tmp_path) -> None:
+    """``--max-influences 4``: the helper joints come as bones, every vertex has at most
+    four weights, and the mesh stays within 3 mm of the full skinning (the four-influence
+    error measured in docs/export.md; here the test motion's is well under a millimetre)."""
+    out = tmp_path / "four.fbx"
+    export_work(files["work"], out, default_model(), max_influences=4)
+    empty_scene()
+    bpy.ops.import_scene.fbx(filepath=str(out))
+    arm = armature()
+    assert len(skeleton_bones(arm)) == 104 and len(arm.data.bones) > 104 + 100
+    mesh = body_mesh()
+    counts = [sum(g.weight > 0 for g in v.groups) for v in mesh.data.vertices]
+    assert max(counts) <= 4
+    start, _ = key_range(arm)
+    check_joints(arm, reference, start)
+    check_mesh(mesh, start, tol=1e-3)
 
 
 def test_ply_stands_up_in_blender(files) -> None:

@@ -52,69 +52,99 @@ def _sample(times: np.ndarray, values: np.ndarray, t: float, path: str) -> np.nd
     return (1 - u) * values[k] + u * values[k + 1]
 
 
+class Player:
+    """One file's decoded animation and skin, played at any time (decoded once)."""
+
+    def __init__(self, doc: dict, blob: bytes) -> None:
+        self.doc = doc
+        anim = doc["animations"][0]
+        self.channels = []
+        for ch in anim["channels"]:
+            sampler = anim["samplers"][ch["sampler"]]
+            times = accessor(doc, blob, sampler["input"])[:, 0].astype(float)
+            out = accessor(doc, blob, sampler["output"]).astype(float)
+            self.channels.append((ch["target"]["node"], ch["target"]["path"], times, out))
+        prim = doc["meshes"][0]["primitives"][0]
+        self.pos = accessor(doc, blob, prim["attributes"]["POSITION"]).astype(float)
+        self.targets = [accessor(doc, blob, t["POSITION"]) for t in prim.get("targets", [])]
+        skin = doc["skins"][0]
+        self.skin_joints = skin["joints"]
+        ibm = accessor(doc, blob, skin["inverseBindMatrices"]).reshape(-1, 4, 4)
+        self.ibm = ibm.transpose(0, 2, 1)
+        self.sets = []
+        s = 0
+        while f"JOINTS_{s}" in prim["attributes"]:
+            jn = accessor(doc, blob, prim["attributes"][f"JOINTS_{s}"]).astype(int)
+            wt = accessor(doc, blob, prim["attributes"][f"WEIGHTS_{s}"]).astype(float)
+            self.sets.append((jn, wt))
+            s += 1
+
+    def worlds(self, t: float) -> tuple[dict[int, np.ndarray], np.ndarray]:
+        """World matrices (4, 4) of every node at time ``t`` seconds, and the morph weights."""
+        nodes = self.doc["nodes"]
+        trs = {
+            i: [
+                np.asarray(n.get("translation", [0, 0, 0]), float),
+                np.asarray(n.get("rotation", [0, 0, 0, 1]), float),
+                np.asarray(n.get("scale", [1, 1, 1]), float),
+            ]
+            for i, n in enumerate(nodes)
+        }
+        weights = np.asarray(self.doc["meshes"][0].get("weights", []), float)
+        slot = {"translation": 0, "rotation": 1, "scale": 2}
+        for node, path, times, out in self.channels:
+            if path == "weights":
+                weights = _sample(times, out.reshape(len(times), -1), t, path)
+            else:
+                trs[node][slot[path]] = _sample(times, out, t, path)
+        world: dict[int, np.ndarray] = {}
+
+        def visit(i: int, parent: np.ndarray) -> None:
+            tr, q, s = trs[i]
+            local = np.eye(4)
+            local[:3, :3] = Rotation.from_quat(q).as_matrix() * s[None, :]
+            local[:3, 3] = tr
+            world[i] = parent @ local
+            for c in nodes[i].get("children", []):
+                visit(c, world[i])
+
+        for root in self.doc["scenes"][0]["nodes"]:
+            visit(root, np.eye(4))
+        return world, weights
+
+    def skinned(self, t: float, readers: tuple[int | None, ...] = (None,)) -> list[np.ndarray]:
+        """The mesh (V, 3) at ``t`` seconds for each reader: ``None`` skins by all sets, ``n``
+        by the first ``n`` JOINTS/WEIGHTS sets with their weights renormalised."""
+        world, weights = self.worlds(t)
+        pos = self.pos.copy()
+        for e, target in enumerate(self.targets):
+            pos += weights[e] * target
+        joint_mats = np.stack([world[n] for n in self.skin_joints]) @ self.ibm
+        homo = np.concatenate([pos, np.ones((len(pos), 1))], axis=1)
+        per_set = []
+        for jn, wt in self.sets:
+            moved = np.zeros_like(pos)
+            for k in range(4):
+                moved += wt[:, k : k + 1] * np.einsum("vab,vb->va", joint_mats[jn[:, k], :3], homo)
+            per_set.append((moved, wt.sum(axis=1, keepdims=True)))
+        out = []
+        for sets in readers:
+            use = per_set if sets is None else per_set[:sets]
+            result = sum(m for m, _ in use)
+            total = sum(w for _, w in use)
+            out.append(result if sets is None else result / total)
+        return out
+
+
 def node_worlds(doc: dict, blob: bytes, t: float) -> tuple[dict[int, np.ndarray], np.ndarray]:
     """World matrices (4, 4) of every node at time ``t`` seconds, and the morph weights."""
-    anim = doc["animations"][0]
-    nodes = doc["nodes"]
-    trs = {
-        i: [
-            np.asarray(n.get("translation", [0, 0, 0]), float),
-            np.asarray(n.get("rotation", [0, 0, 0, 1]), float),
-            np.asarray(n.get("scale", [1, 1, 1]), float),
-        ]
-        for i, n in enumerate(nodes)
-    }
-    weights = np.asarray(doc["meshes"][0].get("weights", []), float)
-    slot = {"translation": 0, "rotation": 1, "scale": 2}
-    for ch in anim["channels"]:
-        sampler = anim["samplers"][ch["sampler"]]
-        times = accessor(doc, blob, sampler["input"])[:, 0].astype(float)
-        out = accessor(doc, blob, sampler["output"]).astype(float)
-        node, path = ch["target"]["node"], ch["target"]["path"]
-        if path == "weights":
-            weights = _sample(times, out.reshape(len(times), -1), t, path)
-        else:
-            trs[node][slot[path]] = _sample(times, out, t, path)
-    world: dict[int, np.ndarray] = {}
-
-    def visit(i: int, parent: np.ndarray) -> None:
-        tr, q, s = trs[i]
-        local = np.eye(4)
-        local[:3, :3] = Rotation.from_quat(q).as_matrix() * s[None, :]
-        local[:3, 3] = tr
-        world[i] = parent @ local
-        for c in nodes[i].get("children", []):
-            visit(c, world[i])
-
-    for root in doc["scenes"][0]["nodes"]:
-        visit(root, np.eye(4))
-    return world, weights
+    return Player(doc, blob).worlds(t)
 
 
 def skinned_vertices(doc: dict, blob: bytes, t: float, sets: int | None = None) -> np.ndarray:
     """The mesh (V, 3) at ``t`` seconds: morphs, then skinning by all sets (``sets`` None)
     or by the first ``sets`` JOINTS/WEIGHTS sets with their weights renormalised."""
-    world, weights = node_worlds(doc, blob, t)
-    prim = doc["meshes"][0]["primitives"][0]
-    pos = accessor(doc, blob, prim["attributes"]["POSITION"]).astype(float)
-    for e, target in enumerate(prim.get("targets", [])):
-        pos += weights[e] * accessor(doc, blob, target["POSITION"])
-    skin = doc["skins"][0]
-    ibm = accessor(doc, blob, skin["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)
-    joint_mats = np.stack([world[n] for n in skin["joints"]]) @ ibm
-    homo = np.concatenate([pos, np.ones((len(pos), 1))], axis=1)
-    result = np.zeros_like(pos)
-    total = np.zeros((len(pos), 1))
-    s = 0
-    while f"JOINTS_{s}" in prim["attributes"] and (sets is None or s < sets):
-        jn = accessor(doc, blob, prim["attributes"][f"JOINTS_{s}"]).astype(int)
-        wt = accessor(doc, blob, prim["attributes"][f"WEIGHTS_{s}"]).astype(float)
-        for k in range(4):
-            moved = np.einsum("vab,vb->va", joint_mats[jn[:, k], :3], homo)
-            result += wt[:, k : k + 1] * moved
-        total += wt.sum(axis=1, keepdims=True)
-        s += 1
-    return result / total if sets is not None else result
+    return Player(doc, blob).skinned(t, (sets,))[0]
 
 
 def key_times(doc: dict, blob: bytes) -> np.ndarray:

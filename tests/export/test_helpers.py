@@ -13,7 +13,7 @@ from monocap.body.model import BodyModel, KeypointGroup
 from monocap.export import glb, helpers
 from monocap.export.influences import Influences, skin_with, truncated_influences
 from monocap.export.mesh import split_at_seams
-from monocap.export.rig import rig_motion, to_y_up
+from monocap.export.rig import RigMotion, rig_motion, to_y_up
 
 N_J, N_V = 9, 160
 
@@ -220,13 +220,23 @@ def test_collapsing_blend_is_refused_and_the_file_falls_back(chain, caplog, monk
     influences and a warning."""
     rot = np.stack([np.eye(3), np.diag([-1.0, -1.0, 1.0])])[None]  # (1, 2, 3, 3)
     coeff = np.array([[0.5, 0.5]])
+    flat = RigMotion(
+        names=("a", "b"),
+        parents=np.array([-1, 0]),
+        rest_heads=np.zeros((2, 3)),
+        offsets=np.zeros((2, 3)),
+        rotations=rot,
+        root_positions=np.zeros((1, 3)),
+        times=np.zeros(1),
+    )
     with pytest.raises(ValueError, match="collapses"):
-        helpers.bake(coeff, np.zeros((1, 3)), rot, np.zeros((1, 2, 3)), np.zeros((2, 3)))
+        helpers.bake(coeff, np.zeros((1, 3)), flat)
 
     def refuse(*args, **kwargs):
-        raise ValueError("a helper's blend collapses (test)")
+        raise helpers.BlendCollapse("a helper's blend collapses (test)")
+        yield  # a generator, as bake_chunks is
 
-    monkeypatch.setattr(helpers, "bake", refuse)
+    monkeypatch.setattr(helpers, "bake_chunks", refuse)
     theta = smooth_motion(chain, 2, 0.3)
     doc, blob = write(chain, theta, np.zeros(2))
     assert len(doc["skins"][0]["joints"]) == N_J and "without helper joints" in caplog.text
@@ -262,3 +272,38 @@ def test_no_helpers_option(work, model, tmp_path) -> None:
         app, ["export", str(work.root), "--to", str(tmp_path / "a.bvh"), "--no-helpers"]
     )
     assert res.exit_code == 2 and "--no-helpers applies to .glb" in res.output
+
+
+def test_four_influences_through_helpers_alone(chain) -> None:
+    """``helper_four`` (the FBX for readers of four): one set, the helpers' four
+    influences, no joint copies; every reader then plays the four-influence skinning."""
+    phi = np.zeros(2)
+    theta = smooth_motion(chain, 3, 0.5)
+    doc, blob = write(chain, theta, phi, max_influences=4, helper_four=True)
+    attrs = doc["meshes"][0]["primitives"][0]["attributes"]
+    assert "JOINTS_0" in attrs and "JOINTS_1" not in attrs
+    assert not any(n["name"].startswith(f"{glb.HELPER_PREFIX}copy_") for n in doc["nodes"])
+    fit = helpers.helper_table(chain)
+    assert len(doc["skins"][0]["joints"]) == N_J + len(fit.coeff)
+    inf = Influences(np.tile(np.arange(N_J), (N_V, 1)), fit.effective_weights(N_J))
+    p = BodyParams(theta[2], np.zeros(3), phi, np.zeros(0))
+    shortcut = to_y_up(skin_with(chain, p, inf))[split_at_seams(chain).source]
+    played = skinned_vertices(doc, blob, key_times(doc, blob)[2])
+    assert np.abs(played - shortcut).max() < 2e-6
+
+
+def test_baked_in_chunks_as_at_once(chain) -> None:
+    """The helpers baked a few frames at a time (as the file is written) are the same keys
+    as baked in one piece, quaternion signs continuous across the chunks."""
+    theta = smooth_motion(chain, 11, 0.6)
+    motion = rig_motion(chain, theta, np.zeros((11, 3)), np.zeros(2), np.arange(11) / 10.0)
+    fit = helpers.helper_table(chain)
+    rest = to_y_up(chain.template)[fit.anchor]
+    whole = list(helpers.bake_chunks(fit.coeff, rest, motion, chunk=64))
+    parts = list(helpers.bake_chunks(fit.coeff, rest, motion, chunk=3))
+    assert len(whole) == 1 and len(parts) == 4
+    for name in ("translation", "turn", "axes", "scale"):
+        joined = np.concatenate([getattr(m, name) for _, m in parts])
+        assert np.allclose(joined, getattr(whole[0][1], name), atol=1e-6), name
+    q = whole[0][1].turn
+    assert (np.einsum("fhc,fhc->fh", q[1:], q[:-1]) > 0).all()

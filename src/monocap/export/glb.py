@@ -6,7 +6,7 @@ What the file holds (Y-up metres, subject facing +Z, see :mod:`monocap.export.ri
   rotations, names made safe for three.js: ``wrist_L``), node J (``capture``): the mesh,
   parent of the root joint (so that Blender makes it the armature and the mesh its child,
   with no empty left behind), bound to the joints by a skin whose inverse bind matrices undo
-  the rest heads; by default also helper joints (two nodes each, after the camera, and
+  the rest heads; by default also helper joints (three nodes each, after the camera, and
   joint copies: :mod:`monocap.export.helpers`) so that JOINTS_0 / WEIGHTS_0 alone are a
   four-influence skinning and all sets together the model's exact one; with ``helpers``
   False all the model's influences as they are, largest first; with ``max_influences``
@@ -23,11 +23,12 @@ What the file holds (Y-up metres, subject facing +Z, see :mod:`monocap.export.ri
 
 from __future__ import annotations
 
+import io
 import json
 import logging
 import struct
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, BinaryIO
 
 import cv2
 import numpy as np
@@ -37,7 +38,7 @@ from monocap.body import BodyModel, rest_vertices
 from monocap.export import helpers
 from monocap.export.influences import fit_influences, training_poses
 from monocap.export.mesh import SplitMesh, split_at_seams
-from monocap.export.rig import RigMotion, quaternions_xyzw, quaternions_xyzw_many, to_y_up
+from monocap.export.rig import RigMotion, quaternions_xyzw, to_y_up
 from monocap.render import vertex_normals
 
 log = logging.getLogger(__name__)
@@ -62,6 +63,10 @@ class _Builder:
     blob: bytearray = field(default_factory=bytearray)
     views: list[dict[str, Any]] = field(default_factory=list)
     accessors: list[dict[str, Any]] = field(default_factory=list)
+    # Views whose bytes come after the blob (the baked helpers, written as they are baked),
+    # with offsets relative to the blob's end until finish().
+    deferred: list[int] = field(default_factory=list)
+    deferred_size: int = 0
 
     def view(self, data: bytes, target: int | None = None) -> int:
         self.blob.extend(b"\0" * (-len(self.blob) % 4))
@@ -94,6 +99,32 @@ class _Builder:
             acc["max"] = [float(x) for x in arr.max(axis=0)]
         self.accessors.append(acc)
         return len(self.accessors) - 1
+
+    def later(self, count: int, kind: str) -> tuple[int, int]:
+        """A float accessor of ``count`` ``kind`` elements whose bytes are written after the
+        blob (:meth:`finish`, then the writer): its index and its view's."""
+        nbytes = 4 * _WIDTH[kind] * count
+        self.deferred_size += -self.deferred_size % 4
+        self.views.append({"buffer": 0, "byteOffset": self.deferred_size, "byteLength": nbytes})
+        self.deferred_size += nbytes
+        self.deferred.append(len(self.views) - 1)
+        self.accessors.append(
+            {
+                "bufferView": len(self.views) - 1,
+                "componentType": FLOAT,
+                "count": int(count),
+                "type": kind,
+            }
+        )
+        return len(self.accessors) - 1, len(self.views) - 1
+
+    def finish(self) -> int:
+        """Place the deferred views after the blob; the buffer's length in bytes."""
+        self.blob.extend(b"\0" * (-len(self.blob) % 4))
+        for v in self.deferred:
+            self.views[v]["byteOffset"] += len(self.blob)
+        self.deferred = []
+        return len(self.blob) + self.deferred_size
 
     def sparse_vec3(self, count: int, indices: np.ndarray, values: np.ndarray) -> int:
         """A VEC3 float accessor that is zero except ``values`` (n, 3) at ``indices`` (n,)."""
@@ -162,13 +193,41 @@ class GlbContent:
     # Without max_influences: helper joints, so that set 0 alone is a good four-influence
     # skinning (monocap.export.helpers); False writes the model's influences as they are.
     helpers: bool = True
+    # With max_influences of at least four: the four influences through helper joints
+    # (their set 0 alone, exact blends, no other sets) instead of the best of the vertex's
+    # own joints; what the FBX for readers of four influences (Unity at 4 bones) carries.
+    helper_four: bool = False
 
 
 def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
     """The complete ``.glb`` file for ``content`` (see the module docstring)."""
+    out = io.BytesIO()
+    write_glb(out, model, content)
+    return out.getvalue()
+
+
+def write_glb(stream: BinaryIO, model: BodyModel, content: GlbContent) -> None:
+    """Write the ``.glb`` of ``content`` to the seekable binary ``stream`` (from its start).
+
+    The helper joints' animation is baked :data:`helpers.BAKE_CHUNK` frames at a time and
+    written as it is baked, so the memory this takes beyond the file's other parts does not
+    grow with the capture's length. Where a helper's blend collapses in some frame, the
+    stream is rewritten with the plain influences and a warning says so.
+    """
+    start = stream.tell()
+    try:
+        _write(stream, model, content, content.helpers)
+    except helpers.BlendCollapse as err:
+        log.warning("%s: writing the model's influences without helper joints", err)
+        stream.seek(start)
+        stream.truncate()
+        _write(stream, model, content, False)
+
+
+def _write(stream: BinaryIO, model: BodyModel, content: GlbContent, use_helpers: bool) -> None:
     b = _Builder()
     split = split_at_seams(model)
-    skinning = _skinning(model, content)
+    skinning = _skinning(model, content, use_helpers)
     n_j = model.n_joints
     n_skin = n_j + len(skinning.coeff) + len(skinning.copies)
     prim = _primitive(b, model, split, content.phi, (skinning.index, skinning.weight), n_skin)
@@ -244,13 +303,45 @@ def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
         "images": [
             {"name": "skin", "mimeType": "image/png", "bufferView": b.view(base_color_png())}
         ],
-        "animations": [_animation(b, motion, content.morph_weights, root, n_j, skinning, pairs)],
     }
+    animation, later = _animation(b, motion, content.morph_weights, root, n_j, skinning, pairs)
+    doc["animations"] = [animation]
     if cameras:
         doc["cameras"] = cameras
     doc["accessors"], doc["bufferViews"] = b.accessors, b.views
-    doc["buffers"] = [{"byteLength": len(b.blob)}]
-    return pack_glb(doc, bytes(b.blob))
+    n_bin = b.finish()
+    doc["buffers"] = [{"byteLength": n_bin}]
+    begin = stream.tell()
+    head = _head(doc, n_bin)
+    stream.write(head)
+    stream.write(b.blob)
+    if later:
+        _write_helpers(stream, begin + len(head), b, skinning, motion, later)
+    stream.seek(begin + len(head) + n_bin)
+
+
+def _write_helpers(
+    stream: BinaryIO,
+    bin_start: int,
+    b: _Builder,
+    sk: _Skinning,
+    motion: RigMotion,
+    later: list[tuple[str, int, int]],
+) -> None:
+    """Bake the helpers chunk by chunk and write each chunk's keys into the deferred views
+    ``later`` ((field, helper, view) per channel) of the buffer starting at ``bin_start``."""
+    for part, chunk in helpers.bake_chunks(sk.coeff, sk.rest, motion):
+        arrays = {
+            "translation": chunk.translation,
+            "turn": chunk.turn,
+            "axes": chunk.axes,
+            "scale": chunk.scale,
+            "inner": chunk.inner(),
+        }
+        for name, h, view in later:
+            values = np.ascontiguousarray(arrays[name][:, h], np.float32)
+            stream.seek(bin_start + b.views[view]["byteOffset"] + part.start * values[0].nbytes)
+            stream.write(values.tobytes())
 
 
 def _scene_extras(content: GlbContent) -> dict[str, Any]:
@@ -273,19 +364,23 @@ class _Skinning:
     coeff: np.ndarray
     rest: np.ndarray
     copies: np.ndarray
-    motion: helpers.HelperMotion | None
+    parent: np.ndarray | None
 
 
-def _skinning(model: BodyModel, content: GlbContent) -> _Skinning:
+def _skinning(model: BodyModel, content: GlbContent, use_helpers: bool) -> _Skinning:
     """All the model's influences, fitted ones (``max_influences``), or helpers and layers."""
     none = np.zeros((0, model.n_joints)), np.zeros((0, 3)), np.zeros(0, np.int64), None
     limit = content.max_influences
-    if limit is None and content.helpers:
-        found = _with_helpers(model, content)
+    if limit is None and use_helpers:
+        found = _with_helpers(model, content, four_only=False)
         if found is not None:
             return found
     if limit is None or limit >= int((model.skin_weight > 0).sum(axis=1).max()):
         return _Skinning(*skin_sets(model.skin_index, model.skin_weight), *none)
+    if use_helpers and content.helper_four and limit >= helpers.N_INFLUENCES:
+        found = _with_helpers(model, content, four_only=True)
+        if found is not None:
+            return found
     poses = None
     if content.theta is not None and len(content.theta):
         pick = np.unique(np.linspace(0, len(content.theta) - 1, FIT_FRAMES).round().astype(int))
@@ -294,55 +389,55 @@ def _skinning(model: BodyModel, content: GlbContent) -> _Skinning:
     return _Skinning(*skin_sets(inf.index, inf.weight), *none)
 
 
-def _with_helpers(model: BodyModel, content: GlbContent) -> _Skinning | None:
-    """Helper joints baked for the motion and the layered sets; None where there is no
-    vertex with more than four influences, or a helper's blend collapses in some frame
-    (then the plain influences are written, and a warning says so)."""
+def _with_helpers(model: BodyModel, content: GlbContent, four_only: bool) -> _Skinning | None:
+    """Helper joints (baked for the motion as the file is written) and the layered sets,
+    or (``four_only``) their four influences alone; None where there is no vertex with more
+    than four influences."""
     fit = helpers.helper_table(model)
     if not len(fit.coeff):
         return None
-    layers = helpers.layered(fit, model.skin_index, model.skin_weight)
-    motion = content.motion
     rest = to_y_up(rest_vertices(model, content.phi))[fit.anchor]
-    rot, pos = motion.global_transforms()
-    try:
-        baked = helpers.bake(fit.coeff, rest, rot, pos, motion.rest_heads)
-    except ValueError as err:
-        log.warning("%s: writing the model's influences without helper joints", err)
-        return None
-    return _Skinning(layers.index, layers.weight, fit.coeff, rest, layers.copies, baked)
+    parent = helpers.helper_parents(fit.coeff)
+    if four_only:
+        none = np.zeros(0, np.int64)
+        return _Skinning(fit.index, fit.weight, fit.coeff, rest, none, parent)
+    layers = helpers.layered(fit, model.skin_index, model.skin_weight)
+    return _Skinning(layers.index, layers.weight, fit.coeff, rest, layers.copies, parent)
 
 
 def _helper_nodes(
     nodes: list[dict[str, Any]], motion: RigMotion, sk: _Skinning
-) -> tuple[list[int], np.ndarray, list[tuple[int, int]]]:
+) -> tuple[list[int], np.ndarray, list[tuple[int, int, int]]]:
     """Append the helper and copy nodes; the skin's joint nodes, their bind points (n, 3)
     and each helper's (outer, inner) node.
 
-    Helper h is two nodes, ``helper_NNN_scale`` (child of the joint its blend leans on most,
-    animated translation, rotation and scale) and ``helper_NNN`` (its child, animated
-    rotation; the skin joint, with the blend in ``extras.monocap_blend``); a copy of joint j
-    is ``helper_copy_<name>``, a child of j with no transform.
+    Helper h is three nodes (:class:`helpers.HelperMotion`): ``helper_NNN_turn`` (child of
+    the joint its blend leans on most, animated translation and rotation),
+    ``helper_NNN_scale`` (its child, animated rotation and scale) and ``helper_NNN`` (its
+    child, animated rotation; the skin joint, with the blend in ``extras.monocap_blend``); a
+    copy of joint j is ``helper_copy_<name>``, a child of j with no transform. ``pairs``:
+    each helper's (turn, scale, skin joint) nodes.
     """
     n_j = len(motion.names)
     joints = list(range(n_j))
     points = [motion.rest_heads]
-    pairs: list[tuple[int, int]] = []
-    if sk.motion is not None:
-        for h, p in enumerate(sk.motion.parent):
-            outer, inner = len(nodes), len(nodes) + 1
+    pairs: list[tuple[int, int, int]] = []
+    if sk.parent is not None:
+        for h, p in enumerate(sk.parent):
+            outer, middle, inner = len(nodes), len(nodes) + 1, len(nodes) + 2
             blend = {motion.names[j]: float(sk.coeff[h, j]) for j in np.flatnonzero(sk.coeff[h])}
             nodes.append(
                 {
-                    "name": f"{HELPER_PREFIX}{h:03d}_scale",
+                    "name": f"{HELPER_PREFIX}{h:03d}_turn",
                     "translation": [float(x) for x in sk.rest[h] - motion.rest_heads[p]],
-                    "children": [inner],
+                    "children": [middle],
                 }
             )
+            nodes.append({"name": f"{HELPER_PREFIX}{h:03d}_scale", "children": [inner]})
             nodes.append({"name": f"{HELPER_PREFIX}{h:03d}", "extras": {"monocap_blend": blend}})
             nodes[int(p)].setdefault("children", []).append(outer)
             joints.append(inner)
-            pairs.append((outer, inner))
+            pairs.append((outer, middle, inner))
         points.append(sk.rest)
     for j in sk.copies:
         nodes.append({"name": f"{HELPER_PREFIX}copy_{motion.names[j]}"})
@@ -405,8 +500,10 @@ def _animation(
     root: int,
     n_j: int,
     sk: _Skinning,
-    pairs: list[tuple[int, int]],
-) -> dict[str, Any]:
+    pairs: list[tuple[int, int, int]],
+) -> tuple[dict[str, Any], list[tuple[str, int, int]]]:
+    """The animation, and its helper channels whose keys are written later: (field of
+    :class:`helpers.HelperMotion`, helper, buffer view) each."""
     times = b.accessor(motion.times, "SCALAR", FLOAT, minmax=True)
     samplers: list[dict[str, Any]] = []
     channels: list[dict[str, Any]] = []
@@ -420,31 +517,40 @@ def _animation(
         add(b.accessor(quaternions_xyzw(motion.rotations[:, j]), "VEC4", FLOAT), j, "rotation")
     if weights.size:
         add(b.accessor(weights.reshape(-1), "SCALAR", FLOAT), n_j, "weights")
-    hm = sk.motion
-    if hm is not None:
-        outer_q = quaternions_xyzw_many(hm.outer)
-        inner_q = quaternions_xyzw_many(hm.inner)
-        for h, (outer, inner) in enumerate(pairs):
-            add(b.accessor(hm.translation[:, h], "VEC3", FLOAT), outer, "translation")
-            add(b.accessor(outer_q[:, h], "VEC4", FLOAT), outer, "rotation")
-            add(b.accessor(hm.scale[:, h], "VEC3", FLOAT), outer, "scale")
-            add(b.accessor(inner_q[:, h], "VEC4", FLOAT), inner, "rotation")
-    return {"name": "capture", "samplers": samplers, "channels": channels}
+    later: list[tuple[str, int, int]] = []
+    n_f = len(motion.times)
+    for h, nodes in enumerate(pairs):
+        for name, node, path, kind in (
+            ("translation", nodes[0], "translation", "VEC3"),
+            ("turn", nodes[0], "rotation", "VEC4"),
+            ("axes", nodes[1], "rotation", "VEC4"),
+            ("scale", nodes[1], "scale", "VEC3"),
+            ("inner", nodes[2], "rotation", "VEC4"),
+        ):
+            acc, view = b.later(n_f, kind)
+            add(acc, node, path)
+            later.append((name, h, view))
+    return {"name": "capture", "samplers": samplers, "channels": channels}, later
 
 
 def pack_glb(doc: dict[str, Any], blob: bytes) -> bytes:
     """The GLB container: 12-byte header, JSON chunk (space-padded), BIN chunk (zero-padded)."""
+    blob = blob + b"\0" * (-len(blob) % 4)
+    return _head(doc, len(blob)) + blob
+
+
+def _head(doc: dict[str, Any], n_bin: int) -> bytes:
+    """Everything of a GLB before its ``n_bin`` (a multiple of 4) bytes of BIN data: the
+    12-byte header, the JSON chunk (space-padded), the BIN chunk's own header."""
     text = json.dumps(doc, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 4)
-    blob = blob + b"\0" * (-len(blob) % 4)
-    total = 12 + 8 + len(text) + 8 + len(blob)
+    total = 12 + 8 + len(text) + 8 + n_bin
     return b"".join(
         [
             struct.pack("<III", _MAGIC, 2, total),
             struct.pack("<II", len(text), _JSON),
             text,
-            struct.pack("<II", len(blob), _BIN),
-            blob,
+            struct.pack("<II", n_bin, _BIN),
         ]
     )
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import logging
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -32,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from monocap.body import BodyModel, effective_pose, lbs, rest_joints, rest_vertices
+from monocap.export.rig import RigMotion, quaternions_xyzw_many
 
 log = logging.getLogger(__name__)
 
@@ -382,18 +384,35 @@ def layered(fit: HelperFit, skin_index: np.ndarray, skin_weight: np.ndarray) -> 
 
 @dataclass(frozen=True)
 class HelperMotion:
-    """Each helper as two glTF nodes, per frame (Y-up metres): the outer one hangs from
-    joint ``parent`` (H,) with ``translation`` (F, H, 3), rotation ``outer`` (F, H, 3, 3) and
-    ``scale`` (F, H, 3); the inner one, its child, has rotation ``inner`` (F, H, 3, 3) only.
-    Their product is the helper's skinning blend (times its rest anchor, so the inverse bind
-    matrix is a translation by ``-rest`` (H, 3))."""
+    """Each helper as three glTF nodes, per frame (Y-up metres, quaternions x, y, z, w as
+    float32, signs continuous from key to key):
+
+    - ``helper_NNN_turn`` hangs from joint ``parent`` (H,) with ``translation`` (F, H, 3)
+      and rotation ``turn`` (F, H, 4), the polar rotation ``R`` of the blend relative to
+      the parent;
+    - its child ``helper_NNN_scale`` has rotation ``axes`` (F, H, 4) ``V`` and ``scale``
+      (F, H, 3) ``s``;
+    - its child ``helper_NNN`` (the skin joint) has the rotation ``V^T``, the conjugate of
+      ``axes`` (:meth:`inner`).
+
+    The three make ``R V diag(s) V^T``: the blend's polar factors, rotation times symmetric
+    stretch. Slerping a rotation's inverse gives the inverse of its slerp, so between keys
+    the last two nodes stay a symmetric stretch whatever their axes do, and the rotation,
+    which is well defined wherever the blend is, is interpolated on its own: no jump of
+    singular axes can turn the mesh. ``rest`` (H, 3): the anchors (inverse bind matrix, a
+    translation by ``-rest``).
+    """
 
     parent: np.ndarray
     rest: np.ndarray
     translation: np.ndarray
-    outer: np.ndarray
+    turn: np.ndarray
+    axes: np.ndarray
     scale: np.ndarray
-    inner: np.ndarray
+
+    def inner(self) -> np.ndarray:
+        """(F, H, 4) the skin joints' rotations ``V^T`` (conjugates of ``axes``)."""
+        return self.axes * np.array([-1, -1, -1, 1], np.float32)
 
 
 def blend_matrices(
@@ -406,40 +425,94 @@ def blend_matrices(
     return np.einsum("hj,fjab->fhab", coeff, mats)
 
 
-def bake(
-    coeff: np.ndarray,
-    rest: np.ndarray,
-    glob_rot: np.ndarray,
-    glob_pos: np.ndarray,
-    rest_heads: np.ndarray,
-) -> HelperMotion:
-    """The two nodes of each helper ``coeff`` (H, J) placed at ``rest`` (H, 3) for a motion
-    given as global rotations (F, J, 3, 3) and posed heads (F, J, 3), rest heads (J, 3).
+# Frames baked at a time: the working memory is this many frames' blends and factors,
+# whatever the capture's length.
+BAKE_CHUNK = 256
+
+
+class BlendCollapse(ValueError):
+    """A helper's blend has no TRS form in some frame (its joints turn opposite ways)."""
+
+
+def helper_parents(coeff: np.ndarray) -> np.ndarray:
+    """(H,) int64: the joint each helper ``coeff`` (H, J) hangs from, the one its blend
+    leans on most."""
+    return np.argmax(coeff, axis=1).astype(np.int64)
+
+
+def bake(coeff: np.ndarray, rest: np.ndarray, motion: RigMotion) -> HelperMotion:
+    """:func:`bake_chunks` of the whole motion in one :class:`HelperMotion`."""
+    parts = [m for _, m in bake_chunks(coeff, rest, motion)]
+    n_h = len(coeff)
+
+    def cat(name: str, width: int) -> np.ndarray:
+        arrays = [getattr(m, name) for m in parts]
+        return np.concatenate(arrays) if arrays else np.zeros((0, n_h, width), np.float32)
+
+    return HelperMotion(
+        parent=helper_parents(coeff),
+        rest=rest,
+        translation=cat("translation", 3),
+        turn=cat("turn", 4),
+        axes=cat("axes", 4),
+        scale=cat("scale", 3),
+    )
+
+
+def bake_chunks(
+    coeff: np.ndarray, rest: np.ndarray, motion: RigMotion, chunk: int = BAKE_CHUNK
+) -> Iterator[tuple[slice, HelperMotion]]:
+    """The three nodes of each helper ``coeff`` (H, J) placed at ``rest`` (H, 3) for
+    ``motion`` (Y-up), ``chunk`` frames at a time: (frames, their :class:`HelperMotion`).
 
     The outer node's local matrix ``L = W_p^-1 A T(rest)`` (``W_p`` the parent joint's world
-    transform, ``A`` the blend) has a linear part ``U diag(s) V^T`` (SVD with proper
-    rotations): outer rotation ``U``, scale ``s``, inner rotation ``V^T``. The factors are
-    kept continuous from frame to frame (the same singular value order and signs, and in
-    repeated singular values the previous axes), so that players interpolating between keys
-    interpolate the blend, not a jump of axes. ValueError where a blend is degenerate.
+    transform, ``A`` the blend) has the linear part ``U diag(s) V^T`` (SVD): turn
+    ``R = U V^T``, axes ``V`` a proper rotation, kept continuous from frame to frame (the
+    signed permutation of its columns nearest the previous frame's, and in repeated
+    singular values the previous axes), quaternion signs continuous across chunks too.
+    :class:`BlendCollapse` where a blend is degenerate.
     """
-    n_f = glob_rot.shape[0]
-    parent = np.argmax(coeff, axis=1)
-    blend = blend_matrices(glob_rot, glob_pos, rest_heads, coeff)  # (F, H, 3, 4)
-    rp = glob_rot[:, parent]  # (F, H, 3, 3)
-    lin = np.einsum("fhba,fhbc->fhac", rp, blend[..., :3])
-    moved = np.einsum("fhab,hb->fha", blend[..., :3], rest) + blend[..., 3]
-    trans = np.einsum("fhba,fhb->fha", rp, moved - glob_pos[:, parent])
-    if n_f and (np.linalg.det(lin) <= 1e-6).any():
-        raise ValueError("a helper's blend collapses (its joints turn opposite ways)")
-    u, s, vt = np.linalg.svd(lin)
-    v = np.swapaxes(vt, -1, -2)
-    prev_u = np.broadcast_to(np.eye(3), u.shape[1:]).copy()
-    prev_v = prev_u.copy()
-    for f in range(n_f):
-        u[f], s[f], v[f] = _align(u[f], s[f], v[f], prev_u, prev_v)
-        prev_u, prev_v = u[f], v[f]
-    return HelperMotion(parent, rest, trans, u, s, np.swapaxes(v, -1, -2))
+    n_f, n_h = motion.rotations.shape[0], len(coeff)
+    parent = helper_parents(coeff)
+    prev_v = np.broadcast_to(np.eye(3), (n_h, 3, 3)).copy()
+    prev_q: tuple[np.ndarray, np.ndarray] | None = None
+    for f0 in range(0, n_f, chunk):
+        part = slice(f0, min(n_f, f0 + chunk))
+        glob_rot, glob_pos = motion.global_transforms(part)
+        blend = blend_matrices(glob_rot, glob_pos, motion.rest_heads, coeff)  # (C, H, 3, 4)
+        rp = glob_rot[:, parent]  # (C, H, 3, 3)
+        lin = np.einsum("fhba,fhbc->fhac", rp, blend[..., :3])
+        if (np.linalg.det(lin) <= 1e-6).any():
+            raise BlendCollapse("a helper's blend collapses (its joints turn opposite ways)")
+        moved = np.einsum("fhab,hb->fha", blend[..., :3], rest) + blend[..., 3]
+        trans = np.einsum("fhba,fhb->fha", rp, moved - glob_pos[:, parent])
+        u, s, vt = np.linalg.svd(lin)
+        turn = u @ vt
+        v = np.swapaxes(vt, -1, -2).copy()
+        for f in range(len(v)):
+            v[f], s[f] = _align(v[f], s[f], prev_v)
+            prev_v = v[f]
+        q_turn, q_axes = quaternions_xyzw_many(turn), quaternions_xyzw_many(v)
+        if prev_q is not None:
+            # The first key of a chunk takes the short way from the last of the one before.
+            q_turn *= np.where(np.einsum("hc,hc->h", q_turn[0], prev_q[0]) < 0, -1.0, 1.0)[
+                None, :, None
+            ]
+            q_axes *= np.where(np.einsum("hc,hc->h", q_axes[0], prev_q[1]) < 0, -1.0, 1.0)[
+                None, :, None
+            ]
+        prev_q = q_turn[-1], q_axes[-1]
+        yield (
+            part,
+            HelperMotion(
+                parent=parent,
+                rest=rest,
+                translation=trans.astype(np.float32),
+                turn=q_turn.astype(np.float32),
+                axes=q_axes.astype(np.float32),
+                scale=s.astype(np.float32),
+            ),
+        )
 
 
 # The 48 signed permutations of the axes, and their determinants.
@@ -454,22 +527,17 @@ _SIGNED_DET = np.round(np.linalg.det(_SIGNED))
 _DEGENERATE = 1e-7  # singular values this close are one (relative): their axes are free
 
 
-def _align(u, s, v, prev_u, prev_v):
-    """``u diag(s) v^T`` (H, 3, 3) rewritten with proper rotations as close as possible to
-    the previous frame's axes: a signed permutation of the axes (the same for u and v),
-    then in repeated singular values a rotation of their axes onto the previous ones."""
-    # u m diag(m^T s) m^T v^T = u diag(s) v^T for a signed permutation m; its score is
-    # <u m, prev_u> + <v m, prev_v> = <m, u^T prev_u + v^T prev_v>.
-    y = np.swapaxes(u, 1, 2) @ prev_u + np.swapaxes(v, 1, 2) @ prev_v
-    score = np.einsum("mcb,hcb->hm", _SIGNED, y)
-    du, dv = np.sign(np.linalg.det(u)), np.sign(np.linalg.det(v))
-    ok = (du[:, None] * _SIGNED_DET > 0) & (dv[:, None] * _SIGNED_DET > 0)
-    pick = np.argmax(np.where(ok, score, -np.inf), axis=1)
-    m = _SIGNED[pick]
-    out_u, out_v = u @ m, v @ m
+def _align(v: np.ndarray, s: np.ndarray, prev_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigen-axes ``v`` (H, 3, 3) of ``V diag(s) V^T`` with their values ``s`` (H, 3),
+    rewritten as the proper rotation nearest the previous frame's axes: a signed
+    permutation of the columns (``s`` permuted alike), then in repeated values a rotation
+    of their axes onto the previous ones. The stretch they make is unchanged."""
+    score = np.einsum("mcb,hcb->hm", _SIGNED, np.swapaxes(v, 1, 2) @ prev_v)
+    dv = np.sign(np.linalg.det(v))
+    ok = dv[:, None] * _SIGNED_DET > 0
+    m = _SIGNED[np.argmax(np.where(ok, score, -np.inf), axis=1)]
+    out_v = v @ m
     out_s = np.einsum("hc,hcb->hb", s, np.abs(m))
-    # Repeated singular values: any rotation Z of their axes (same for u and v) leaves the
-    # product alone; pick the one that lands nearest the previous axes.
     for a, b in ((0, 1), (1, 2), (0, 2)):
         tie = np.abs(out_s[:, a] - out_s[:, b]) <= _DEGENERATE * out_s.max(axis=1)
         for i in np.flatnonzero(tie):
@@ -478,15 +546,13 @@ def _align(u, s, v, prev_u, prev_v):
                 for c in range(3)
                 if abs(out_s[i, c] - out_s[i, a]) <= _DEGENERATE * out_s[i].max()
             ]
-            m = out_u[i][:, cols].T @ prev_u[i][:, cols] + out_v[i][:, cols].T @ prev_v[i][:, cols]
-            uu, _, ww = np.linalg.svd(m)
+            uu, _, ww = np.linalg.svd(out_v[i][:, cols].T @ prev_v[i][:, cols])
             z = uu @ ww
             if np.linalg.det(z) < 0:
                 uu[:, -1] *= -1
                 z = uu @ ww
-            out_u[i][:, cols] = out_u[i][:, cols] @ z
             out_v[i][:, cols] = out_v[i][:, cols] @ z
-    return out_u, out_s, out_v
+    return out_v, out_s
 
 
 def model_key(model: BodyModel) -> str:

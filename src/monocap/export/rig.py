@@ -93,18 +93,21 @@ class RigMotion:
         """Posed joint heads ``(F, J, 3)`` metres, Y-up, by forward kinematics."""
         return self.global_transforms()[1]
 
-    def global_transforms(self) -> tuple[np.ndarray, np.ndarray]:
-        """Global rotations ``(F, J, 3, 3)`` and posed heads ``(F, J, 3)`` metres, Y-up."""
-        n_f, n_j = self.rotations.shape[:2]
+    def global_transforms(self, frames: slice | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Global rotations ``(F, J, 3, 3)`` and posed heads ``(F, J, 3)`` metres, Y-up, of
+        all frames or of the ``frames`` slice."""
+        part = slice(None) if frames is None else frames
+        rotations, root = self.rotations[part], self.root_positions[part]
+        n_f, n_j = rotations.shape[:2]
         pos = np.empty((n_f, n_j, 3))
-        glob = np.empty_like(self.rotations)
+        glob = np.empty_like(rotations)
         for j in range(n_j):
             p = int(self.parents[j])
             if p < 0:
-                glob[:, j] = self.rotations[:, j]
-                pos[:, j] = self.root_positions
+                glob[:, j] = rotations[:, j]
+                pos[:, j] = root
             else:
-                glob[:, j] = glob[:, p] @ self.rotations[:, j]
+                glob[:, j] = glob[:, p] @ rotations[:, j]
                 pos[:, j] = pos[:, p] + np.einsum("fab,b->fa", glob[:, p], self.offsets[j])
         return glob, pos
 

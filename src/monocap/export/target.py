@@ -21,8 +21,11 @@ import logging
 import math
 import os
 import re
+import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -225,19 +228,20 @@ def export_work(
             files = tuple(out / p.name for p in written)
         elif kind == "fbx":
             out.parent.mkdir(parents=True, exist_ok=True)
-            # FBX gets the plain influences: its readers take all of them (exact), and
-            # helper joints' sheared scale does not survive FBX's scale inheritance.
-            blob, _ = _encode(
-                "glb",
+            # FBX readers take every influence by default (the plain file is exact); for
+            # readers of four (Unity at 4 bones), --max-influences 4 carries the helper
+            # joints as bones with the four influences through them.
+            content = _glb_content(
                 model,
                 seq,
                 cam=meta.camera,
                 fps=rate,
                 image_size=meta.image_size,
                 max_influences=max_influences,
-                fps_assumed=assumed,
-                helpers=False,
+                helpers=max_influences is not None,
+                helper_four=True,
             )
+            blob = glb.glb_bytes(model, content)
             span = seq.frames[-1] - seq.frames[0] + 1
             filled = tuple(
                 int(i)
@@ -250,22 +254,26 @@ def export_work(
                 os.replace(partial, out)
             finally:
                 partial.unlink(missing_ok=True)
-        elif kind == "npz":
-            # An assumed rate would invent times: keep frame indices then (fps 0).
-            write_npz(out, data.export_arrays(model, seq, meta.camera, None if assumed else rate))
-        else:
+        elif kind == "glb":
             out.parent.mkdir(parents=True, exist_ok=True)
-            blob, filled = _encode(
-                kind,
+            # Streamed: the helpers are baked and written a chunk of frames at a time.
+            content = _glb_content(
                 model,
                 seq,
                 cam=meta.camera,
                 fps=rate,
                 image_size=meta.image_size,
                 max_influences=max_influences,
-                fps_assumed=assumed,
-                start=start,
                 helpers=helpers,
+            )
+            _write_stream_atomic(out, lambda fh: glb.write_glb(fh, model, content))
+        elif kind == "npz":
+            # An assumed rate would invent times: keep frame indices then (fps 0).
+            write_npz(out, data.export_arrays(model, seq, meta.camera, None if assumed else rate))
+        else:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            blob, filled = _encode(
+                kind, model, seq, cam=meta.camera, fps=rate, fps_assumed=assumed, start=start
             )
             write_bytes_atomic(out, blob)
     except PermissionError as err:
@@ -409,25 +417,39 @@ def _encode(
     *,
     cam,
     fps: float,
-    image_size: tuple[int, int] = (0, 0),
-    max_influences: int | None = None,
     fps_assumed: bool = False,
     start: float = 0.0,
-    helpers: bool = True,
 ) -> tuple[bytes, tuple[int, ...]]:
-    """The bytes of a single-file format, and the frames BVH had to interpolate."""
+    """The bytes of a JSON, Live Link CSV or BVH file, and the frames BVH had to
+    interpolate (the ``.glb`` is streamed: :func:`glb.write_glb`)."""
     if kind == "json":
         arrays = data.export_arrays(model, seq, cam, None if fps_assumed else fps)
         return data.json_text(arrays, seq.failed).encode(), ()
     if kind == "csv":
         text = livelink.livelink_csv(model, seq.frames, seq.sigma, seq.theta, fps, start)
         return text.encode(), ()
+    if kind != "bvh":
+        raise ValueError(f"not a single-file text format: {kind}")
     times = (seq.frames - seq.frames[0]) / fps
     motion = rig_motion(model, seq.theta, seq.t, seq.shape(), times)
-    if kind == "bvh":
-        full, covered = fill_gaps(motion, seq.frames, fps)
-        filled = tuple(int(i) for i in np.setdiff1d(covered, seq.frames))
-        return bvh.bvh_text(full, fps).encode(), filled
+    full, covered = fill_gaps(motion, seq.frames, fps)
+    filled = tuple(int(i) for i in np.setdiff1d(covered, seq.frames))
+    return bvh.bvh_text(full, fps).encode(), filled
+
+
+def _glb_content(
+    model: BodyModel,
+    seq: StageSequence,
+    *,
+    cam,
+    fps: float,
+    image_size: tuple[int, int],
+    max_influences: int | None,
+    helpers: bool,
+    helper_four: bool = False,
+) -> glb.GlbContent:
+    """What the ``.glb`` of ``seq`` holds (the FBX is made from it too)."""
+    times = (seq.frames - seq.frames[0]) / fps
     extras = {
         "monocap": {
             "stage": seq.stage,
@@ -436,8 +458,8 @@ def _encode(
             "gaps": [int(i) for i in seq.gaps],
         }
     }
-    content = glb.GlbContent(
-        motion,
+    return glb.GlbContent(
+        rig_motion(model, seq.theta, seq.t, seq.shape(), times),
         seq.sigma,
         seq.shape(),
         extras,
@@ -445,5 +467,20 @@ def _encode(
         max_influences=max_influences,
         theta=seq.theta,
         helpers=helpers,
+        helper_four=helper_four,
     )
-    return glb.glb_bytes(model, content), ()
+
+
+def _write_stream_atomic(path: Path, write: Callable[[BinaryIO], None]) -> None:
+    """``write`` into a temporary file beside ``path``, then rename it there: on disk the
+    file is complete or absent (as :func:`monocap.io.npz.write_bytes_atomic`, for a file
+    written in pieces)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are meant to be shared
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
