@@ -310,14 +310,19 @@ def middle_keys(model, data_dir: Path, subject: str, rate: float, n_keys: int):
 
 
 def between_table(
-    data_dir: Path, rate: float = 30.0, n_keys: int = 31, validation: bool = False
+    data_dir: Path,
+    rate: float = 30.0,
+    n_keys: int = 31,
+    validation: bool = False,
+    helper_keys: int = glb.HELPER_KEYS,
 ) -> str:
     """Between keys, players interpolate every node (translations and scales lerped,
     rotations slerped, as ``tests/export/gltf_player.py`` and three.js do): the default file
     played at :data:`BETWEEN` of each key interval, by each of :data:`READERS`, against the
     full skinning of the interpolated joints (the ``--no-helpers`` file played at the same
     times, all its sets), on ``n_keys`` consecutive frames at ``rate`` from the middle of
-    each CMU test subject's first take (``validation``: each validation subject's)."""
+    each CMU test subject's first take (``validation``: each validation subject's), with
+    ``helper_keys`` helper keys per key interval."""
     subjects = _subjects(validation)
     model = load_body_model()
     src = split_at_seams(model).source
@@ -328,7 +333,12 @@ def between_table(
         files = []
         for helpers in (True, False):
             content = glb.GlbContent(
-                motion, np.zeros((n, model.n_expr)), rc.phi, {}, helpers=helpers
+                motion,
+                np.zeros((n, model.n_expr)),
+                rc.phi,
+                {},
+                helpers=helpers,
+                helper_keys=helper_keys,
             )
             files.append(glb.read_glb(glb.glb_bytes(model, content)))
         player, plain = (Player(*f) for f in files)
@@ -346,7 +356,7 @@ def between_table(
     label = (
         f"CMU {side} subjects' first takes between keys ({len(subjects)} takes, "
         f"{len(errs[0])} times at {', '.join(f'{u:g}' for u in BETWEEN)} of the key "
-        f"interval, keys at {rate:g} fps)"
+        f"interval, keys at {rate:g} fps, {helper_keys} helper key(s) per interval)"
     )
     return "\n".join(
         HEADER
@@ -420,7 +430,7 @@ def fbx_table(data_dir: Path, rate: float = 30.0, n_keys: int = 31, validation: 
         played = {}
         with tempfile.TemporaryDirectory() as tmp:
             for name, kw in (
-                ("four", {"max_influences": 4, "helpers": True, "helper_four": True}),
+                ("four", {"max_influences": 4, "helper_four": True, "helper_keys": 1}),
                 ("plain", {"helpers": False}),
             ):
                 content = glb.GlbContent(motion, np.zeros((n, model.n_expr)), rc.phi, {}, **kw)
@@ -468,6 +478,9 @@ def main() -> None:
     ap.add_argument(
         "--validation", action="store_true", help="with --between: the validation subjects"
     )
+    ap.add_argument(
+        "--helper-keys", type=int, default=glb.HELPER_KEYS, help="with --between: per interval"
+    )
     args = ap.parse_args()
     if (args.choose or args.between or args.fbx) and args.cmu is None:
         ap.error("--choose, --between and --fbx need --cmu")
@@ -478,7 +491,9 @@ def main() -> None:
         out = {name: fbx_table(args.cmu, validation=args.validation)}
     elif args.between:
         name = "between-keys-validation" if args.validation else "between-keys"
-        out = {name: between_table(args.cmu, validation=args.validation)}
+        out = {
+            name: between_table(args.cmu, validation=args.validation, helper_keys=args.helper_keys)
+        }
     else:
         out = {"influence-table": table(cmu=args.cmu), "helper-cost": cost_table()}
     for name, text in out.items():

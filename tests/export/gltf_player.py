@@ -39,6 +39,33 @@ def accessor(doc: dict, blob: bytes, i: int) -> np.ndarray:
     return out
 
 
+def _bracket(times: np.ndarray, t: float) -> tuple[int, int, float]:
+    """The keys around ``t`` and the fraction between them (clamped to the keys)."""
+    if t <= times[0] or len(times) == 1:
+        return 0, 0, 0.0
+    if t >= times[-1]:
+        return len(times) - 1, len(times) - 1, 0.0
+    k = int(np.searchsorted(times, t, side="right")) - 1
+    return k, k + 1, float((t - times[k]) / (times[k + 1] - times[k]))
+
+
+def _slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Unit quaternions (n, 4) slerped from ``q0`` to ``q1`` by ``u`` (n,), the short way
+    round (as three.js and scipy do)."""
+    q0 = q0 / np.linalg.norm(q0, axis=1, keepdims=True)
+    q1 = q1 / np.linalg.norm(q1, axis=1, keepdims=True)
+    dot = np.einsum("nc,nc->n", q0, q1)
+    q1 = np.where(dot[:, None] < 0, -q1, q1)
+    dot = np.abs(dot)
+    omega = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin = np.sin(omega)
+    close = sin < 1e-8
+    a = np.where(close, 1 - u, np.sin((1 - u) * omega) / np.where(close, 1, sin))
+    b = np.where(close, u, np.sin(u * omega) / np.where(close, 1, sin))
+    out = a[:, None] * q0 + b[:, None] * q1
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
 def _sample(times: np.ndarray, values: np.ndarray, t: float, path: str) -> np.ndarray:
     """A LINEAR sampler's value at time ``t`` (clamped to the keys)."""
     if t <= times[0] or len(times) == 1:
@@ -79,37 +106,44 @@ class Player:
             self.sets.append((jn, wt))
             s += 1
 
-    def worlds(self, t: float) -> tuple[dict[int, np.ndarray], np.ndarray]:
-        """World matrices (4, 4) of every node at time ``t`` seconds, and the morph weights."""
+    def _trs(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every node's translation (N, 3), rotation (N, 4) and scale (N, 3) at ``t``, and
+        the morph weights: the channels sampled together, one slerp for all rotations."""
         nodes = self.doc["nodes"]
-        trs = {
-            i: [
-                np.asarray(n.get("translation", [0, 0, 0]), float),
-                np.asarray(n.get("rotation", [0, 0, 0, 1]), float),
-                np.asarray(n.get("scale", [1, 1, 1]), float),
-            ]
-            for i, n in enumerate(nodes)
-        }
+        tr = np.array([n.get("translation", [0, 0, 0]) for n in nodes], float)
+        rot = np.array([n.get("rotation", [0, 0, 0, 1]) for n in nodes], float)
+        sc = np.array([n.get("scale", [1, 1, 1]) for n in nodes], float)
         weights = np.asarray(self.doc["meshes"][0].get("weights", []), float)
-        slot = {"translation": 0, "rotation": 1, "scale": 2}
+        quats = []
         for node, path, times, out in self.channels:
             if path == "weights":
                 weights = _sample(times, out.reshape(len(times), -1), t, path)
+            elif path == "rotation":
+                quats.append((node, _bracket(times, t), out))
             else:
-                trs[node][slot[path]] = _sample(times, out, t, path)
+                (tr if path == "translation" else sc)[node] = _sample(times, out, t, path)
+        if quats:
+            k0 = np.array([b[0] for _, b, _ in quats])
+            k1 = np.array([b[1] for _, b, _ in quats])
+            u = np.array([b[2] for _, b, _ in quats])
+            q0 = np.stack([o[a] for (_, _, o), a in zip(quats, k0, strict=True)])
+            q1 = np.stack([o[a] for (_, _, o), a in zip(quats, k1, strict=True)])
+            rot[[n for n, _, _ in quats]] = _slerp(q0, q1, u)
+        return tr, rot, sc, weights
+
+    def worlds(self, t: float) -> tuple[dict[int, np.ndarray], np.ndarray]:
+        """World matrices (4, 4) of every node at time ``t`` seconds, and the morph weights."""
+        nodes = self.doc["nodes"]
+        tr, rot, sc, weights = self._trs(t)
+        local = np.tile(np.eye(4), (len(nodes), 1, 1))
+        local[:, :3, :3] = Rotation.from_quat(rot).as_matrix() * sc[:, None, :]
+        local[:, :3, 3] = tr
         world: dict[int, np.ndarray] = {}
-
-        def visit(i: int, parent: np.ndarray) -> None:
-            tr, q, s = trs[i]
-            local = np.eye(4)
-            local[:3, :3] = Rotation.from_quat(q).as_matrix() * s[None, :]
-            local[:3, 3] = tr
-            world[i] = parent @ local
-            for c in nodes[i].get("children", []):
-                visit(c, world[i])
-
-        for root in self.doc["scenes"][0]["nodes"]:
-            visit(root, np.eye(4))
+        stack = [(r, np.eye(4)) for r in self.doc["scenes"][0]["nodes"]]
+        while stack:
+            i, parent = stack.pop()
+            world[i] = parent @ local[i]
+            stack.extend((c, world[i]) for c in nodes[i].get("children", []))
         return world, weights
 
     def skinned(self, t: float, readers: tuple[int | None, ...] = (None,)) -> list[np.ndarray]:

@@ -307,3 +307,19 @@ def test_baked_in_chunks_as_at_once(chain) -> None:
         assert np.allclose(joined, getattr(whole[0][1], name), atol=1e-6), name
     q = whole[0][1].turn
     assert (np.einsum("fhc,fhc->fh", q[1:], q[:-1]) > 0).all()
+
+
+def test_helper_keys_between_the_joints_keys(chain) -> None:
+    """``helper_keys`` 2: the helpers are keyed half-way between the joints' keys too,
+    baked from the joints as players interpolate them: exact there as at the keys."""
+    phi = np.zeros(2)
+    theta = smooth_motion(chain, 6, 0.9)
+    doc, blob = write(chain, theta, phi, helper_keys=2)
+    plain_doc, plain_blob = write(chain, theta, phi, helpers=False)
+    times = key_times(doc, blob)
+    inputs = {s["input"] for s in doc["animations"][0]["samplers"]}
+    assert sorted(doc["accessors"][i]["count"] for i in inputs) == [6, 11]
+    for t in (times[:-1] + times[1:]) / 2:
+        got = skinned_vertices(doc, blob, t)
+        ref = skinned_vertices(plain_doc, plain_blob, t)
+        assert np.abs(got - ref).max() < 2e-6

@@ -74,9 +74,11 @@ def export(
     max_influences: Annotated[
         int | None,
         typer.Option(
-            help=".glb/.fbx: only the best N skinning influences per vertex, fitted to reproduce "
-            "the full skinning, and no helper joints; default all (and, in .glb, helper joints "
-            "that make the first JOINTS set alone a good four-influence skinning).",
+            help=".glb/.fbx: at most N skinning influences per vertex; default all (and, in "
+            ".glb, helper joints that make the first JOINTS set alone a good four-influence "
+            "skinning). .glb: the best N of each vertex's joints, fitted to reproduce the full "
+            "skinning, no helper joints. .fbx: N >= 4 gives four through helper joints (extra "
+            "bones, for Unity at 4 bones), N < 4 the best N joints.",
             show_default=False,
         ),
     ] = None,

@@ -38,7 +38,7 @@ from monocap.body import BodyModel, rest_vertices
 from monocap.export import helpers
 from monocap.export.influences import fit_influences, training_poses
 from monocap.export.mesh import SplitMesh, split_at_seams
-from monocap.export.rig import RigMotion, quaternions_xyzw, to_y_up
+from monocap.export.rig import RigMotion, quaternions_xyzw, rig_motion, sample_times, to_y_up
 from monocap.render import vertex_normals
 
 log = logging.getLogger(__name__)
@@ -52,6 +52,8 @@ SKIN_COLOR = [0.80, 0.62, 0.52, 1.0]
 MESH_NODE, MESH_NAME, CAMERA_NAME = "capture", "body", "capture_camera"
 # Helper joints' node names (docs/export.md): the skin joint, its scaled parent, joint copies.
 HELPER_PREFIX = "helper_"
+# Helper keys per key interval by default (GlbContent.helper_keys).
+HELPER_KEYS = 1
 # Capture frames the fitted influences are fitted on besides the generic poses (evenly spaced).
 FIT_FRAMES = 64
 
@@ -197,6 +199,10 @@ class GlbContent:
     # (their set 0 alone, exact blends, no other sets) instead of the best of the vertex's
     # own joints; what the FBX for readers of four influences (Unity at 4 bones) carries.
     helper_four: bool = False
+    # Helper keys per key interval (1: at the keys only): players interpolate each helper
+    # node on its own, so keys between the joints' keys (where the helpers are baked from
+    # the joints as players interpolate them) keep the helpers on the blend there too.
+    helper_keys: int = HELPER_KEYS
 
 
 def glb_bytes(model: BodyModel, content: GlbContent) -> bytes:
@@ -330,7 +336,7 @@ def _write_helpers(
 ) -> None:
     """Bake the helpers chunk by chunk and write each chunk's keys into the deferred views
     ``later`` ((field, helper, view) per channel) of the buffer starting at ``bin_start``."""
-    for part, chunk in helpers.bake_chunks(sk.coeff, sk.rest, motion):
+    for part, chunk in helpers.bake_chunks(sk.coeff, sk.rest, motion, per_key=sk.per_key):
         arrays = {
             "translation": chunk.translation,
             "turn": chunk.turn,
@@ -365,6 +371,7 @@ class _Skinning:
     rest: np.ndarray
     copies: np.ndarray
     parent: np.ndarray | None
+    per_key: int = 1
 
 
 def _skinning(model: BodyModel, content: GlbContent, use_helpers: bool) -> _Skinning:
@@ -396,13 +403,20 @@ def _with_helpers(model: BodyModel, content: GlbContent, four_only: bool) -> _Sk
     fit = helpers.helper_table(model)
     if not len(fit.coeff):
         return None
-    rest = to_y_up(rest_vertices(model, content.phi))[fit.anchor]
+    anchors = to_y_up(rest_vertices(model, content.phi))[fit.anchor]
+    n_p = len(training_poses(model))
+    poses = rig_motion(
+        model, training_poses(model), np.zeros((n_p, 3)), content.phi, np.arange(n_p, dtype=float)
+    )
+    rest = helpers.pivots(fit.coeff, anchors, poses)
     parent = helpers.helper_parents(fit.coeff)
     if four_only:
         none = np.zeros(0, np.int64)
-        return _Skinning(fit.index, fit.weight, fit.coeff, rest, none, parent)
+        return _Skinning(fit.index, fit.weight, fit.coeff, rest, none, parent, content.helper_keys)
     layers = helpers.layered(fit, model.skin_index, model.skin_weight)
-    return _Skinning(layers.index, layers.weight, fit.coeff, rest, layers.copies, parent)
+    return _Skinning(
+        layers.index, layers.weight, fit.coeff, rest, layers.copies, parent, content.helper_keys
+    )
 
 
 def _helper_nodes(
@@ -508,8 +522,8 @@ def _animation(
     samplers: list[dict[str, Any]] = []
     channels: list[dict[str, Any]] = []
 
-    def add(output: int, node: int, path: str) -> None:
-        samplers.append({"input": times, "output": output, "interpolation": "LINEAR"})
+    def add(output: int, node: int, path: str, keys: int = times) -> None:
+        samplers.append({"input": keys, "output": output, "interpolation": "LINEAR"})
         channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": path}})
 
     add(b.accessor(motion.root_positions, "VEC3", FLOAT), root, "translation")
@@ -518,7 +532,11 @@ def _animation(
     if weights.size:
         add(b.accessor(weights.reshape(-1), "SCALAR", FLOAT), n_j, "weights")
     later: list[tuple[str, int, int]] = []
-    n_f = len(motion.times)
+    helper_times = sample_times(motion.times, sk.per_key)
+    n_f = len(helper_times)
+    helper_keys = times
+    if pairs and sk.per_key > 1:
+        helper_keys = b.accessor(helper_times, "SCALAR", FLOAT, minmax=True)
     for h, nodes in enumerate(pairs):
         for name, node, path, kind in (
             ("translation", nodes[0], "translation", "VEC3"),
@@ -528,7 +546,7 @@ def _animation(
             ("inner", nodes[2], "rotation", "VEC4"),
         ):
             acc, view = b.later(n_f, kind)
-            add(acc, node, path)
+            add(acc, node, path, helper_keys)
             later.append((name, h, view))
     return {"name": "capture", "samplers": samplers, "channels": channels}, later
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from monocap.body import BodyModel, effective_pose, lbs, rest_joints, rest_vertices
-from monocap.export.rig import RigMotion, quaternions_xyzw_many
+from monocap.export.rig import RigMotion, quaternions_xyzw_many, samples_between
 
 log = logging.getLogger(__name__)
 
@@ -425,6 +425,37 @@ def blend_matrices(
     return np.einsum("hj,fjab->fhab", coeff, mats)
 
 
+# The pivot's pull toward the helper's anchor vertex, relative to the mean of the pivot
+# problem's eigenvalues: only where the blend leaves a direction free (a hinge's axis).
+PIVOT_RIDGE = 1e-3
+
+
+def pivots(coeff: np.ndarray, anchors: np.ndarray, motion: RigMotion) -> np.ndarray:
+    """(H, 3) the point each helper ``coeff`` (H, J) turns about, Y-up metres: the rest
+    point whose blended position, seen from the helper's parent joint, moves least (least
+    squares over ``motion``'s frames, pulled toward ``anchors`` (H, 3) by
+    :data:`PIVOT_RIDGE`).
+
+    Players interpolate a node's translation linearly; the helper's outer node is
+    translated to where its blend takes this point, so the less that moves the less there
+    is to interpolate: a blend of a joint and its child keeps the child's head fixed in the
+    parent's frame, and turning about it is the nodes' rotation, which players slerp.
+    """
+    glob_rot, glob_pos = motion.global_transforms()
+    blend = blend_matrices(glob_rot, glob_pos, motion.rest_heads, coeff)  # (P, H, 3, 4)
+    parent = helper_parents(coeff)
+    rp = glob_rot[:, parent]
+    m = np.einsum("phba,phbc->phac", rp, blend[..., :3])
+    b = np.einsum("phba,phb->pha", rp, blend[..., 3] - glob_pos[:, parent])
+    dm, db = m - m.mean(axis=0), b - b.mean(axis=0)
+    ata = np.einsum("phab,phac->hbc", dm, dm)
+    atb = -np.einsum("phab,pha->hb", dm, db)
+    lam = PIVOT_RIDGE * np.trace(ata, axis1=1, axis2=2) / 3 + 1e-12
+    eye = np.eye(3)[None]
+    rhs = atb + lam[:, None] * anchors
+    return np.linalg.solve(ata + lam[:, None, None] * eye, rhs[..., None])[..., 0]
+
+
 # Frames baked at a time: the working memory is this many frames' blends and factors,
 # whatever the capture's length.
 BAKE_CHUNK = 256
@@ -460,10 +491,16 @@ def bake(coeff: np.ndarray, rest: np.ndarray, motion: RigMotion) -> HelperMotion
 
 
 def bake_chunks(
-    coeff: np.ndarray, rest: np.ndarray, motion: RigMotion, chunk: int = BAKE_CHUNK
+    coeff: np.ndarray,
+    rest: np.ndarray,
+    motion: RigMotion,
+    chunk: int = BAKE_CHUNK,
+    per_key: int = 1,
 ) -> Iterator[tuple[slice, HelperMotion]]:
     """The three nodes of each helper ``coeff`` (H, J) placed at ``rest`` (H, 3) for
-    ``motion`` (Y-up), ``chunk`` frames at a time: (frames, their :class:`HelperMotion`).
+    ``motion`` (Y-up), ``chunk`` frames at a time: (samples, their :class:`HelperMotion`),
+    sampled ``per_key`` times per key interval as players show the joints there
+    (:func:`monocap.export.rig.samples_between`; sample ``f * per_key`` is key ``f``).
 
     The outer node's local matrix ``L = W_p^-1 A T(rest)`` (``W_p`` the parent joint's world
     transform, ``A`` the blend) has the linear part ``U diag(s) V^T`` (SVD): turn
@@ -477,8 +514,14 @@ def bake_chunks(
     prev_v = np.broadcast_to(np.eye(3), (n_h, 3, 3)).copy()
     prev_q: tuple[np.ndarray, np.ndarray] | None = None
     for f0 in range(0, n_f, chunk):
-        part = slice(f0, min(n_f, f0 + chunk))
-        glob_rot, glob_pos = motion.global_transforms(part)
+        keys = slice(f0, min(n_f, f0 + chunk))
+        sampled = samples_between(motion, keys, per_key) if per_key > 1 else None
+        if sampled is None:
+            part = keys
+            glob_rot, glob_pos = motion.global_transforms(part)
+        else:
+            part = slice(f0 * per_key, f0 * per_key + len(sampled.times))
+            glob_rot, glob_pos = sampled.global_transforms()
         blend = blend_matrices(glob_rot, glob_pos, motion.rest_heads, coeff)  # (C, H, 3, 4)
         rp = glob_rot[:, parent]  # (C, H, 3, 3)
         lin = np.einsum("fhba,fhbc->fhac", rp, blend[..., :3])

@@ -112,6 +112,48 @@ class RigMotion:
         return glob, pos
 
 
+def samples_between(motion: RigMotion, keys: slice, per_key: int) -> RigMotion:
+    """The motion a glTF player shows at ``per_key`` evenly spaced times from each key of
+    ``keys`` to the next (the key itself first; the last key of the motion alone): local
+    rotations slerped (the short way, as players do), root positions and times lerped.
+    Of the keys' motion (``per_key`` 1) the slice itself."""
+    n_f = motion.rotations.shape[0]
+    idx = np.arange(n_f)[keys]
+    nxt = np.minimum(idx + 1, n_f - 1)
+    a, b = motion.rotations[idx], motion.rotations[nxt]
+    rel = np.swapaxes(a, -1, -2) @ b  # (n, J, 3, 3)
+    rotvec = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(*rel.shape[:2], 3)
+    keep = np.ones((len(idx), per_key), bool)
+    keep[idx == n_f - 1, 1:] = False  # past the last key there is nothing to play
+    rots, roots, times = [], [], []
+    for i in range(per_key):
+        u = i / per_key
+        turn = Rotation.from_rotvec((u * rotvec).reshape(-1, 3)).as_matrix()
+        rots.append(a @ turn.reshape(rel.shape))
+        roots.append((1 - u) * motion.root_positions[idx] + u * motion.root_positions[nxt])
+        times.append((1 - u) * motion.times[idx] + u * motion.times[nxt])
+    flat = keep.ravel()
+    return RigMotion(
+        names=motion.names,
+        parents=motion.parents,
+        rest_heads=motion.rest_heads,
+        offsets=motion.offsets,
+        rotations=np.stack(rots, axis=1).reshape(-1, *a.shape[1:])[flat],
+        root_positions=np.stack(roots, axis=1).reshape(-1, 3)[flat],
+        times=np.stack(times, axis=1).reshape(-1)[flat],
+    )
+
+
+def sample_times(times: np.ndarray, per_key: int) -> np.ndarray:
+    """The times (seconds) of :func:`samples_between` over all keys at ``times`` (F,)."""
+    times = np.asarray(times, np.float64)
+    if len(times) < 2 or per_key == 1:
+        return times
+    u = np.arange(per_key) / per_key
+    inner = (1 - u) * times[:-1, None] + u * times[1:, None]
+    return np.append(inner.ravel(), times[-1])
+
+
 def rest_skeleton(model: BodyModel, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rest heads (J, 3) and offsets (J, 3) in Y-up metres for shape phi (S,)."""
     heads = to_y_up(rest_joints(model, phi))

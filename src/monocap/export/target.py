@@ -240,6 +240,8 @@ def export_work(
                 max_influences=max_influences,
                 helpers=max_influences is not None,
                 helper_four=True,
+                # Blender bakes the FBX's animation on whole frames: keys between are lost.
+                helper_keys=1,
             )
             blob = glb.glb_bytes(model, content)
             span = seq.frames[-1] - seq.frames[0] + 1
@@ -447,6 +449,7 @@ def _glb_content(
     max_influences: int | None,
     helpers: bool,
     helper_four: bool = False,
+    helper_keys: int = glb.HELPER_KEYS,
 ) -> glb.GlbContent:
     """What the ``.glb`` of ``seq`` holds (the FBX is made from it too)."""
     times = (seq.frames - seq.frames[0]) / fps
@@ -468,6 +471,7 @@ def _glb_content(
         theta=seq.theta,
         helpers=helpers,
         helper_four=helper_four,
+        helper_keys=helper_keys,
     )
 
 
