@@ -31,7 +31,11 @@ stretches of the test takes, against the interpolated joints' full skinning.
 on the first take of each CMU *validation* subject: the table ``TARGET_M`` was chosen from.
 The file size and export time of a 300-frame ``.glb`` with and without helpers are printed.
 
-``python tools/influence_error.py [--cmu DIR] [--choose | --between] [--write]``:
+``--fbx`` (with ``--cmu``, in the environment with bpy) measures the ``--max-influences 4``
+FBX through Blender; ``--cost`` prints only the size and time table.
+
+``python tools/influence_error.py [--cmu DIR] [--choose | --between | --fbx | --cost]
+[--validation] [--helper-keys K[,K...]] [--write]``:
 ``--write`` puts the tables into docs/export.md between their markers.
 """
 
@@ -249,7 +253,7 @@ def cost_table(n_frames: int = 300) -> str:
     sigma = np.stack([p.sigma for p in seq])
     lines = [
         f"| `.glb` of {n_frames} frames | file (MB) | animation per frame (kB) "
-        "| export time (s, shared machine) |",
+        "| export CPU time (s) |",
         "|---|---|---|---|",
     ]
     for label, helpers in (("plain influences (`--no-helpers`)", False), ("with helpers", True)):
@@ -258,9 +262,11 @@ def cost_table(n_frames: int = 300) -> str:
             content = glb.GlbContent(
                 rig_motion_slice(motion, f), sigma[:f], seq[0].phi, {}, helpers=helpers
             )
-            start = time.perf_counter()
+            # CPU time of this process: wall time on a shared machine says more of the
+            # others' load than of the export.
+            start = time.process_time()
             sizes.append(len(glb.glb_bytes(model, content)))
-            elapsed = time.perf_counter() - start
+            elapsed = time.process_time() - start
         per_frame = (sizes[1] - sizes[0]) / (n_frames - 1) / 1000
         lines.append(f"| {label} | {sizes[1] / 1e6:.2f} | {per_frame:.1f} | {elapsed:.1f} |")
     return "\n".join(lines)
@@ -475,25 +481,33 @@ def main() -> None:
     ap.add_argument("--choose", action="store_true", help="the target choice on validation")
     ap.add_argument("--between", action="store_true", help="between keys")
     ap.add_argument("--fbx", action="store_true", help="the 4-influence FBX through Blender")
+    ap.add_argument("--cost", action="store_true", help="only the helpers' size and time")
     ap.add_argument(
         "--validation", action="store_true", help="with --between: the validation subjects"
     )
     ap.add_argument(
-        "--helper-keys", type=int, default=glb.HELPER_KEYS, help="with --between: per interval"
+        "--helper-keys",
+        default=str(glb.HELPER_KEYS),
+        help="with --between: helper keys per key interval, or several (1,2): one table",
     )
     args = ap.parse_args()
     if (args.choose or args.between or args.fbx) and args.cmu is None:
         ap.error("--choose, --between and --fbx need --cmu")
     if args.choose:
         out = {"helper-choice": choice_table(args.cmu)}
+    elif args.cost:
+        out = {"helper-cost": cost_table()}
     elif args.fbx:
         name = "fbx-four-validation" if args.validation else "fbx-four"
         out = {name: fbx_table(args.cmu, validation=args.validation)}
     elif args.between:
         name = "between-keys-validation" if args.validation else "between-keys"
-        out = {
-            name: between_table(args.cmu, validation=args.validation, helper_keys=args.helper_keys)
-        }
+        tables = [
+            between_table(args.cmu, validation=args.validation, helper_keys=int(k))
+            for k in args.helper_keys.split(",")
+        ]
+        # One header, then each setting's rows.
+        out = {name: "\n".join([tables[0]] + [t.split("\n", 2)[2] for t in tables[1:]])}
     else:
         out = {"influence-table": table(cmu=args.cmu), "helper-cost": cost_table()}
     for name, text in out.items():

@@ -166,13 +166,14 @@ def test_four_influence_reader_and_all_sets_reader(chain, amp) -> None:
 
 def test_between_keys_the_helpers_follow_the_joints(chain) -> None:
     """Players interpolate every node between keys: the helper nodes' factors are kept
-    continuous, so the mesh between keys stays on the one the interpolated joints give."""
+    continuous, so the mesh between keys (here between the helpers' own keys too) stays on
+    the one the interpolated joints give."""
     phi = np.zeros(2)
     theta = smooth_motion(chain, 12, 0.5)
     doc, blob = write(chain, theta, phi)
     plain_doc, plain_blob = write(chain, theta, phi, helpers=False)
     times = key_times(doc, blob)
-    for t in (times[:-1] + times[1:]) / 2:
+    for t in np.concatenate([0.75 * times[:-1] + 0.25 * times[1:], (times[:-1] + times[1:]) / 2]):
         with_helpers = skinned_vertices(doc, blob, t)
         plain = skinned_vertices(plain_doc, plain_blob, t)
         assert np.linalg.norm(with_helpers - plain, axis=1).max() < 0.5e-3

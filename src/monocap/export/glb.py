@@ -52,8 +52,11 @@ SKIN_COLOR = [0.80, 0.62, 0.52, 1.0]
 MESH_NODE, MESH_NAME, CAMERA_NAME = "capture", "body", "capture_camera"
 # Helper joints' node names (docs/export.md): the skin joint, its scaled parent, joint copies.
 HELPER_PREFIX = "helper_"
-# Helper keys per key interval by default (GlbContent.helper_keys).
-HELPER_KEYS = 1
+# Helper keys per key interval by default (GlbContent.helper_keys): chosen on the CMU
+# validation takes between keys (tools/influence_error.py --between --validation): 1 key
+# left the helpers up to 3.5 mm off the interpolated joints' skinning at 30 fps, 2 keep
+# them within 1.3 mm (docs/export.md).
+HELPER_KEYS = 2
 # Capture frames the fitted influences are fitted on besides the generic poses (evenly spaced).
 FIT_FRAMES = 64
 

@@ -420,9 +420,20 @@ def blend_matrices(
 ) -> np.ndarray:
     """(F, H, 3, 4) affine blends ``sum_j c_hj [R_j | x_j - R_j h_j]`` of the joints' skinning
     matrices, from global rotations (F, J, 3, 3), posed heads (F, J, 3) and rest heads (J, 3)."""
-    trans = glob_pos - np.einsum("fjab,jb->fja", glob_rot, rest_heads)
+    n_f, n_j = glob_rot.shape[:2]
+    trans = glob_pos - (glob_rot @ rest_heads[:, :, None])[..., 0]
     mats = np.concatenate([glob_rot, trans[..., None]], axis=-1)  # (F, J, 3, 4)
-    return np.einsum("hj,fjab->fhab", coeff, mats)
+    flat = np.swapaxes(mats, 0, 1).reshape(n_j, -1)  # (J, F * 12): one matrix product
+    return np.swapaxes((coeff @ flat).reshape(len(coeff), n_f, 3, 4), 0, 1)
+
+
+def _det3(m: np.ndarray) -> np.ndarray:
+    """Determinants of (..., 3, 3) matrices, written out (cheaper than LU for 3x3)."""
+    return (
+        m[..., 0, 0] * (m[..., 1, 1] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 1])
+        - m[..., 0, 1] * (m[..., 1, 0] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 0])
+        + m[..., 0, 2] * (m[..., 1, 0] * m[..., 2, 1] - m[..., 1, 1] * m[..., 2, 0])
+    )
 
 
 # The pivot's pull toward the helper's anchor vertex, relative to the mean of the pivot
@@ -523,15 +534,17 @@ def bake_chunks(
             part = slice(f0 * per_key, f0 * per_key + len(sampled.times))
             glob_rot, glob_pos = sampled.global_transforms()
         blend = blend_matrices(glob_rot, glob_pos, motion.rest_heads, coeff)  # (C, H, 3, 4)
-        rp = glob_rot[:, parent]  # (C, H, 3, 3)
-        lin = np.einsum("fhba,fhbc->fhac", rp, blend[..., :3])
-        if (np.linalg.det(lin) <= 1e-6).any():
+        rp_t = np.swapaxes(glob_rot[:, parent], -1, -2)  # (C, H, 3, 3) parents' inverses
+        lin = rp_t @ blend[..., :3]
+        if (_det3(lin) <= 1e-6).any():
             raise BlendCollapse("a helper's blend collapses (its joints turn opposite ways)")
-        moved = np.einsum("fhab,hb->fha", blend[..., :3], rest) + blend[..., 3]
-        trans = np.einsum("fhba,fhb->fha", rp, moved - glob_pos[:, parent])
-        u, s, vt = np.linalg.svd(lin)
-        turn = u @ vt
-        v = np.swapaxes(vt, -1, -2).copy()
+        moved = (blend[..., :3] @ rest[:, :, None])[..., 0] + blend[..., 3]
+        trans = (rp_t @ (moved - glob_pos[:, parent])[..., None])[..., 0]
+        # Polar factors from the eigen-decomposition of lin^T lin = V diag(s^2) V^T (a
+        # symmetric 3x3 problem, cheaper than the SVD): turn = lin V diag(1/s) V^T.
+        lam, v = np.linalg.eigh(np.swapaxes(lin, -1, -2) @ lin)
+        s = np.sqrt(np.maximum(lam, 1e-300))
+        turn = lin @ (v / s[..., None, :]) @ np.swapaxes(v, -1, -2)
         for f in range(len(v)):
             v[f], s[f] = _align(v[f], s[f], prev_v)
             prev_v = v[f]
@@ -567,6 +580,9 @@ _SIGNED = np.array(
     ]
 )
 _SIGNED_DET = np.round(np.linalg.det(_SIGNED))
+_SIGNED_FLAT = _SIGNED.reshape(len(_SIGNED), 9).T  # (9, 48): scores as one product
+# Column c of v @ m is column _SIGNED_SOURCE[m, c] of v (signed): s permutes alike.
+_SIGNED_SOURCE = np.argmax(np.abs(_SIGNED), axis=1)
 _DEGENERATE = 1e-7  # singular values this close are one (relative): their axes are free
 
 
@@ -575,20 +591,27 @@ def _align(v: np.ndarray, s: np.ndarray, prev_v: np.ndarray) -> tuple[np.ndarray
     rewritten as the proper rotation nearest the previous frame's axes: a signed
     permutation of the columns (``s`` permuted alike), then in repeated values a rotation
     of their axes onto the previous ones. The stretch they make is unchanged."""
-    score = np.einsum("mcb,hcb->hm", _SIGNED, np.swapaxes(v, 1, 2) @ prev_v)
-    dv = np.sign(np.linalg.det(v))
-    ok = dv[:, None] * _SIGNED_DET > 0
-    m = _SIGNED[np.argmax(np.where(ok, score, -np.inf), axis=1)]
-    out_v = v @ m
-    out_s = np.einsum("hc,hcb->hb", s, np.abs(m))
-    for a, b in ((0, 1), (1, 2), (0, 2)):
-        tie = np.abs(out_s[:, a] - out_s[:, b]) <= _DEGENERATE * out_s.max(axis=1)
-        for i in np.flatnonzero(tie):
+    n_h = len(v)
+    score = (np.swapaxes(v, 1, 2) @ prev_v).reshape(n_h, 9) @ _SIGNED_FLAT
+    ok = (_det3(v) > 0)[:, None] == (_SIGNED_DET > 0)[None, :]
+    pick = np.argmax(np.where(ok, score, -np.inf), axis=1)
+    out_v = v @ _SIGNED[pick]
+    out_s = np.take_along_axis(s, _SIGNED_SOURCE[pick], axis=1)
+    top = _DEGENERATE * out_s.max(axis=1)
+    tied = (
+        (np.abs(out_s[:, 0] - out_s[:, 1]) <= top)
+        | (np.abs(out_s[:, 1] - out_s[:, 2]) <= top)
+        | (np.abs(out_s[:, 0] - out_s[:, 2]) <= top)
+    )
+    for i in np.flatnonzero(tied):
+        for a in range(3):
             cols = [
                 c
                 for c in range(3)
                 if abs(out_s[i, c] - out_s[i, a]) <= _DEGENERATE * out_s[i].max()
             ]
+            if len(cols) < 2:
+                continue
             uu, _, ww = np.linalg.svd(out_v[i][:, cols].T @ prev_v[i][:, cols])
             z = uu @ ww
             if np.linalg.det(z) < 0:

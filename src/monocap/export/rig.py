@@ -237,9 +237,36 @@ def quaternions_xyzw_many(rot: np.ndarray) -> np.ndarray:
     n_f, n = rot.shape[:2]
     if not n_f or not n:
         return np.zeros((n_f, n, 4))
-    q = Rotation.from_matrix(rot.reshape(-1, 3, 3)).as_quat().reshape(n_f, n, 4)
+    q = matrix_quaternions(rot.reshape(-1, 3, 3)).reshape(n_f, n, 4)
     # Flip each key to a positive dot product with the (flipped) one before it.
     step = np.sign(np.einsum("fnc,fnc->fn", q[1:], q[:-1]))
     step[step == 0] = 1.0
     flip = np.concatenate([np.ones((1, n)), np.cumprod(step, axis=0)])
     return q * flip[..., None]
+
+
+def matrix_quaternions(m: np.ndarray) -> np.ndarray:
+    """Unit quaternions (N, 4) x, y, z, w of rotation matrices ``m`` (N, 3, 3), by the
+    largest of the four diagonal combinations (Shepperd's method: well conditioned for
+    every rotation), in numpy for the many helper keys."""
+    m = np.asarray(m, np.float64)
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    cand = np.stack([m00 + m11 + m22, m00 - m11 - m22, m11 - m00 - m22, m22 - m00 - m11], 1)
+    pick = np.argmax(cand, axis=1)
+    r = 0.5 * np.sqrt(np.maximum(1.0 + cand[np.arange(len(m)), pick], 1e-300))  # >= 0.5
+    inv = 0.25 / r
+    a = m[:, 2, 1] - m[:, 1, 2]
+    b = m[:, 0, 2] - m[:, 2, 0]
+    c = m[:, 1, 0] - m[:, 0, 1]
+    xy, xz, yz = m[:, 0, 1] + m[:, 1, 0], m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1]
+    q = np.empty((len(m), 4))
+    by = [
+        (r, a * inv, b * inv, c * inv),  # w largest: (w, x, y, z)
+        (a * inv, r, xy * inv, xz * inv),
+        (b * inv, xy * inv, r, yz * inv),
+        (c * inv, xz * inv, yz * inv, r),
+    ]
+    for k, (w, x, y, z) in enumerate(by):
+        sel = pick == k
+        q[sel] = np.stack([x[sel], y[sel], z[sel], w[sel]], 1)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
