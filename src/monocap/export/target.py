@@ -323,17 +323,16 @@ def _export_people(
     for k, (p, seq) in enumerate(zip(people, seqs, strict=True)):
         # One capture camera for the file: the first character's.
         size = meta.image_size if k == 0 else (0, 0)
-        blob, _ = _encode(
-            "glb",
+        content = _glb_content(
             model,
             seq,
-            meta.camera,
-            rate,
-            size,
-            opts["max_influences"],
-            assumed,
+            cam=meta.camera,
+            fps=rate,
+            image_size=size,
+            max_influences=opts["max_influences"],
             helpers=opts["helpers"],
         )
+        blob = glb.glb_bytes(model, content)
         parts.append((p, blob, (int(seq.frames[0]) - t0) / rate))
     out = Path(target)
     try:
