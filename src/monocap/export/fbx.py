@@ -7,8 +7,11 @@ a Python module, ``pip install 'monocap[blender]'``, Python 3.11) it builds the 
 capture's, and lets ``bpy.ops.export_scene.fbx`` write the file:
 
 - armature object ``capture`` with the 104 bones (exported names, ``wrist_L``), the mesh
-  ``body`` skinned by all its influences (or the fitted ``max_influences``) with 52 shape
-  keys named as ARKit's blendshapes, and the capture camera;
+  ``body`` skinned by all its influences, with 52 shape keys named as ARKit's blendshapes,
+  and the capture camera; with ``max_influences`` of four or more (below the model's),
+  also the helper joints as bones (:mod:`monocap.export.helpers`) and each vertex skinned
+  by its four influences through them, for readers of four (Unity at 4 bones); fewer, the
+  best that many of the vertex's own joints;
 - the animation baked at every frame from the first to the last exported one (FBX keys
   frames, so gaps are interpolated, as in BVH), no key reduction;
 - FBX axes -Z forward, Y up, metres with unit scale applied (what Unity and Unreal read
