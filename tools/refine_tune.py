@@ -25,12 +25,20 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-from acc_common import linked_work, stage_predictions
+# One BLAS thread, set before numpy loads: the window's products (a few hundred rows by
+# 72 columns) and its banded solve took 10-70x the CPU time with OpenBLAS's threads on
+# the shared 2-core machine (one window evaluation 1.34 s against 0.13 s), and the
+# benchmark (bench/refine.py) measures one thread too.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402  (after the thread count)
+from acc_common import linked_work, stage_predictions  # noqa: E402
 
 GT_METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "root_error_mm", "accel_error_mm")
 STAGES = ("fit", "butterworth", "refine")

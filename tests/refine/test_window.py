@@ -115,3 +115,98 @@ def test_a_person_switch_is_a_jump_of_the_projected_root_by_half_a_body_box():
     # A depth change alone moves nothing in the image.
     assert not switched(a, _frame_at([0.0, 0.0, 5.0]), 0.5)
     assert switched(a, _frame_at([0.0, 0.0, -1.0]), 0.5)  # behind the camera: no join
+
+
+@pytest.fixture(scope="module")
+def small_window():
+    """A 5-frame window on the default model: noisy synthetic measurements (hands and face
+    included), a pair term between every two frames, all frames free."""
+    from monocap.body import BodyParams, load_body_model
+    from monocap.body.keypoints import JacobianPlan, vertex_point_set
+    from monocap.fit.model import KeypointModel
+    from monocap.fit.objective import build_problem
+    from monocap.fit.synthetic import synthetic_measurements
+    from monocap.refine.pairs import PairFlow
+    from monocap.refine.window import WindowProblem, linearise_vertices
+
+    model = load_body_model()
+    km = KeypointModel(model)
+    layout = km.layout(("body",), translation=True)
+    cam = (900.0, 900.0, 320.0, 240.0)
+    rng = np.random.default_rng(3)
+    ids = np.arange(0, model.n_vertices, 97)[:40]
+    plan = JacobianPlan.build(model, vertex_point_set(model, ids), layout)
+    joints = list(layout.joints)
+    base, problems, lins = [], [], []
+    for f in range(5):
+        p = BodyParams.zeros(model)
+        theta = p.theta.copy()
+        theta[joints] += rng.normal(0, 0.15, (len(joints), 3))
+        truth = p.replace(theta=theta, t=np.array([0.02 * f, 0.1, 3.0]))
+        meas = synthetic_measurements(km, truth, cam, rng, noise_px=3.0, noise_deg=8.0)
+        problems.append(build_problem(meas, cam, model.prior, (640, 480)))
+        jitter = theta.copy()
+        jitter[joints] += rng.normal(0, 0.05, (len(joints), 3))
+        base.append(truth.replace(theta=jitter, t=truth.t + rng.normal(0, 0.02, 3)))
+        lins.append(linearise_vertices(km, layout, plan, base[-1], cam))
+    pairs = [
+        PairFlow(np.arange(len(ids)), rng.normal(0, 4.0, (len(ids), 2)), True, False, 2.0, 0.1)
+        for _ in range(4)
+    ]
+    wp = WindowProblem(
+        base=base,
+        problems=problems,
+        pairs=pairs,
+        vertices=lins,
+        joined=np.ones(4, bool),
+        solve=np.ones(5, bool),
+        fps=24.0,
+        anchors=[km.keypoints(b)[km.slices["body"]] + 0.01 for b in base],
+    )
+    return km, layout, wp
+
+
+OFF = {
+    "keypoints": 0.0,
+    "pof": 0.0,
+    "prior": 0.0,
+    "root": 0.0,
+    "tex": 0.0,
+    "accel_rot": 0.0,
+    "accel_root": 0.0,
+}
+ONE_TERM = {
+    "keypoints": {"keypoints": 1.0},
+    "pof": {"pof": 7500.0},
+    "prior": {"prior": 100.0},
+    "root": {"root": 0.05},
+    "joints3d": {"joints3d": 0.5},
+    "tex": {"tex": 18.0},
+    "accel": {"accel_rot": 6e5, "accel_root": 90.0},
+    "accel_points": {"accel_points": 30.0},
+    "hand_2d": {"keypoints_hand": 1.0},
+    "face_2d": {"keypoints_face": 1.0},
+    "hand_pof": {"pof_hand": 2500.0},
+}
+
+
+@pytest.mark.parametrize("term", sorted(ONE_TERM))
+def test_window_gradient_matches_finite_differences_of_its_cost(small_window, term):
+    """Each term alone (robust ones through IRLS): the normal equations' gradient g = J^T r
+    is the derivative of the cost the solver compares."""
+    from monocap.refine.window import WindowSolver, WindowWeights
+
+    km, layout, wp = small_window
+    solver = WindowSolver(km, layout, WindowWeights(**{**OFF, **ONE_TERM[term]}))
+    x = np.stack([layout.pack(b) for b in wp.base])
+    x = x + np.random.default_rng(4).normal(0, 0.01, x.shape)
+    at = solver.evaluate(wp, x)
+    assert at.cost > 0
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        d = rng.normal(size=x.shape)
+        eps = 1e-6
+        num = (solver.evaluate(wp, x + eps * d).cost - solver.evaluate(wp, x - eps * d).cost) / (
+            2 * eps
+        )
+        assert num == pytest.approx(float((at.g * d).sum()), rel=1e-4, abs=1e-8)

@@ -78,7 +78,10 @@ def refine(
         n_vertices=o.vertices,
         segmentation=o.segmentation,
         weights=replace(
-            w, accel_rot=w.accel_rot * o.smoothness, accel_root=w.accel_root * o.smoothness
+            w,
+            accel_rot=w.accel_rot * o.smoothness,
+            accel_root=w.accel_root * o.smoothness,
+            accel_points=w.accel_points * o.smoothness,
         ),
     )
     kmodel = KeypointModel(load_body_model(o.model, o.model_dir))

@@ -3,9 +3,11 @@
 Unknowns: per frame the body joints' rotations (axis-angle) and the translation, x_f (P,).
 Terms, all as least-squares residuals:
 
-* ``keypoints`` per frame: the fit's body and foot 2D keypoint terms (reference pixels,
-  confidence-weighted) under a pseudo-Huber loss, so a detector's outlier pulls with a
-  bounded force; ``pof``: the fit's body POF term; ``prior``: the fit's body pose prior.
+* ``keypoints`` per frame: the fit's body stage's data terms with its weights (body and
+  foot 2D keypoints in reference pixels, confidence-weighted; the hands through their
+  palms, 2D and POFs; the face's 2D keypoints), plain least squares as in the fit (an
+  optional pseudo-Huber, ``robust_px``); ``pof``: the fit's body POF term; ``prior``: the
+  fit's body pose prior. Without the temporal terms the window's minimum is the fit's.
 * ``root`` per frame: the translation against the fit's, in centimetres: the fit's root
   keeps pulling, so the window cannot drift away with the flow; ``joints3d`` per frame:
   the body keypoints (camera coordinates, cm) against the fit's, the same anchor for the
@@ -18,7 +20,9 @@ Terms, all as least-squares residuals:
   every LM evaluation was two thirds of the solver's time.
 * ``accel`` per interior frame: the manifold second difference of every body joint's
   rotation (:func:`monocap.refine.so3.accel`) and the second difference of the
-  translation (cm), scaled by (fps / 30)^2 so the weights mean the same at any frame rate.
+  translation (cm); ``accel_points``: the second difference of the body keypoints
+  relative to the hips' midpoint (cm), what the acceleration error measures; all scaled
+  by (fps / 30)^2 so the weights mean the same at any frame rate.
 
 The Jacobian is block-banded (a frame couples to its two neighbours on each side through
 the acceleration), so the normal equations are solved in LAPACK's banded form
@@ -42,30 +46,48 @@ from monocap.fit import projection, terms
 from monocap.fit.model import KeypointModel
 from monocap.fit.names import Term
 from monocap.fit.objective import FrameProblem, frame_residuals
+from monocap.fit.solver import PALM_KEYPOINTS as _PALM_KP
+from monocap.fit.solver import PALM_PARTS as _PALM_PARTS
+from monocap.fit.upper_body import HIPS
 from monocap.refine import so3
 from monocap.refine.pairs import PairFlow
 
 CM = 100.0  # metres -> centimetres: root and its acceleration
 DATA_TERMS = frozenset({Term.body_2d, Term.L_foot_2d, Term.R_foot_2d, Term.body_pof})
+# The body stages see the hands through their palms (monocap.fit.solver), as here.
+PALM_KEYPOINTS = {"L_hand": _PALM_KP, "R_hand": _PALM_KP}
+PALM_PARTS = {"L_hand": _PALM_PARTS, "R_hand": _PALM_PARTS}
 
 
 @dataclass(frozen=True)
 class WindowWeights:
     """Weights of the window objective (module docstring); squared-residual units."""
 
-    keypoints: float = 1.0  # body and feet 2D, per keypoint (reference px^2), as the fit
-    robust_px: float = 8.0  # pseudo-Huber scale of the 2D terms, reference px
-    # A third of the fit's POF weight, half its prior's: on the validation sequences the
-    # fit's own 22500 gave 1.8 mm better PA-MPJPE but 10 % more 2D distance, and on the
-    # evidence sequence (tests/refine, 5-degree POF noise) 5 mm worse MPJPE than the fit.
-    pof: float = 7500.0
-    prior: float = 100.0
+    # The data terms are the fit's own body stage, with its weights: the body and feet 2D
+    # (per keypoint, reference px^2), the hands through their palms (2D and POFs), the
+    # face's 2D keypoints, the body POFs and the pose prior. Re-solved without any temporal
+    # term they give back the fit (validation: PA-MPJPE 65.4 against 65.5 mm), so whatever
+    # refine changes is the smoothing's doing; the last session's reduced POF and prior
+    # weights, robust 2D loss and missing hand and face terms cost 2.1 mm PA-MPJPE even
+    # without smoothing (docs/refine.md, third round).
+    keypoints: float = 1.0
+    keypoints_hand: float = 1.0
+    keypoints_face: float = 1.0
+    pof: float = 22500.0
+    pof_hand: float = 2500.0
+    prior: float = 200.0
+    # pseudo-Huber scale of the 2D terms, reference px; 0: plain least squares, the fit's
+    robust_px: float = 0.0
     root: float = 0.05  # per cm^2 of translation from the fit's
     joints3d: float = 0.0  # per cm^2 of each body keypoint from the fit's (camera frame)
     tex: float = 18.0  # the mean over a pair's vertices counts like this many keypoints
     tex_robust_px: float = 3.0
-    accel_rot: float = 6.0e5  # per rad^2 of second difference at 30 fps
+    accel_rot: float = 6.0e4  # per rad^2 of second difference at 30 fps
     accel_root: float = 90.0  # per cm^2 of second difference at 30 fps
+    # per cm^2 of second difference of each body keypoint relative to the hips' midpoint at
+    # 30 fps: what the acceleration error measures. A rotation's acceleration weighs every
+    # joint alike, so it smoothed the limbs' real swings as hard as the spine's jitter.
+    accel_points: float = 100.0
     max_iter: int = 12
     ftol: float = 1e-4
 
@@ -82,8 +104,8 @@ class WindowResult:
 
 def _robust(r: np.ndarray, jac: np.ndarray, delta: float, dim: int = 2):
     """IRLS pseudo-Huber on ``dim``-vectors: scaled (r, J) and the rho cost sum."""
-    if r.size == 0:
-        return r, jac, 0.0
+    if r.size == 0 or delta <= 0:  # a term of weight 0: its rows are zero
+        return r, jac, float(r @ r)
     e = r.reshape(-1, dim)
     s2 = np.einsum("kd,kd->k", e, e) / delta**2
     root = np.sqrt(1.0 + s2)
@@ -132,6 +154,16 @@ class Blocks:
         diag = ab[u].copy()
         ab[u] += lam * np.maximum(diag, 1e-6) + 1e-9
         return -solveh_banded(ab, self.g.reshape(-1), check_finite=False).reshape(n_f, p)
+
+
+def _hip_relative(points: np.ndarray, d_points: np.ndarray, rows: slice):
+    """Body keypoints relative to the hips' midpoint, flat ``(3B,)`` m, and their Jacobian
+    ``(3B, P)``, from ``points (K, 3)`` and ``d_points (K, 3, P)``."""
+    body, d_body = points[rows], d_points[rows]
+    hips = list(HIPS)
+    rel = body - body[hips].mean(axis=0)
+    d_rel = d_body - d_body[hips].mean(axis=0)
+    return rel.reshape(-1), d_rel.reshape(-1, d_points.shape[-1])
 
 
 @dataclass(frozen=True)
@@ -197,13 +229,31 @@ class WindowSolver:
         self.layout = layout
         self.w = weights
         self.rot_joints = np.asarray(layout.joints, np.int64)
+        include = set(DATA_TERMS)
+        for side in ("L", "R"):
+            if weights.keypoints_hand > 0:
+                include.add(Term(f"{side}_hand_2d"))
+            if weights.pof_hand > 0:
+                include.add(Term(f"{side}_hand_pof"))
+        if weights.keypoints_face > 0:
+            include.add(Term.face_2d)
+        self.include = frozenset(include)
+
+    def _weight_2d(self, name: str) -> float:
+        """The weight of the 2D term ``name`` (its robust scale grows with its root)."""
+        if "hand" in name:
+            return self.w.keypoints_hand
+        return self.w.keypoints_face if name == Term.face_2d else self.w.keypoints
 
     def _frame_problem(self, problem: FrameProblem) -> FrameProblem:
         w = self.w
         weights = terms.Weights(
             keypoints_body=w.keypoints,
             keypoints_foot=w.keypoints,
+            keypoints_hand=w.keypoints_hand,
+            keypoints_face=w.keypoints_face,
             pof_body=w.pof,
+            pof_hand=w.pof_hand,
             prior_body=w.prior,
             prior_hand=0.0,
         )
@@ -215,14 +265,21 @@ class WindowSolver:
         n_f, p = x.shape
         blocks = Blocks(n_f, p)
         params = [lay.unpack(x[f], wp.base[f]) for f in range(n_f)]
+        relative: list[tuple[np.ndarray, np.ndarray] | None] = [None] * n_f
         for f in range(n_f):
             if not wp.solve[f]:
                 continue
             prob = self._frame_problem(wp.problems[f])
             mk = self.kmodel.evaluate(params[f], lay)
-            for res in frame_residuals(prob, mk, lay, params[f], include=DATA_TERMS):
+            if w.accel_points > 0:
+                relative[f] = _hip_relative(mk.points, mk.d_points, mk.slices["body"])
+            residuals = frame_residuals(
+                prob, mk, lay, params[f], PALM_KEYPOINTS, PALM_PARTS, include=self.include
+            )
+            for res in residuals:
                 if res.name.endswith("_2d"):
-                    r, jac, rho = _robust(res.r, res.jac, w.robust_px * np.sqrt(w.keypoints))
+                    scale = w.robust_px * np.sqrt(self._weight_2d(res.name))
+                    r, jac, rho = _robust(res.r, res.jac, scale)
                     blocks.add((f,), r, [jac], rho)
                 else:
                     blocks.add((f,), res.r, [res.jac])
@@ -255,7 +312,21 @@ class WindowSolver:
             ja, jb = jab[:, :p] * wp.solve[f], jab[:, p:] * wp.solve[f + 1]
             blocks.add((f, f + 1), r, [ja, jb], rho)
         self._accel(wp, params, blocks)
+        if w.accel_points > 0:
+            self._accel_points(wp, relative, blocks)
         return blocks
+
+    def _accel_points(self, wp: WindowProblem, relative: list, blocks: Blocks) -> None:
+        """The ``accel_points`` term: second differences of the hip-relative body keypoints
+        (cm), times (fps / 30)^2, over frames joined in one shot."""
+        sp = np.sqrt(self.w.accel_points) * CM * (wp.fps / 30.0) ** 2
+        for m in range(1, len(relative) - 1):
+            trio = relative[m - 1 : m + 2]
+            if not (wp.joined[m - 1] and wp.joined[m]) or any(q is None for q in trio):
+                continue
+            r = sp * (trio[0][0] - 2.0 * trio[1][0] + trio[2][0])
+            jacs = [sp * c * q[1] for c, q in zip((1.0, -2.0, 1.0), trio, strict=True)]
+            blocks.add((m - 1, m, m + 1), r, jacs)
 
     def _accel(self, wp: WindowProblem, params: list[BodyParams], blocks: Blocks) -> None:
         n_f = len(params)
