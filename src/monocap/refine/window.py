@@ -66,9 +66,9 @@ class WindowWeights:
     # The data terms are the fit's own body stage, with its weights: the body and feet 2D
     # (per keypoint, reference px^2), the hands through their palms (2D and POFs), the
     # face's 2D keypoints, the body POFs and the pose prior. Re-solved without any temporal
-    # term they give back the fit (validation: PA-MPJPE 65.4 against 65.5 mm), so whatever
+    # term they give back the fit (validation: PA-MPJPE 64.8 against 64.9 mm), so whatever
     # refine changes is the smoothing's doing; the last session's reduced POF and prior
-    # weights, robust 2D loss and missing hand and face terms cost 2.1 mm PA-MPJPE even
+    # weights, robust 2D loss and missing hand and face terms cost 2.5 mm PA-MPJPE even
     # without smoothing (docs/refine.md, third round).
     keypoints: float = 1.0
     keypoints_hand: float = 1.0
