@@ -49,6 +49,22 @@ def test_video_source_streams_selected_frames(video: Path):
     assert blue == pytest.approx([10 + 21, 10 + 49, 10 + 56], abs=4)
 
 
+def test_windows_read_one_after_another_are_the_frames_of_one_read(video: Path):
+    # Each iteration goes on where the previous complete one stopped (refine's windows);
+    # one that starts earlier, or follows an abandoned one, opens the video anew.
+    def index_of(frame: Frame) -> int:
+        return round((float(np.median(frame.image[30:, :, 0])) - 10) / 7)
+
+    src = open_source(video)
+    windows = [[0, 1, 2], [2, 3, 5], [6, 9], [4, 8], [15, 16, 17]]
+    for window in windows:
+        assert [index_of(f) for f in src.iter_frames(window)] == window
+    partial = src.iter_frames([10, 11, 12])
+    assert index_of(next(partial)) == 10
+    partial.close()
+    assert [index_of(f) for f in src.iter_frames([11, 13])] == [11, 13]
+
+
 def test_video_past_the_end_yields_frame_errors(video: Path):
     src = open_source(video)
     items = list(src.iter_frames([19, 25]))

@@ -12,6 +12,7 @@ import hashlib
 import logging
 import math
 import re
+import threading
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -225,6 +226,9 @@ def count_video_frames(path: Path) -> int:
     return n
 
 
+_KEPT_LOCK = threading.Lock()  # VideoSource's kept capture, taken and left by iterations
+
+
 class VideoSource(FrameSource):
     """A video file decoded by OpenCV, streamed; skipped frames are grabbed, not decoded."""
 
@@ -265,12 +269,10 @@ class VideoSource(FrameSource):
         wanted = sorted(set(indices))
         if not wanted:
             return
-        cap = cv2.VideoCapture(str(self.path))
-        if not cap.isOpened():
-            raise SourceUnreadable(f"cannot open video {self.path}")
+        cap, pos = self._capture(wanted[0])
+        clean = False
         try:
             # Seeking is not frame-exact in every container: grab forward instead (no decode).
-            pos = 0
             for index in wanted:
                 while pos < index:
                     if not cap.grab():
@@ -283,8 +285,33 @@ class VideoSource(FrameSource):
                     continue
                 t = index / self.info.fps if self.info.fps > 0 else 0.0
                 yield Frame(index=index, name=self.frame_name(index), time=t, image=image)
+            clean = True
         finally:
-            cap.release()
+            if clean:
+                self._keep(cap, pos)
+            else:
+                cap.release()
+
+    def _capture(self, first: int) -> tuple[cv2.VideoCapture, int]:
+        """An open capture and its position: the one the last complete iteration left, when
+        it stands at or before ``first`` (refine reads window after window: each goes on
+        where the last stopped instead of grabbing again from frame 0), else a new one."""
+        with _KEPT_LOCK:
+            kept, self._kept = getattr(self, "_kept", None), None
+        if kept is not None and kept[1] <= first:
+            return kept
+        if kept is not None:
+            kept[0].release()
+        cap = cv2.VideoCapture(str(self.path))
+        if not cap.isOpened():
+            raise SourceUnreadable(f"cannot open video {self.path}")
+        return cap, 0
+
+    def _keep(self, cap: cv2.VideoCapture, pos: int) -> None:
+        with _KEPT_LOCK:
+            old, self._kept = getattr(self, "_kept", None), (cap, pos)
+        if old is not None:
+            old[0].release()
 
 
 def open_source(

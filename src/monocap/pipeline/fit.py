@@ -13,6 +13,7 @@ import numpy as np
 
 from monocap.errors import UsageError
 from monocap.fit.pof_source import DEFAULT_POF_SOURCE, PofSource
+from monocap.io.threads import blas_threads
 from monocap.pipeline.context import context_for_work, frames_to_run, model_label
 from monocap.pipeline.summary import StageSummary
 from monocap.stage import Shard, run_stage
@@ -139,24 +140,27 @@ def fit(
         pof_source=o.pof_source.value,
         lifter_weight=o.lifter_weight,
     )
-    multi = is_multi_work(ctx)
-    # The other layout's shape files are stale (results on disk are current or absent);
-    # removed once the shapes are read (--shape may name one of them).
-    stale = ("shape.npz",) if multi else tuple(p.name for p in fit_dir.glob("shape_*.npz"))
-    if multi:
-        # Several people (detect --max-people): each tracked person its own shape.
-        shapes = prepare_person_shapes(ctx, body, settings, o.shape, o.shape_frames, force)
-        if shapes:
-            first = shapes[min(shapes)]
+    with blas_threads(1):  # one core's work (monocap.io.threads)
+        multi = is_multi_work(ctx)
+        # The other layout's shape files are stale (results on disk are current or absent);
+        # removed once the shapes are read (--shape may name one of them).
+        stale = ("shape.npz",) if multi else tuple(p.name for p in fit_dir.glob("shape_*.npz"))
+        if multi:
+            # Several people (detect --max-people): each tracked person its own shape.
+            shapes = prepare_person_shapes(ctx, body, settings, o.shape, o.shape_frames, force)
+            if shapes:
+                first = shapes[min(shapes)]
+            else:
+                log.warning("no track is long enough to fit: every frame fails")
+                first = SequenceShape(np.array(shape_centre(body.model, o.height)), "prior centre")
+            stage = FitStage(body, model_label(o.model), first, settings, people=shapes)
         else:
-            log.warning("no track is long enough to fit: every frame fails")
-            first = SequenceShape(np.array(shape_centre(body.model, o.height)), "prior centre")
-        stage = FitStage(body, model_label(o.model), first, settings, people=shapes)
-    else:
-        seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
-        stage = FitStage(body, model_label(o.model), seq_shape, settings)
-    for name in stale:
-        (fit_dir / name).unlink(missing_ok=True)
-    indices = frames_to_run(ctx, shard)
-    report = run_stage(stage, ctx, indices, force=force, progress=progress, on_settled=on_settled)
+            seq_shape = prepare_shape(ctx, body, settings, o.shape, o.shape_frames, force)
+            stage = FitStage(body, model_label(o.model), seq_shape, settings)
+        for name in stale:
+            (fit_dir / name).unlink(missing_ok=True)
+        indices = frames_to_run(ctx, shard)
+        report = run_stage(
+            stage, ctx, indices, force=force, progress=progress, on_settled=on_settled
+        )
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from monocap.errors import StageInputMissing, UsageError
+from monocap.io.threads import blas_threads
 from monocap.pipeline.context import context_for_work, model_label
 from monocap.pipeline.people import PeopleStage, fitted_people
 from monocap.pipeline.summary import StageSummary
@@ -96,5 +97,6 @@ def refine(
             for pid in people
         }
         stage = PeopleStage(inner, REFINE_PERSON_FIELDS)
-    report = run_stage(stage, ctx, indices, force=force, progress=progress)
+    with blas_threads(1):  # one core's work (monocap.io.threads)
+        report = run_stage(stage, ctx, indices, force=force, progress=progress)
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)
