@@ -38,6 +38,11 @@ CLIP = Path("pose2sim-single") / "cam01.mp4"
 PEER_ENV = ROOT / "build" / "bench-mediapipe"
 PEER_REQUIREMENT = "mediapipe==0.10.14"
 REPS = 3  # alternating runs of each of monocap detect and the peer
+# The targets of issue #17, stated next to what this run measured.
+TARGET_DETECT_RATIO = 1.0  # detect / MediaPipe Holistic wall time, at most
+TARGET_FIT_MS = 40.0  # fit, ms per real frame (whole process), at most
+TARGET_REFINE_MS = 100.0  # refine, ms per 1080p frame on one core (CPU time), at most
+TARGET_RUN_FPS = 5.0  # monocap run --jobs 2, frames/s on 2 cores, at least
 SHORT = 50  # frames of the short run for the memory check
 JOBS = 2  # monocap run --jobs
 
@@ -136,7 +141,8 @@ def compare_detect(clip: Path, peer: Path, tmp: Path, frames: int) -> tuple[list
         )
     lines += [
         "",
-        f"**detect / MediaPipe Holistic wall time: {ratio:.2f}** (CPU time: {cpu_ratio:.2f}). "
+        f"**detect / MediaPipe Holistic wall time: {ratio:.2f}** (target: at most "
+        f"{TARGET_DETECT_RATIO:.1f}; CPU time: {cpu_ratio:.2f}). "
         "Single runs, wall s: peer "
         + ", ".join(f"{r.wall:.1f}" for r in p)
         + "; detect "
@@ -169,19 +175,27 @@ def stages(clip: Path, tmp: Path, frames: int, detect: Proc | None) -> list[str]
         f"{JOBS} worker processes while fit goes on); whole processes, start-up included. CPU "
         "and peak RSS include the workers (peak RSS: the largest process).",
         "",
-        "| process | wall s | ms/frame (wall) | frames/s | CPU s | CPU ms/frame | peak RSS MB |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| process | wall s | ms/frame (wall) | frames/s | CPU s | CPU ms/frame | peak RSS MB "
+        "| target |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
+    targets = {
+        "fit": f"≤ {TARGET_FIT_MS:.0f} ms/frame (wall)",
+        "refine": f"≤ {TARGET_REFINE_MS:.0f} ms/frame on one core (CPU)",
+        "run": f"≥ {TARGET_RUN_FPS:.0f} frames/s",
+    }
     for label, r in [*got.items(), (f"run --jobs {JOBS} (detect + fit + refine)", whole)]:
+        target = targets.get(label.split()[0], "")
         lines.append(
             f"| {label} | {r.wall:.1f} | {1000 * r.wall / frames:.0f} | {frames / r.wall:.1f} "
-            f"| {r.cpu:.1f} | {1000 * r.cpu / frames:.0f} | {r.rss_mb:.0f} |"
+            f"| {r.cpu:.1f} | {1000 * r.cpu / frames:.0f} | {r.rss_mb:.0f} | {target} |"
         )
     lines += [
         "",
         f"Peak memory of `monocap run --jobs {JOBS}`: {short.rss_mb:.0f} MB on the first "
         f"{SHORT} frames, {whole.rss_mb:.0f} MB on all {frames} "
-        f"({whole.rss_mb / short.rss_mb:.2f}x for {frames / SHORT:.1f}x the frames). "
+        f"({whole.rss_mb / short.rss_mb:.2f}x for {frames / SHORT:.1f}x the frames; target: "
+        "flat). "
         "Frames stream through detect and fit; refine "
         "holds one window (chunk + 2 x overlap frames) per worker, so memory is bounded by "
         "the window, not the clip.",

@@ -15,8 +15,10 @@ from monocap.fit.pof_source import (
     DEFAULT_POF_SOURCE,
     MEDIAPIPE_PARTS,
     POF_SOURCES,
+    WindowLifter,
     apply_source,
     fuse,
+    load_lifter,
     mask_outside,
     window_inputs,
 )
@@ -161,3 +163,33 @@ def test_window_enters_the_fingerprint_and_the_measurements(work, km):
     assert lifted is not None and lifted.dirs.shape == (17, 3)
     np.testing.assert_allclose(np.linalg.norm(lifted.dirs, axis=1), 1.0, atol=1e-6)
     assert apply_source(meas, lifted, "lifter", mediapipe_parts=()).pofs["body"] is lifted
+
+
+def test_frames_lifted_in_order_equal_each_window_lifted_alone(work):
+    ctx = StageContext(work, work.read_meta())
+    lifter = load_lifter()
+    in_order = WindowLifter(lifter, 0.5)
+    calls = []
+    run = lifter.run
+
+    def counted(window, log_scale):
+        calls.append(len(window))
+        return run(window, log_scale)
+
+    lifter.run = counted
+    try:
+        got = [in_order.orientations(ctx, i) for i in range(12)]
+    finally:
+        del lifter.run
+    assert len(calls) < 12 and max(calls) > 1  # lifted ahead, several windows per call
+    cam = CAMERA
+    for i, o in enumerate(got):
+        alone = WindowLifter(lifter, 0.5)
+        records = [
+            None if j is None else work.read_frame("detect", j) for j in alone.neighbours(ctx, i)
+        ]
+        uv, conf = window_inputs(records)
+        ref = lifter.lift(uv, mask_outside(uv, conf, (320, 240)), (cam.fx, cam.fy, cam.cx, cam.cy))
+        assert o is not None and ref is not None
+        assert o.dirs.tobytes() == ref.directions.tobytes()
+        assert o.conf.tobytes() == (ref.confidence * 0.5).tobytes()

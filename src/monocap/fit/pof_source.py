@@ -55,6 +55,7 @@ PERSON_LIFT_FIELDS: tuple[str, ...] = multi_fields(
     (*LIFT_FIELDS, "L_hand_xy", "L_hand_conf", "R_hand_xy", "R_hand_conf")
 )
 _CACHE_FRAMES = 64
+_BATCH = 16  # windows lifted per network call when frames are asked for in order
 # Parts whose lifter direction gives way to MediaPipe's where MediaPipe has one (lifter and
 # both): the head's, neck -> nose and the eyes and ears (``skeleton.BODY_PARTS`` 12-16). The
 # lifter's training poses tilt the head differently from the retargeted CMU clips fit is
@@ -157,10 +158,14 @@ class WindowLifter:
         self.lifter = lifter
         self.lifter_weight = float(lifter_weight)
         self.digest = file_digest(lifter.path)
-        self._records: OrderedDict[tuple[int, bool], dict[str, np.ndarray] | None] = OrderedDict()
+        self._records: OrderedDict[tuple[int, int | None], tuple[np.ndarray, np.ndarray]] = (
+            OrderedDict()
+        )
         self._fingerprints: dict[int, str] = {}
         self._selected: tuple[int, ...] | None = None
         self._position: dict[int, int] = {}
+        self._lifted: OrderedDict[tuple[int, int | None], Orientations | None] = OrderedDict()
+        self._last: dict[int | None, int] = {}  # person -> the frame asked for last
 
     def neighbours(self, ctx: StageContext, index: int) -> list[int | None]:
         """The T selected frame indices of ``index``'s window (None beyond the ends)."""
@@ -191,38 +196,80 @@ class WindowLifter:
             parts.append(fp)
         return ",".join(parts)
 
-    def _record(
+    def _rows(
         self, ctx: StageContext, index: int | None, person: int | None = None
-    ) -> dict[str, np.ndarray] | None:
-        """Frame ``index``'s lifter fields: of the flat person, or (``person``, a track id
-        of a record of several people) of that person with its occluded keypoints missing."""
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Frame ``index``'s row of a window, :func:`window_inputs` of its lifter fields, of
+        the flat person or (``person``, a track id of a record of several people) of that
+        person with its occluded keypoints missing: uv ``(1, K, 2)``, conf ``(1, K)``; read
+        and stacked once however many windows hold it."""
         if index is None:
-            return None
-        fields = LIFT_FIELDS if person is None else PERSON_LIFT_FIELDS
-        key = (index, person is not None)
+            return window_inputs([None])
+        key = (index, person)
         if key in self._records:
             self._records.move_to_end(key)
-            rec = self._records[key]
-        else:
-            rec = ctx.load("detect", index, fields)
-            self._records[key] = rec
-            if len(self._records) > _CACHE_FRAMES:
-                self._records.popitem(last=False)
-        return rec if person is None else visible_person(rec, person)
+            return self._records[key]
+        fields = LIFT_FIELDS if person is None else PERSON_LIFT_FIELDS
+        rec = ctx.load("detect", index, fields)
+        rows = window_inputs([rec if person is None else visible_person(rec, person)])
+        self._records[key] = rows
+        if len(self._records) > _CACHE_FRAMES:
+            self._records.popitem(last=False)
+        return rows
 
     def orientations(
         self, ctx: StageContext, index: int, person: int | None = None
     ) -> Orientations | None:
         """The lifter's body part directions for frame ``index`` (None: nothing to lift),
-        of the flat person or of track ``person`` (records of several people)."""
-        window = [self._record(ctx, i, person) for i in self.neighbours(ctx, index)]
-        uv, conf = window_inputs(window)
-        conf = mask_outside(uv, conf, ctx.meta.image_size)
+        of the flat person or of track ``person`` (records of several people).
+
+        Frames asked for in order (fit's chain, refine's windows) are lifted ahead in
+        blocks of :data:`_BATCH`, one network call each (a third of the time per window);
+        each window's result is the same, to the bit, as when lifted alone."""
+        last = self._last.get(person)
+        self._last[person] = index
+        key = (index, person)
+        if key in self._lifted:
+            return self._lifted[key]
+        pos = self._position_of(ctx, index)
+        block = [index]
+        if pos is not None and pos > 0 and last == self._selected[pos - 1]:
+            block = list(self._selected[pos : pos + _BATCH])
+        for i, got in zip(block, self._lift_many(ctx, block, person), strict=True):
+            self._lifted[(i, person)] = got
+            if len(self._lifted) > _CACHE_FRAMES:
+                self._lifted.popitem(last=False)
+        return self._lifted[key]
+
+    def _position_of(self, ctx: StageContext, index: int) -> int | None:
+        self.neighbours(ctx, index)  # fills the selection
+        return self._position.get(index)
+
+    def _lift_many(
+        self, ctx: StageContext, indices: list[int], person: int | None
+    ) -> list[Orientations | None]:
+        """:meth:`Lifter.lift` of many windows in one network call (the same numbers)."""
+        uv, conf = [], []
+        for index in indices:
+            rows = [self._rows(ctx, i, person) for i in self.neighbours(ctx, index)]
+            u = np.concatenate([r[0] for r in rows])
+            c = np.concatenate([r[1] for r in rows])
+            uv.append(u)
+            conf.append(mask_outside(u, c, ctx.meta.image_size))
         cam = ctx.meta.camera
-        lifted = self.lifter.lift(uv, conf, (cam.fx, cam.fy, cam.cx, cam.cy))
-        if lifted is None:
-            return None
-        return Orientations(lifted.directions, lifted.confidence * self.lifter_weight)
+        window, log_scale, rot, ok = nz.normalise(
+            np.stack(uv), np.stack(conf), np.asarray((cam.fx, cam.fy, cam.cx, cam.cy), np.float64)
+        )
+        out: list[Orientations | None] = [None] * len(indices)
+        rows = np.flatnonzero(ok)
+        if not len(rows):
+            return out
+        net = self.lifter.run(window[rows], log_scale[rows])
+        dirs = nz.unit(nz.to_camera(rot[rows], net["directions"].astype(np.float64)))
+        conf_p = np.clip(net["confidence"].astype(np.float64), 0.0, 1.0)
+        for k, row in enumerate(rows):
+            out[row] = Orientations(dirs[k], conf_p[k] * self.lifter_weight)
+        return out
 
 
 def without_parts(

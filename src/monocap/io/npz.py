@@ -164,7 +164,7 @@ def _directory(blob: bytes) -> dict[str, _Member] | None:
             flags, method, crc, csize, usize = head[3], head[4], head[7], head[8], head[9]
             n_name, n_extra, n_comment, offset = head[10], head[11], head[12], head[16]
             raw = blob[pos + _CDIR.size : pos + _CDIR.size + n_name]
-            name = raw.decode("utf-8" if flags & 0x800 else "cp437")
+            name = _name(raw, flags)
             pos += _CDIR.size + n_name + n_extra + n_comment
             if flags & 0x1 or method not in (0, 8) or not name.endswith(".npy"):
                 return None
@@ -174,6 +174,15 @@ def _directory(blob: bytes) -> dict[str, _Member] | None:
     except (struct.error, UnicodeDecodeError):
         return None
     return members
+
+
+def _name(raw: bytes, flags: int) -> str:
+    """A member's name: ASCII (ours, numpy's) decoded fast, else as zip says (UTF-8 when
+    flagged, else cp437, whose codec is pure Python and slow)."""
+    try:
+        return raw.decode("ascii")
+    except UnicodeDecodeError:
+        return raw.decode("utf-8" if flags & 0x800 else "cp437")
 
 
 def _members(entry: _Entry, fields: tuple[str, ...] | None) -> dict[str, np.ndarray]:

@@ -13,6 +13,7 @@ import logging
 import math
 import re
 import threading
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -314,6 +315,27 @@ class VideoSource(FrameSource):
             old[0].release()
 
 
+_LAST_VIDEO: list[tuple[tuple, VideoSource]] = []  # the one video source kept (see _video)
+
+
+def _video(path: Path, fps: float | None, max_pixels: int) -> VideoSource:
+    """The video source of the last call when it is the same file, unchanged (device, inode,
+    size, mtime) and opened alike, else a new one. ``monocap run --jobs`` opens the source
+    once per refine chunk in each worker: a new source would hash the file and decode from
+    frame 0 up to every window's start, so a long clip cost time quadratic in its length;
+    the kept one goes on from where its last window ended (:meth:`VideoSource._capture`)."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, fps, max_pixels)
+    with _KEPT_LOCK:
+        if _LAST_VIDEO and _LAST_VIDEO[0][0] == key:
+            return _LAST_VIDEO[0][1]
+    source = VideoSource(path, fps, max_pixels)
+    if time.time_ns() - st.st_mtime_ns > 100_000_000:  # file times tick coarsely (npz.py)
+        with _KEPT_LOCK:
+            _LAST_VIDEO[:] = [(key, source)]
+    return source
+
+
 def open_source(
     spec: str | Path, fps: float | None = None, max_pixels: int | None = None
 ) -> FrameSource:
@@ -338,7 +360,7 @@ def open_source(
     if path.is_file():
         if path.suffix.lower() in IMAGE_SUFFIXES:
             return ImageFolderSource([path], str(path), fps or 0.0, limit)
-        return VideoSource(path, fps, limit)
+        return _video(path, fps, limit)
     if _GLOB_CHARS.search(text):
         matches = [Path(m) for m in globlib.glob(str(path))]
         files = [p for p in matches if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
