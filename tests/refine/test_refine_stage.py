@@ -123,3 +123,20 @@ def test_killed_refine_resumes_to_identical_files(seq, tmp_path, kill_when_writt
     for f in range(10):
         name = f"{f:06d}.npz"
         assert (killed / "refine" / name).read_bytes() == (clean / "refine" / name).read_bytes()
+
+
+def test_spread_vertices_are_far_apart_and_remembered_as_copies():
+    from monocap.refine.stage import spread_vertices
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(500, 3))
+    first = spread_vertices(v, 40)
+    assert len(set(first.tolist())) == 40 and np.all(np.diff(first) > 0)
+    # Farthest-point sampling: every chosen vertex is at least as far from the others as
+    # the typical nearest-neighbour gap of the cloud.
+    d = np.linalg.norm(v[first][:, None] - v[first][None], axis=-1) + np.eye(40) * 1e9
+    assert d.min() > 0.3
+    first[:] = 0  # the caller's own array: the remembered answer is untouched
+    again = spread_vertices(v.copy(), 40)
+    np.testing.assert_array_equal(again, spread_vertices(v, 40))
+    assert len(set(again.tolist())) == 40

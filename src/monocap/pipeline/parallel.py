@@ -25,6 +25,19 @@ from monocap.pipeline.refine import RefineOptions, refine
 from monocap.pipeline.summary import StageSummary
 
 
+def warm_up(options: RefineOptions) -> None:
+    """What every refine chunk of a worker needs first, done once while fit estimates the
+    shape (the second core has nothing else to do then): the imports, and the surface
+    vertices the texture term samples (remembered, :func:`monocap.refine.stage.spread_vertices`).
+    Without it the second worker paid its start-up when fit ended, on the run's last
+    stretch, where it waits on the final chunks."""
+    from monocap.body import BodyParams, load_body_model, rest_vertices
+    from monocap.refine.stage import spread_vertices
+
+    model = load_body_model(options.model, options.model_dir)
+    spread_vertices(rest_vertices(model, BodyParams.zeros(model).phi), options.vertices)
+
+
 def refine_chunk(
     work: str, options: RefineOptions, chunk: int, n_chunks: int, force: bool
 ) -> StageSummary:
@@ -163,6 +176,8 @@ def fit_and_refine(
     # spawn: the workers must not inherit this process's onnxruntime and OpenCV threads.
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        # One task each: the pool starts a worker per task waiting (results never change).
+        warming = [pool.submit(warm_up, options) for _ in range(jobs)]
         sched = _Scheduler(pool, work, options, selected, jobs, force)
         try:
             fit_summary = fit(
@@ -173,4 +188,6 @@ def fit_and_refine(
             raise
         sched.fit_finished(start_refine=not fit_summary.all_failed)
         parts = sched.wait_all()
+        for future in warming:
+            future.result()  # a worker that could not start says why
     return fit_summary, merged(parts, work / "refine")

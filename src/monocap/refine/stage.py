@@ -57,13 +57,27 @@ def params_of(rec: dict[str, np.ndarray], prefix: str = "") -> BodyParams:
     return BodyParams(*(np.asarray(rec[prefix + f], np.float64) for f in PARAM_FIELDS))
 
 
+_SPREAD: dict[tuple[str, int], np.ndarray] = {}  # spread_vertices' answers (few: per model)
+
+
 def spread_vertices(vertices: np.ndarray, n: int) -> np.ndarray:
     """``(n,) int64`` indices of ``vertices (V, 3)`` spread over the surface.
 
     Farthest-point sampling from the vertex nearest the centroid: deterministic, and each
-    new vertex is the one farthest from all chosen so far.
+    new vertex is the one farthest from all chosen so far. Remembered per process (keyed by
+    the vertices' bytes): each refine chunk of ``run --jobs`` builds a stage, and the
+    sampling was a tenth of a chunk's time.
     """
     v = np.asarray(vertices, float)
+    key = (hashlib.sha256(v.tobytes()).hexdigest(), int(n))
+    if key not in _SPREAD:
+        if len(_SPREAD) >= 8:
+            _SPREAD.clear()
+        _SPREAD[key] = _farthest_points(v, n)
+    return _SPREAD[key].copy()
+
+
+def _farthest_points(v: np.ndarray, n: int) -> np.ndarray:
     n = min(int(n), len(v))
     chosen = np.empty(n, np.int64)
     chosen[0] = int(np.argmin(np.linalg.norm(v - v.mean(axis=0), axis=1)))
