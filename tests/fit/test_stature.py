@@ -76,34 +76,3 @@ def test_height_is_validated():
     with pytest.raises(ValueError):
         FitSettings(height=0.1)
     assert FitOptions(height=1.8).height == 1.8
-
-
-def _without_legs(meas):
-    """``meas`` as an upper-body shot shows it: no knee, ankle or foot seen."""
-    body = meas.keypoints["body"]
-    conf = body.conf.copy()
-    conf[[9, 10, 12, 13]] = 0.0
-    kps = {**meas.keypoints, "body": type(body)(body.uv, conf)}
-    for foot in ("L_foot", "R_foot"):
-        kps[foot] = type(body)(kps[foot].uv, np.zeros_like(kps[foot].conf))
-    return type(meas)(kps, meas.pofs)
-
-
-def test_upper_body_frames_do_not_estimate_the_shape(default):
-    model, km = default
-    from monocap.body.model import BodyParams
-
-    truth_phi = with_stature(model, np.zeros(model.n_shape), 1.62)
-    frames = {}
-    for i in range(3):
-        p = BodyParams.zeros(model).replace(t=np.array([0.0, 0.2, 3.0 + 0.3 * i]), phi=truth_phi)
-        frames[i] = synthetic.synthetic_measurements(km, p, INTR, np.random.default_rng(i))
-    upper = {i: _without_legs(m) for i, m in frames.items()}
-    only_upper = estimate_shape(km, upper, INTR, SIZE, FitSettings())
-    assert only_upper.frames == () and only_upper.rounds == 0
-    assert np.allclose(only_upper.phi, shape_centre(model))
-    mixed = estimate_shape(km, {0: frames[0], 1: upper[1], 2: frames[2]}, INTR, SIZE, FitSettings())
-    assert mixed.frames == (0, 2)
-    # upper_body="off" never treats a frame as upper-body-only.
-    off = estimate_shape(km, upper, INTR, SIZE, FitSettings(upper_body="off"))
-    assert off.frames == (0, 1, 2)

@@ -154,10 +154,7 @@ def _shape_at(
         shape = SequenceShape(centre, "prior centre (estimation failed)", ())
         write_shape(out, shape, model.model.name, None, *_stature(model, shape, settings))
         return read_shape(out, n_shape)
-    origin = (
-        f"estimated on {len(est.frames)} frames" if est.frames else "prior centre (upper body only)"
-    )
-    shape = SequenceShape(est.phi, origin, est.frames)
+    shape = SequenceShape(est.phi, f"estimated on {len(chosen)} frames", est.frames)
     write_shape(out, shape, model.model.name, est, *_stature(model, shape, settings))
     # Read back: every run, fresh or resumed, then fits with the file's (float32) phi.
     return read_shape(out, n_shape)

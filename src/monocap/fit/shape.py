@@ -32,7 +32,6 @@ from monocap.fit.stature import (
     stature_gradient,
     with_stature,
 )
-from monocap.fit.upper_body import is_upper_body_only
 from monocap.stage import FRAME_FAILURES
 
 log = logging.getLogger(__name__)
@@ -102,19 +101,7 @@ def estimate_shape(
     settings: FitSettings,
     rounds: int = 3,
 ) -> ShapeEstimate:
-    """Shape shared by ``frames`` (index -> measurements), by alternation (module docs).
-
-    Upper-body-only frames (:mod:`monocap.fit.upper_body`, as ``settings.upper_body``
-    decides) are left out: legs assumed straight down are no measurement of the body's
-    proportions, and on the validation upper-body sit they drove phi to |phi| = 16 and the
-    stature to 1.21 m (docs/fit.md, "Scale"). With none left the estimate is the prior's
-    centre, with no frames."""
-    if settings.upper_body != "off":
-        frames = {
-            i: m
-            for i, m in frames.items()
-            if settings.upper_body == "auto" and not is_upper_body_only(m, image_size)
-        }
+    """Shape shared by ``frames`` (index -> measurements), by alternation (module docs)."""
     if model.model.n_shape == 0 or not frames:
         phi = np.array(shape_centre(model.model, settings.height))
         return ShapeEstimate(phi, tuple(sorted(frames)), 0.0, 0)
