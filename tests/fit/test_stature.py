@@ -76,3 +76,22 @@ def test_height_is_validated():
     with pytest.raises(ValueError):
         FitSettings(height=0.1)
     assert FitOptions(height=1.8).height == 1.8
+
+
+def test_an_implausible_estimate_gives_way_to_the_centre(default, monkeypatch):
+    """Past PLAUSIBLE_SD from the prior's centre the estimate is the detections' error: the
+    centre is used, with no frames and the reason. Here the limit is made tiny so that a
+    normal estimate (about 0.1-1 from the centre) crosses it."""
+    from monocap.body.model import BodyParams
+    from monocap.fit import shape as shape_module
+
+    model, km = default
+    phi = with_stature(model, np.zeros(model.n_shape), 1.62)
+    p = BodyParams.zeros(model).replace(t=np.array([0.0, 0.2, 3.0]), phi=phi)
+    frames = {0: synthetic.synthetic_measurements(km, p, INTR, np.random.default_rng(0))}
+    normal = estimate_shape(km, frames, INTR, SIZE, FitSettings())
+    assert normal.frames == (0,) and normal.fallback == ""
+    monkeypatch.setattr(shape_module, "PLAUSIBLE_SD", 1e-6)
+    est = estimate_shape(km, frames, INTR, SIZE, FitSettings(height=1.62))
+    assert est.frames == () and est.fallback == "implausible estimate"
+    assert np.allclose(est.phi, shape_centre(model, 1.62))

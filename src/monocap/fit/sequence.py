@@ -154,7 +154,10 @@ def _shape_at(
         shape = SequenceShape(centre, "prior centre (estimation failed)", ())
         write_shape(out, shape, model.model.name, None, *_stature(model, shape, settings))
         return read_shape(out, n_shape)
-    shape = SequenceShape(est.phi, f"estimated on {len(chosen)} frames", est.frames)
+    origin = f"estimated on {len(chosen)} frames"
+    if est.fallback:
+        origin = f"prior centre ({est.fallback})"
+    shape = SequenceShape(est.phi, origin, est.frames)
     write_shape(out, shape, model.model.name, est, *_stature(model, shape, settings))
     # Read back: every run, fresh or resumed, then fits with the file's (float32) phi.
     return read_shape(out, n_shape)

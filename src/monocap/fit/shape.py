@@ -39,12 +39,14 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ShapeEstimate:
-    """``phi`` (S,); ``frames`` used (F,); the final joint objective ``cost`` (sum of r^2)."""
+    """``phi`` (S,); ``frames`` used (F,); the final joint objective ``cost`` (sum of r^2);
+    ``fallback``: why the prior's centre was taken instead of an estimate ("" if not)."""
 
     phi: np.ndarray
     frames: tuple[int, ...]
     cost: float
     rounds: int
+    fallback: str = ""
 
 
 def spread_frames(confidence: Mapping[int, float], n: int) -> list[int]:
@@ -101,7 +103,10 @@ def estimate_shape(
     settings: FitSettings,
     rounds: int = 3,
 ) -> ShapeEstimate:
-    """Shape shared by ``frames`` (index -> measurements), by alternation (module docs)."""
+    """Shape shared by ``frames`` (index -> measurements), by alternation (module docs).
+
+    An estimate further than :data:`PLAUSIBLE_SD` from the prior's centre in any component
+    gives way to the centre, with no frames."""
     if model.model.n_shape == 0 or not frames:
         phi = np.array(shape_centre(model.model, settings.height))
         return ShapeEstimate(phi, tuple(sorted(frames)), 0.0, 0)
@@ -139,7 +144,7 @@ def estimate_shape(
         if not order:
             log.warning("shape: no chosen frame could be fitted; using the prior's centre")
             centre = np.array(shape_centre(model.model, settings.height))
-            return ShapeEstimate(centre, (), float("nan"), done)
+            return ShapeEstimate(centre, (), float("nan"), done, "no chosen frame fitted")
         if done == 1:
             phi = np.mean([p.phi for p in poses], axis=0)
         new_phi, cost = _phi_step(
@@ -150,9 +155,25 @@ def estimate_shape(
         log.info("shape round %d: cost %.4g, phi moved %.3g", done, cost, moved)
         if moved < 1e-3:
             break
+    centre = np.array(shape_centre(model.model, settings.height))
+    if np.max(np.abs(phi - centre)) > PLAUSIBLE_SD:
+        # No adult is built so: the detections pulled the shape there (on the validation
+        # upper-body sit, frames with a knee guessed inside the image: |phi| 16, stature
+        # 1.21 m; the prior's centre fits that render 6 mm better, docs/fit.md "Scale").
+        log.warning(
+            "shape estimate %.1f standard deviations from the prior's centre: using the centre",
+            float(np.max(np.abs(phi - centre))),
+        )
+        return ShapeEstimate(centre, (), cost, done, "implausible estimate")
     if settings.height is not None:  # exactly the given stature (the term leaves ~1 mm)
         phi = with_stature(model.model, phi, settings.height, stature_axis(model.model))
     return ShapeEstimate(phi, tuple(order), cost, done)
+
+
+# An estimate further than this from the prior's centre in any component (standard
+# deviations of the body model's population) is taken for the detections' error, not a body:
+# on the 11 validation renders the estimates stay within 1.3 of it but for one at 10-11.
+PLAUSIBLE_SD = 5.0
 
 
 # Shape coefficients are in standard deviations of the body model's population (phi ~
