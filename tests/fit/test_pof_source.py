@@ -22,6 +22,7 @@ from monocap.fit.pof_source import (
     mask_outside,
     window_inputs,
 )
+from monocap.fit.pose_prior import prior_digest
 from monocap.fit.stage import FitStage, SequenceShape
 from monocap.io.sources import open_source
 from monocap.io.workdir import SCHEMA_VERSION, WorkDir
@@ -163,6 +164,16 @@ def test_window_enters_the_fingerprint_and_the_measurements(work, km):
     assert lifted is not None and lifted.dirs.shape == (17, 3)
     np.testing.assert_allclose(np.linalg.norm(lifted.dirs, axis=1), 1.0, atol=1e-6)
     assert apply_source(meas, lifted, "lifter", mediapipe_parts=()).pofs["body"] is lifted
+
+
+def test_the_shipped_prior_files_enter_the_fit_settings(km):
+    shape = SequenceShape(np.zeros(km.model.n_shape), "test")
+    anatomical = FitStage(km, "human", shape, FitSettings(pose_prior="anatomical"))
+    learned = FitStage(km, "human", shape, FitSettings(pose_prior="learned"))
+    assert "prior_digest" not in anatomical.settings()
+    digest = learned.settings()["prior_digest"]
+    assert digest == prior_digest("learned") and len(digest) == 16
+    int(digest, 16)
 
 
 def test_frames_lifted_in_order_equal_each_window_lifted_alone(work):

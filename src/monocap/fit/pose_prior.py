@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import json
 import logging
 from pathlib import Path
 
 import numpy as np
 
-from monocap.body.mixture import PoseMixture, load_mixture
+from monocap.body.mixture import PoseMixture, default_mixture_path, load_mixture
 from monocap.body.model import BodyModel, PriorBlock
 from monocap.fit.objective import FrameProblem
 
@@ -71,6 +72,17 @@ def without_joints(block: PriorBlock, joints: set[int]) -> PriorBlock:
     return PriorBlock(
         joints=np.asarray(block.joints)[keep], mu=block.mu[cols], A=block.A[np.ix_(cols, cols)]
     )
+
+
+@functools.lru_cache(maxsize=4)
+def prior_digest(choice: str) -> str | None:
+    """16 hex digits of the shipped data files the pose prior ``choice`` reads (the learned
+    mixture and the clavicles' centre), None for ``anatomical``: they enter the fit's
+    settings, so a new shipped prior makes earlier fit records stale."""
+    if choice == "anatomical":
+        return None
+    parts = (default_mixture_path().read_bytes(), CLAVICLE_PRIOR.read_bytes())
+    return hashlib.sha256(b"\0".join(parts)).hexdigest()[:16]
 
 
 def with_pose_prior(

@@ -23,6 +23,7 @@ from monocap.fit.frame import FitSettings, fit_measurements
 from monocap.fit.measurements import DETECT_FIELDS, Measurements, from_detect, has_person
 from monocap.fit.model import KeypointModel, model_digest
 from monocap.fit.pof_source import PofSource, WindowLifter, apply_source, load_lifter
+from monocap.fit.pose_prior import prior_digest
 from monocap.fit.shape import ShapeEstimate, check_phi
 from monocap.io.npz import read_npz, write_npz
 from monocap.io.workdir import SCHEMA_VERSION
@@ -158,6 +159,9 @@ class FitStage:
         }
         if self.lifter is not None:
             out["lifter_digest"] = self.lifter.digest
+        prior = prior_digest(self.fit_settings.pose_prior)
+        if prior is not None:
+            out["prior_digest"] = prior
         if self.people is not None:
             out["people"] = visibility_settings()
         return out
