@@ -14,6 +14,9 @@ The lifter needs a window of frames around the one fitted: :class:`WindowLifter`
 detections of the neighbouring *selected* frames of the work directory (missing ones are
 masked), so a frame's fit still depends only on detect results, and a shard can be fitted
 alone; their detect fingerprints enter the frame's fingerprint (:meth:`WindowLifter.fingerprint`).
+It also finds the frames whose left and right the detector swapped (:mod:`monocap.fit.swaps`,
+over every selected frame's detections) and lifts them relabelled; their states enter the
+fingerprint too.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from monocap.fit import swaps
 from monocap.fit.measurements import Measurements, Orientations
 from monocap.lift import normalise as nz
 from monocap.lift.runtime import Lifter
@@ -55,6 +59,8 @@ PERSON_LIFT_FIELDS: tuple[str, ...] = multi_fields(
     (*LIFT_FIELDS, "L_hand_xy", "L_hand_conf", "R_hand_xy", "R_hand_conf")
 )
 _CACHE_FRAMES = 64
+# (work directory, swapped frames) already reported by a WindowLifter of this process.
+_SAID: set[tuple[str, frozenset[int]]] = set()
 _BATCH = 16  # windows lifted per network call when frames are asked for in order
 # Parts whose lifter direction gives way to MediaPipe's where MediaPipe has one (lifter and
 # both): the head's, neck -> nose and the eyes and ears (``skeleton.BODY_PARTS`` 12-16). The
@@ -166,6 +172,32 @@ class WindowLifter:
         self._position: dict[int, int] = {}
         self._lifted: OrderedDict[tuple[int, int | None], Orientations | None] = OrderedDict()
         self._last: dict[int | None, int] = {}  # person -> the frame asked for last
+        self._swapped: frozenset[int] | None = None
+
+    def swapped(self, ctx: StageContext, index: int | None, person: int | None = None) -> bool:
+        """Whether frame ``index``'s left and right labels were swapped by the detector
+        (:func:`monocap.fit.swaps.swap_states` over every selected frame's detections,
+        read once). Only the flat person's: with several people, never."""
+        if index is None or person is not None:
+            return False
+        if self._swapped is None:
+            self.neighbours(ctx, index)  # fills the selection
+            have = set(ctx.work.frame_indices("detect"))
+            frames = [i for i in self._selected if i in have]
+            uv, conf = window_inputs([ctx.load("detect", i, LIFT_FIELDS) for i in frames])
+            states = swaps.swap_states(uv, conf)
+            self._swapped = frozenset(i for i, s in zip(frames, states, strict=True) if s)
+            said = (str(ctx.work.root), self._swapped)
+            if self._swapped and said not in _SAID:  # once per process, not per lifter
+                _SAID.add(said)
+                log.warning(
+                    "left and right swapped by the detector in %d of %d frames (%s): "
+                    "relabelled before fitting",
+                    len(self._swapped),
+                    len(frames),
+                    swaps.ranges_text(sorted(self._swapped)),
+                )
+        return index in self._swapped
 
     def neighbours(self, ctx: StageContext, index: int) -> list[int | None]:
         """The T selected frame indices of ``index``'s window (None beyond the ends)."""
@@ -193,7 +225,7 @@ class WindowLifter:
             elif fp != "missing":
                 # Cached, yet one of this frame's inputs: recorded as its upstream (status).
                 ctx.reads[("detect", i)] = fp
-            parts.append(fp)
+            parts.append(fp + ("~" if self.swapped(ctx, i) else ""))
         return ",".join(parts)
 
     def _rows(
@@ -212,6 +244,8 @@ class WindowLifter:
         fields = LIFT_FIELDS if person is None else PERSON_LIFT_FIELDS
         rec = ctx.load("detect", index, fields)
         rows = window_inputs([rec if person is None else visible_person(rec, person)])
+        if self.swapped(ctx, index, person):
+            rows = swaps.mirror_rows(*rows)
         self._records[key] = rows
         if len(self._records) > _CACHE_FRAMES:
             self._records.popitem(last=False)

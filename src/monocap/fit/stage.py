@@ -25,6 +25,7 @@ from monocap.fit.model import KeypointModel, model_digest
 from monocap.fit.pof_source import PofSource, WindowLifter, apply_source, load_lifter
 from monocap.fit.pose_prior import prior_digest
 from monocap.fit.shape import ShapeEstimate, check_phi
+from monocap.fit.swaps import unswap
 from monocap.io.npz import read_npz, write_npz
 from monocap.io.workdir import SCHEMA_VERSION
 from monocap.stage import FRAME_FAILURES, StageContext
@@ -129,7 +130,8 @@ class FitStage:
     """Per-frame staged LM fit of the body model with the sequence's shape fixed."""
 
     name = "fit"
-    version = 2  # 2: keypoints outside the image no longer enter the 2D terms
+    # 2: keypoints outside the image no longer enter the 2D terms; 3: left/right swaps undone
+    version = 3
     needs_frames = False
 
     def __init__(
@@ -200,7 +202,10 @@ class FitStage:
         if not has_person(meas):
             raise FrameError("no person detected in this frame")
         meas = lifted_measurements(self.lifter, self.fit_settings, ctx, index, meas)
-        return self._fit_one(ctx, meas, self.shape.phi, previous)
+        record = self._fit_one(ctx, meas, self.shape.phi, previous)
+        swapped = self.lifter is not None and self.lifter.swapped(ctx, index)
+        record["lr_swapped"] = np.asarray(swapped)
+        return record
 
     def _fit_one(
         self,
@@ -283,9 +288,13 @@ def lifted_measurements(
     person: int | None = None,
 ) -> Measurements:
     """Frame ``index``'s measurements with the body POFs of ``settings.pof_source``; the
-    lifter follows track ``person`` in records of several people (None: the flat person)."""
+    lifter follows track ``person`` in records of several people (None: the flat person).
+    A frame whose left and right the detector swapped (:meth:`WindowLifter.swapped`) is
+    relabelled first (:func:`monocap.fit.swaps.unswap`)."""
     if lifter is None:
         return meas
+    if lifter.swapped(ctx, index, person):
+        meas = unswap(meas)
     return apply_source(meas, lifter.orientations(ctx, index, person), settings.pof_source)
 
 
