@@ -25,6 +25,7 @@ MODULES: tuple[str, ...] = (
     "detect",
     "people",
     "body",
+    "records",
     "render",
     "fit",
     "refine",

@@ -4,9 +4,11 @@ A 12-frame sequence of slowly moving poses drawn from the model's prior (half it
 3.5 m from a 1280 x 720 camera, measured with 2 px keypoint noise and 5 degree POF tilts,
 body + hands + feet + face. Each frame after the first is warm-started from the previous
 fit (the shipped path); the same objective and stages are then solved with scipy's
-finite-difference Jacobians instead of the analytic one, for the ratio. Times are CPU
-time of this process (``time.process_time``, all its threads summed), so they stand for
-one core and hold when other jobs share the machine; MINPACK's LM is single-threaded.
+finite-difference Jacobians instead of the analytic one, for the ratio, and the default
+with scipy's MINPACK (the LM implementation fit used before, monocap.fit.lm) in place
+of our Cholesky-step LM, for that ratio. Times are CPU time of this process
+(``time.process_time``, all its threads summed), so they stand for one core and hold when
+other jobs share the machine; both LMs run on one BLAS thread (io.threads).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from monocap.fit.model import KeypointModel
 from monocap.fit.objective import build_problem
 from monocap.fit.pose_prior import with_pose_prior
 from monocap.fit.solver import default_stages, fit_frame
+from monocap.io.threads import blas_threads
 
 INTR = (1000.0, 1000.0, 640.0, 360.0)
 N_FRAMES = 12
@@ -47,10 +50,10 @@ def _sequence(model, seed: int = 0) -> list[BodyParams]:
 
 
 def _run(
-    km, truths, jacobian: str, prior: str = "anatomical"
+    km, truths, jacobian: str, prior: str = "anatomical", method: str = "normal"
 ) -> tuple[list[float], list[float], int]:
     """Per-frame seconds (warm frames), root-aligned MPJPE (m) and residual evaluations;
-    ``prior``: the pose prior (monocap.fit.pose_prior)."""
+    ``prior``: the pose prior (monocap.fit.pose_prior); ``method``: the LM (monocap.fit.lm)."""
     model = km.model
     stages = default_stages(tuple(model.joint_groups))
     used = sorted({int(j) for b in model.prior.values() for j in b.joints} | {0})
@@ -72,6 +75,7 @@ def _run(
             warm=previous is not None,
             jacobian=jacobian,
             previous_costs=costs,
+            method=method,
         )
         dt = time.process_time() - t0
         if previous is not None:
@@ -114,15 +118,30 @@ def _lifter_ms(km, truths) -> float:
 
 
 def run() -> list[str]:
+    import scipy.optimize  # noqa: F401  (loaded before blas_threads, which sees only what is)
+
+    with blas_threads(1):  # as fit runs (monocap.pipeline.fit)
+        return _measure()
+
+
+def _measure() -> list[str]:
     model = load_body_model()
     km = KeypointModel(model)
     truths = _sequence(model)
     _run(km, truths[:2], "analytic")  # warm caches (Jacobian plans) before timing
     t_a, e_a, n_a = _run(km, truths, "analytic")
     t_f, e_f, n_f = _run(km, truths, "finite")
-    t_l, e_l, n_l = _run(km, truths, "analytic", "learned")
+    # The two LMs alternate, three runs each, so that load changes hit both alike.
+    runs: dict[str, list] = {"normal": [], "minpack": []}
+    for _ in range(3):
+        for method, got in runs.items():
+            got.append(_run(km, truths, "analytic", "learned", method))
+    t_l = [min(ts) for ts in zip(*(r[0] for r in runs["normal"]), strict=True)]
+    t_m = [min(ts) for ts in zip(*(r[0] for r in runs["minpack"]), strict=True)]
+    _, e_l, n_l = runs["normal"][0]
+    _, e_m, n_m = runs["minpack"][0]
     ms_a, ms_f = 1000 * float(np.median(t_a)), 1000 * float(np.median(t_f))
-    ms_l = 1000 * float(np.median(t_l))
+    ms_l, ms_m = 1000 * float(np.median(t_l)), 1000 * float(np.median(t_m))
     return [
         "## fit: per-frame LM on the default body model",
         "",
@@ -138,6 +157,12 @@ def run() -> list[str]:
         f"| finite differences | {ms_f:.1f} | {n_f / len(t_f):.0f} | {1000 * np.mean(e_f):.1f} |",
         f"| analytic, `--pose-prior learned` (default) | {ms_l:.1f} | {n_l / len(t_l):.0f} | "
         f"{1000 * np.mean(e_l):.1f} |",
+        f"| the default with scipy's MINPACK LM | {ms_m:.1f} | {n_m / len(t_m):.0f} | "
+        f"{1000 * np.mean(e_m):.1f} |",
+        "",
+        f"Our LM (Cholesky steps) / MINPACK, CPU per warm frame: {ms_l / ms_m:.2f} (the fastest "
+        "of 3 alternating runs per frame, then the median); the same evaluations, "
+        f"{n_l} against {n_m}, and MPJPE within {1000 * abs(np.mean(e_l) - np.mean(e_m)):.3f} mm.",
         "",
         f"Analytic is {ms_f / ms_a:.1f}x faster than finite differences on the same objective. "
         "(The poses are drawn from the anatomical prior, which the learned one finds "

@@ -16,9 +16,9 @@ Public API:
   POF, prior, regularisers, each returning a ``Residual``) are in :mod:`.terms`.
 - ``default_stages``, ``fit_frame``, ``solve_stage(problem, model, params, layout, spec)``,
   ``summarise`` (:mod:`.solver`); term names: ``Term`` (:mod:`.names`).
-- ``lm.solve(residuals, x0, LMOptions(max_nfev, xtol, ftol, jacobian)) -> LMResult``
-  (:mod:`.lm`): the one Levenberg-Marquardt helper (scipy's MINPACK LM, each point
-  evaluated once, rows padded to M >= N) under every solve.
+- ``lm.solve(residuals, x0, LMOptions(max_nfev, xtol, ftol, jacobian, method)) -> LMResult``
+  (:mod:`.lm`): the one Levenberg-Marquardt helper (MINPACK's algorithm with Cholesky
+  steps, or scipy's MINPACK itself; each point evaluated once) under every solve.
 - ``estimate_shape`` (:mod:`.shape`), ``prepare_shape`` (:mod:`.sequence`),
   ``read_shape`` / ``write_shape`` / ``FitStage`` / ``frame_record`` (:mod:`.stage`).
 - ``synthetic_measurements(model, params, intrinsics, rng, noise_px, noise_deg, drop)``

@@ -4,7 +4,8 @@ Against local minima the paper first fits the torso, then adds the limbs, then s
 full objective. A :class:`StageSpec` names the stage, the body model's joint groups it
 frees (cumulatively with the stages before it), whether t, phi and sigma are free, and
 whether only the torso's keypoints and parts count. Each stage runs
-``scipy.optimize.least_squares(method="lm")`` with the analytic Jacobian of the body model.
+Levenberg-Marquardt (:mod:`monocap.fit.lm`: MINPACK's algorithm, Cholesky steps) with the
+analytic Jacobian of the body model.
 A warm-started frame (initialised from the previous frame's result) skips the torso and
 limb stages: they exist to escape the minima of a cold start.
 """
@@ -218,9 +219,11 @@ def solve_stage(
     layout: ParamLayout,
     spec: StageSpec,
     jacobian: lm.Jacobian = lm.Jacobian.analytic,
+    method: lm.Method = lm.Method.normal,
 ) -> tuple[BodyParams, StageInfo]:
     """Minimise the objective over ``layout``'s free parameters, the rest held at ``params``,
-    with the stage's terms, masks and evaluation budget (``spec``)."""
+    with the stage's terms, masks and evaluation budget (``spec``); ``jacobian`` and
+    ``method``: :class:`monocap.fit.lm.LMOptions`."""
 
     def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = layout.unpack(x, params)
@@ -229,7 +232,9 @@ def solve_stage(
 
     try:
         sol = lm.solve(
-            residuals, layout.pack(params), lm.LMOptions(spec.max_nfev, jacobian=jacobian)
+            residuals,
+            layout.pack(params),
+            lm.LMOptions(spec.max_nfev, jacobian=jacobian, method=method),
         )
     except FrameError as err:
         raise FrameError(f"fit stage {spec.name}: {err}") from err
@@ -244,11 +249,13 @@ def fit_frame(
     warm: bool = False,
     jacobian: lm.Jacobian = lm.Jacobian.analytic,
     previous_costs: Mapping[str, float] | None = None,
+    method: lm.Method = lm.Method.normal,
 ) -> FrameFit:
     """Run ``stages`` in order (skipping the cold-only ones when ``warm``) from ``init``.
 
     ``previous_costs``: stage name -> its final cost in the previous frame (the fit
-    record's ``stage_names`` / ``stage_cost``), which decides the restarts (StageSpec)."""
+    record's ``stage_names`` / ``stage_cost``), which decides the restarts (StageSpec);
+    ``method``: the LM implementation (:class:`monocap.fit.lm.Method`)."""
     previous_costs = {} if previous_costs is None else previous_costs
     params = init
     infos = []
@@ -258,11 +265,11 @@ def fit_frame(
         layout = model.layout(
             spec.groups, spec.translation, spec.shape, spec.expression, spec.with_parents
         )
-        best = solve_stage(problem, model, params, layout, spec, jacobian)
+        best = solve_stage(problem, model, params, layout, spec, jacobian, method)
         before = previous_costs.get(spec.name)
         if warm and spec.restart and (before is None or best[1].cost > RESTART_COST_RATIO * before):
             start = prior_mean(problem, params, model.layout(spec.groups, False).joints)
-            got = solve_stage(problem, model, start, layout, spec, jacobian)
+            got = solve_stage(problem, model, start, layout, spec, jacobian, method)
             if got[1].cost < best[1].cost:
                 best = got
         params, info = best
