@@ -161,7 +161,7 @@ def _measure() -> list[str]:
         f"{1000 * np.mean(e_m):.1f} |",
         "",
         f"Our LM (Cholesky steps) / MINPACK, CPU per warm frame: {ms_l / ms_m:.2f} (the fastest "
-        "of 3 alternating runs per frame, then the median); the same evaluations, "
+        "of 3 alternating runs per frame, then the median); the same evaluations in all, "
         f"{n_l} against {n_m}, and MPJPE within {1000 * abs(np.mean(e_l) - np.mean(e_m)):.3f} mm.",
         "",
         f"Analytic is {ms_f / ms_a:.1f}x faster than finite differences on the same objective. "
