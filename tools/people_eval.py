@@ -2,16 +2,22 @@
 
 Usage::
 
-    python tools/people_eval.py WORK LABELS.json [--stage fit|refine] [--json OUT.json]
+    python tools/people_eval.py WORK LABELS.json [--stage fit|refine] [--min-iou 0.3]
+                                [--json OUT.json]
 
-Every person the work directory's fit fitted (its ``fit/shape_<ID>.npz`` files; person 0
-for a one-person capture) is scored with ``monocap eval --gt LABELS.json --person ID``
-(``WORK/eval-person<ID>.json``): each person is matched, frame by frame, to the annotation
-whose box overlaps its own most (``monocap.evaluate.matching``). Then every annotated person
-is given the captured person that overlaps it most (box IoU at least ``--min-iou``, 0.3):
-an annotation with none is **not captured**. Prints one line per annotation: the person
-captured, the overlap, body PCK@0.1 and the body's median 2D error in pixels. The labelled
-files are single frames (a photo, or one frame of a clip), so a track is one annotation.
+The labels are COCO-WholeBody people on any frames of the capture (image i is frame i, in
+natural order of ``file_name``: a photo's one image, or one image per video frame as
+``tools/people_labels.py`` writes them). An annotation's ``person`` (optional) says which
+person of the scene it shows; without it each annotation is a person of its own.
+
+Every person the capture holds is scored: those fit fitted (``fit/shape_<ID>.npz``; person
+0 of a one-person capture), or, before fit, every track of the detect records. On each
+labelled frame the annotations and the captured people are paired one to one by box IoU
+(at least ``--min-iou``; otherwise the annotation is **not captured**) and each pair is
+scored on the body (``monocap.evaluate.people_scores``): PCK within 0.1 of the
+annotation's body box, the stage's keypoints and detect's. Prints one line per labelled
+person: annotations captured, the tracks that captured them, body PCK@0.1 (stage and
+detect), the worst annotation's PCK and the median body 2D error in pixels.
 """
 
 from __future__ import annotations
@@ -19,45 +25,50 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
+from monocap.detect.people import persons
 from monocap.errors import MonocapError
-from monocap.pipeline import EvalOptions, evaluate
+from monocap.evaluate.groundtruth import read_coco_people
+from monocap.evaluate.people_scores import annotation_scores, person_scores
+from monocap.evaluate.predictions import load_predictions
+from monocap.io.workdir import WorkDir
 from monocap.pipeline.people import fitted_people
 
 
-def person_scores(work: Path, labels: Path, stage: str) -> dict[int, dict]:
-    """``{track id: eval scores}`` of every fitted person of ``work``."""
-    people = fitted_people(work) or [0]
-    out = {}
-    for pid in people:
-        try:
-            done = evaluate(work, EvalOptions(gt=labels, stage=stage, person=pid))
-        except MonocapError as err:  # a track outside the labelled frames
-            print(f"  person {pid}: not scored ({err})", file=sys.stderr)
-            continue
-        out[pid] = done.scores
-    return out
+def captured_people(work: Path, frames: list[int]) -> list[int]:
+    """The fitted track ids, else every track id of the labelled frames' detect records."""
+    fitted = fitted_people(work)
+    if fitted is not None:
+        return fitted
+    wd = WorkDir(work)
+    ids: set[int] = set()
+    for f in frames:
+        rec = wd.read_current("detect", f)
+        if rec is not None:
+            ids.update(pid for pid, _ in persons(rec))
+    return sorted(ids) or [0]
 
 
-def per_annotation(scores: dict[int, dict], min_iou: float) -> dict[int, dict]:
-    """``{annotation id: {person, iou, pck, error_2d_px}}``: the person overlapping each
-    annotation most (person None: no person overlaps it by ``min_iou``)."""
-    best: dict[int, dict] = {}
-    for pid, s in scores.items():
-        for m in s.get("person_match") or ():
-            aid, iou = m.get("annotation_id"), m.get("iou")
-            if aid is None or iou is None or iou < min_iou:
-                continue
-            if aid not in best or iou > best[aid]["iou"]:
-                body = s["groups"]["body"]
-                best[aid] = {
-                    "person": pid,
-                    "iou": iou,
-                    "pck": body.get("pck"),
-                    "error_2d_px": body.get("error_2d_px"),
-                }
-    return best
+def score(work: Path, labels: Path, stage: str, min_iou: float) -> tuple[list, list]:
+    """Annotation scores and the labelled people's pooled scores."""
+    people = read_coco_people(labels)
+    doc = json.loads(labels.read_text())
+    label_of = {int(a["id"]): int(a["person"]) for a in doc["annotations"] if "person" in a}
+    frames = np.arange(len(people))
+    labelled = [f for f, p in enumerate(people) if len(p.ids)]
+    preds = {
+        pid: load_predictions(work, stage, frames, pid) for pid in captured_people(work, labelled)
+    }
+    anns = annotation_scores(people, preds, label_of, min_iou)
+    return anns, person_scores(anns)
+
+
+def _pct(v: float) -> str:
+    return "n/a" if not np.isfinite(v) else f"{100 * v:.1f} %"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,27 +80,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="also write the scores here")
     a = ap.parse_args(argv)
     try:
-        doc = json.loads(a.labels.read_text())
-        annotations = [int(x["id"]) for x in doc["annotations"]]
-        scores = person_scores(a.work, a.labels, a.stage)
-    except (MonocapError, OSError, ValueError, KeyError) as err:
+        anns, pooled = score(a.work, a.labels, a.stage, a.min_iou)
+    except (MonocapError, OSError, ValueError, KeyError, TypeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
-    best = per_annotation(scores, a.min_iou)
-    print(f"{a.work} ({a.stage}) vs {a.labels.name}: {len(annotations)} annotated people")
-    for aid in annotations:
-        b = best.get(aid)
-        if b is None:
-            print(f"  annotation {aid}: not captured")
-            continue
-        pck = "n/a" if b["pck"] is None else f"{100 * b['pck']:.1f} %"
-        err = "n/a" if b["error_2d_px"] is None else f"{b['error_2d_px']:.1f} px"
+    print(f"{a.work} ({a.stage}) vs {a.labels.name}: {len(anns)} annotations")
+    for p in pooled:
         print(
-            f"  annotation {aid}: person {b['person']} (box IoU {b['iou']:.2f}), "
-            f"body PCK@0.1 {pck}, body 2D {err}"
+            f"  person {p.label}: captured {p.captured}/{p.annotations} by tracks "
+            f"{list(p.people)}, body PCK@0.1 {_pct(p.pck)} (detect {_pct(p.detect_pck)}), "
+            f"worst {_pct(p.worst_pck)}, median body 2D "
+            + ("n/a" if not np.isfinite(p.median_px) else f"{p.median_px:.1f} px")
         )
     if a.json is not None:
-        a.json.write_text(json.dumps({"annotations": annotations, "captured": best}, indent=1))
+        rows = [{**asdict(s), "errors_px": list(s.errors_px)} for s in anns]
+        out = {"annotations": rows, "people": [asdict(p) for p in pooled]}
+        a.json.write_text(json.dumps(out, indent=1, allow_nan=True) + "\n")
     return 0
 
 

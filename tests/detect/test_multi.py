@@ -137,3 +137,43 @@ def test_negative_max_people_is_a_usage_error(frames, tmp_path, fake_open):
         app, ["detect", str(frames), "--out", str(tmp_path / "w"), "--max-people", "-1"]
     )
     assert res.exit_code == 2 and "--max-people" in res.output
+
+
+def test_people_already_found_are_masked_out_of_a_crop(tmp_path, fake_open):
+    """Two discs close enough that each one's crop holds both: the fake landmark network,
+    like the real one given two people, answers with a mix (the centroid of both). With the
+    found people painted over, each crop finds its own person once the tracks exist (frame
+    0 has no tracks: the first search sees both)."""
+    a, b = np.array([300.0, 210.0]), np.array([460.0, 210.0])
+    d = tmp_path / "close"
+    d.mkdir()
+    for i in range(4):
+        img = np.maximum(
+            fakes.scene(W, H, tuple(a + i * SHIFT)), fakes.scene(W, H, tuple(b + i * SHIFT))
+        )
+        cv2.imwrite(str(d / f"{i:03d}.png"), img)
+    work = tmp_path / "work"
+    _detect(str(d), "--out", str(work), "--max-people", "0")
+    recs = _records(work)
+    first = _where(recs[0])
+    np.testing.assert_allclose(first[1], b, atol=1.0)  # searched with person 0 painted over
+    assert abs(first[0][0] - a[0]) > 10  # the first search: a mix of both
+    for i, rec in enumerate(recs[1:], start=1):
+        where = _where(rec)
+        assert sorted(where) == [0, 1]
+        found = sorted(where.values(), key=lambda p: p[0])
+        np.testing.assert_allclose(found, [a + i * SHIFT, b + i * SHIFT], atol=1.0)
+
+
+def test_without_masking_the_crops_mix_two_close_people():
+    from monocap.detect import multi
+    from monocap.detect import tracker as tr
+    from monocap.track.assign import TrackerSettings
+
+    img = np.maximum(fakes.scene(W, H, (300, 210)), fakes.scene(W, H, (460, 210)))
+    hips = {}
+    for mask in (False, True):
+        t = TrackerSettings(mask_others=mask)
+        found = multi.find_people(_nets(), img, None, tr.DetectSettings(), t, 0)
+        hips[mask] = [p.found.pose.xy[23:25].mean(axis=0)[0] for p in found.people]
+    assert abs(hips[False][1] - 460) > 20 and abs(hips[True][1] - 460) < 1.0

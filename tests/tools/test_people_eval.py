@@ -1,5 +1,5 @@
-"""tools/people_eval.py: every annotated person is scored against the captured person that
-overlaps it most, each person through `monocap eval --person`."""
+"""tools/people_eval.py: every annotated person is scored against the captured person paired
+with it by box overlap, annotation by annotation, pooled per labelled person."""
 
 from __future__ import annotations
 
@@ -44,8 +44,11 @@ def test_each_annotation_gets_its_own_person(tmp_path: Path, capsys) -> None:
     labels.write_text(json.dumps({"images": images, "annotations": anns}))
     out = tmp_path / "scores.json"
     assert people_eval.main([str(work.root), str(labels), "--json", str(out)]) == 0
-    captured = json.loads(out.read_text())["captured"]
-    assert {k: v["person"] for k, v in captured.items()} == {"1": 5, "2": 2}
-    assert all(v["pck"] == 1.0 and v["iou"] > 0.99 for v in captured.values())
-    assert "annotation 1: person 5" in capsys.readouterr().out
-    assert (work.root / "eval-person5.json").is_file()
+    doc = json.loads(out.read_text())
+    assert {a["annotation"]: a["person"] for a in doc["annotations"]} == {1: 5, 2: 2}
+    assert all(a["iou"] > 0.99 and a["correct"] == a["points"] > 0 for a in doc["annotations"])
+    assert [(p["label"], p["people"], p["pck"]) for p in doc["people"]] == [
+        (1, [5], 1.0),
+        (2, [2], 1.0),
+    ]
+    assert "person 1: captured 1/1 by tracks [5], body PCK@0.1 100.0 %" in capsys.readouterr().out

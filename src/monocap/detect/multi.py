@@ -3,7 +3,10 @@
 Each frame (docs/multi.md):
 
 1. every person of the previous record is searched again in the region its landmarks
-   left (``track_body_roi``), as the one-person tracker does;
+   left (``track_body_roi``), as the one-person tracker does, with the other people
+   painted over (:mod:`monocap.track.mask`); a crop that still found someone else, and
+   the region of a person lost a moment ago, is searched once more with everyone found
+   painted over (the person behind);
 2. the person detector runs on the whole frame and on square tiles of it
    (:func:`detect_everyone`), and each detection whose region is not centred on one of
    those tracked people's regions (:func:`same_place`, ``covered_distance``) is searched
@@ -36,7 +39,9 @@ from monocap.detect.geometry import Roi
 from monocap.detect.networks import DefaultNetworks
 from monocap.detect.people import Lost, is_multi, persons
 from monocap.detect.record import SOURCE_DETECTOR, SOURCE_TRACKED, roi_or_none
-from monocap.track.assign import Body, TrackerSettings, associate, duplicates
+from monocap.track.assign import Body, TrackerSettings, associate, duplicates, similarity
+from monocap.track.mask import mask_others
+from monocap.track.visibility import keypoint_box
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +88,39 @@ def _candidate(
         return None
     xy, conf = ms.body_keypoints(pl.xy[:33], pl.visibility[:33])
     return _Candidate(pl, roi, source, Body(bp.roi_from_landmarks(pl.xy), xy, conf))
+
+
+def _near(roi: Roi, person: dict[str, np.ndarray]) -> bool:
+    """Whether the person's keypoint box meets the square around ``roi`` (any rotation)."""
+    box = keypoint_box(person)
+    if box is None:
+        return False
+    half = 0.5 * float(np.hypot(roi.width, roi.height))
+    return bool(
+        box[0] < roi.cx + half
+        and box[2] > roi.cx - half
+        and box[1] < roi.cy + half
+        and box[3] > roi.cy - half
+    )
+
+
+def _search_image(
+    image: np.ndarray,
+    roi: Roi,
+    others: list[dict[str, np.ndarray]],
+    own: dict[str, np.ndarray] | None,
+    t: TrackerSettings,
+) -> np.ndarray:
+    """The image the crop ``roi`` is searched in: with ``t.mask_others``, the bodies of the
+    ``others`` that reach into the crop painted over, ``own``'s body kept."""
+    if not t.mask_others:
+        return image
+    near = [p for p in others if _near(roi, p)]
+    return mask_others(image, near, own) if near else image
+
+
+def _fields(body: Body) -> dict[str, np.ndarray]:
+    return {"body_xy": body.xy, "body_conf": body.conf}
 
 
 def same_place(a: Roi, b: Roi, fraction: float) -> bool:
@@ -163,9 +201,35 @@ def find_people(
     next_id = int(previous["next_person_id"]) if multi else 0
 
     cands: list[_Candidate] = []
-    for _, fields in prev:
+    kept: list[float] = []  # how well each tracked person's crop found that person again
+    for pid, fields in prev:
         roi = roi_or_none(fields["track_body_roi"])
-        c = None if roi is None else _candidate(nets, image, roi, SOURCE_TRACKED, s)
+        if roi is None:
+            continue
+        others = [f for other, f in prev if other != pid]
+        seen = _search_image(image, roi, others, fields, t)
+        c = _candidate(nets, seen, roi, SOURCE_TRACKED, s)
+        if c is not None:
+            cands.append(c)
+            kept.append(similarity(_body_of(fields), c.body, t))
+    # Of two tracked crops that found one person (step 3), the one that found its own
+    # person again keeps it: the other crop, of someone now hidden, found a neighbour.
+    cands = [cands[i] for i in np.argsort(-np.asarray(kept), kind="stable")]
+    # A tracked crop that found someone else again (a duplicate of a better-kept person),
+    # and a person lost a moment ago, are the person behind someone: each is looked for
+    # in its region again, with the people found painted over and nobody's body kept.
+    # Where nobody overlaps that region the person left it (the detector looks anyway).
+    unique = duplicates([c.body for c in cands], t)
+    retry = [c.roi for i, c in enumerate(cands) if i not in unique]
+    cands = [cands[i] for i in unique]
+    retry += [
+        roi_or_none(lost.roi[i]) for i in range(len(lost.ids)) if lost.frames[i] <= t.search_lost
+    ]
+    for roi in retry:
+        if roi is None or not t.mask_others:
+            continue
+        seen = _search_image(image, roi, [_fields(c.body) for c in cands], None, t)
+        c = None if seen is image else _candidate(nets, seen, roi, SOURCE_TRACKED, s)
         if c is not None:
             cands.append(c)
     # Where the tracked people are now: the regions of this frame's landmarks.
@@ -175,7 +239,8 @@ def find_people(
         roi = bp.roi_from_detection(det)
         if any(same_place(roi, r, t.covered_distance) for r in tracked):
             continue
-        c = _candidate(nets, image, roi, SOURCE_DETECTOR, s)
+        seen = _search_image(image, roi, [_fields(c.body) for c in cands], None, t)
+        c = _candidate(nets, seen, roi, SOURCE_DETECTOR, s)
         if c is not None:
             cands.append(c)
     cands = [cands[i] for i in duplicates([c.body for c in cands], t)]

@@ -32,6 +32,12 @@ class TrackerSettings:
     # The person detector also runs on square tiles of the frame (detect.multi.tile_squares):
     # people far away, a few pixels in the whole frame's 224-px view, are found.
     tiles: bool = True
+    # Each crop is searched with the other people found painted over (monocap.track.mask):
+    # given a crop of two overlapping people the landmark network returns either or a mix.
+    mask_others: bool = True
+    # ... and a person lost this many frames ago or fewer is looked for where they were,
+    # with the people found painted over, while someone stands there (hidden behind them).
+    search_lost: int = 10
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -113,7 +113,7 @@ def is_nearer(b: np.ndarray, a: np.ndarray) -> bool:
     return bool(hb > ha)
 
 
-def _segments(person: Mapping[str, np.ndarray]) -> np.ndarray:
+def segments(person: Mapping[str, np.ndarray]) -> np.ndarray:
     """``(N, 2, 2)`` pixels: the person's capsule axes between confident keypoints."""
     out = [np.zeros((0, 2, 2))]
     body, bc = _points(person, "body_xy", "body_conf")
@@ -154,7 +154,7 @@ def occluded(people: list[Mapping[str, np.ndarray]]) -> list[dict[str, np.ndarra
     """Per person, ``{conf field: bool mask of its shape}``: True where another, nearer
     person hides that keypoint (module docstring). Fields a person lacks are left out."""
     boxes = [keypoint_box(p) for p in people]
-    bodies = [_segments(p) for p in people]
+    bodies = [segments(p) for p in people]
     out: list[dict[str, np.ndarray]] = []
     for a, person in enumerate(people):
         masks: dict[str, np.ndarray] = {}
