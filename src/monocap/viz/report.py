@@ -17,10 +17,14 @@ import cv2
 import numpy as np
 
 from monocap.body import load_body_model, skin_mesh
+from monocap.detect.people import persons
 from monocap.export.sequence import load_sequence
 from monocap.io.sources import Frame, FrameSource
 from monocap.io.workdir import Freshness, WorkDir
-from monocap.viz.overlay import draw_mesh
+from monocap.render import project_points
+from monocap.track.records import fit_persons
+from monocap.viz.overlay import OverlayStyle, draw_mesh, person_color, tag
+from monocap.viz.series import stage_people
 
 # A keypoint group counts as found when its mean confidence reaches this.
 FOUND = 0.3
@@ -45,6 +49,7 @@ class FrameRow:
     jitter_mm: float = float("nan")
     status: str = ""
     failed: dict[str, str] = field(default_factory=dict)
+    person: int | None = None  # track id, with several people (docs/multi.md)
 
     @property
     def problems(self) -> list[str]:
@@ -67,64 +72,97 @@ def _mean_conf(rec: dict, key: str) -> float:
     return float(np.nanmean(v)) if v is not None and np.size(v) else 0.0
 
 
+def _people_of(rec: dict | None, multi_reader) -> dict[int | None, dict]:
+    """``{track id: that person's fields}`` of a record of several people; ``{None: rec}``
+    of a one-person record (its rows have no person column); ``{}`` without a record."""
+    if rec is None:
+        return {}
+    if "person_ids" not in rec:
+        return {None: rec}
+    return dict(multi_reader(rec))
+
+
 def frame_rows(work: WorkDir, stage: str | None) -> list[FrameRow]:
-    """Rows for the work directory's selected frames; ``stage`` gives errors and jitter."""
+    """Rows for the work directory's selected frames; ``stage`` gives errors and jitter.
+    With records of several people (docs/multi.md) each frame has a row per person found
+    in it (``FrameRow.person``), a frame without anybody one row."""
     selected = work.read_meta().selected()
-    rows = [FrameRow(i) for i in selected]
+    rows: list[FrameRow] = []
+    rows_at: dict[int, list[FrameRow]] = {}
     fresh = Freshness(work)  # out-of-date results show as none
-    body: dict[int, np.ndarray] = {}  # body keypoints (18, 3) per frame, for the jitter
-    for row in rows:
+    # body keypoints (18, 3) per (person, frame), for the jitter
+    body: dict[tuple[int | None, int], np.ndarray] = {}
+    for index in selected:
+        failed = {}
         for s in ("detect", "fit", "refine"):
-            msg = work.read_failure(s, row.index)
+            msg = work.read_failure(s, index)
             if msg is not None:
-                row.failed[s] = msg
-        det = work.read_current(
-            "detect", row.index, ("presence", "L_hand_conf", "R_hand_conf", "face_conf"), fresh
-        )
-        if det is not None:
-            row.detected = True
-            row.presence = float(det.get("presence", np.nan))
-            row.L_hand = _mean_conf(det, "L_hand_conf") >= FOUND
-            row.R_hand = _mean_conf(det, "R_hand_conf") >= FOUND
-            row.face = _mean_conf(det, "face_conf") >= FOUND
-        if stage is None:
-            continue
-        rec = work.read_current(
-            stage,
-            row.index,
-            ("reproj_px", "box_px", "keypoints", "keypoint_starts", "refine_status"),
-            fresh,
-        )
-        if rec is None:
-            continue
-        row.reproj_px = float(rec["reproj_px"][0]) if "reproj_px" in rec else np.nan
-        row.box_px = float(rec.get("box_px", np.nan))
-        row.status = str(rec.get("refine_status", ""))
-        if "keypoints" in rec:
-            body[row.index] = rec["keypoints"][: int(rec["keypoint_starts"][1])]
-    for prev, row, nxt in zip(rows, rows[1:], rows[2:], strict=False):
-        pts = [body.get(r.index) for r in (prev, row, nxt)]
-        if all(p is not None for p in pts):
-            acc = pts[0] - 2 * pts[1] + pts[2]
-            row.jitter_mm = float(1000 * np.linalg.norm(acc, axis=1).mean())
+                failed[s] = msg
+        det = work.read_current("detect", index, None, fresh)
+        dets = _people_of(det, persons)
+        stage_rec = None if stage is None else work.read_current(stage, index, None, fresh)
+        fits = _people_of(stage_rec, fit_persons)
+        ids = sorted({*dets, *fits} - {None}) or [None]
+        for pid in ids:
+            row = FrameRow(index, failed=dict(failed), person=pid)
+            rows.append(row)
+            rows_at.setdefault(index, []).append(row)
+            if det is not None:
+                row.detected = True
+                d = dets.get(pid)
+                row.presence = float(d.get("presence", np.nan)) if d is not None else 0.0
+                if d is not None:
+                    row.L_hand = _mean_conf(d, "L_hand_conf") >= FOUND
+                    row.R_hand = _mean_conf(d, "R_hand_conf") >= FOUND
+                    row.face = _mean_conf(d, "face_conf") >= FOUND
+            rec = fits.get(pid)
+            if rec is None:
+                continue
+            row.reproj_px = float(rec["reproj_px"][0]) if "reproj_px" in rec else np.nan
+            row.box_px = float(rec.get("box_px", np.nan))
+            row.status = str(rec.get("refine_status", ""))
+            if "keypoints" in rec:
+                body[(pid, index)] = rec["keypoints"][: int(rec["keypoint_starts"][1])]
+    for prev, index, nxt in zip(selected, selected[1:], selected[2:], strict=False):
+        for row in rows_at.get(index, ()):
+            pts = [body.get((row.person, f)) for f in (prev, index, nxt)]
+            if all(p is not None for p in pts):
+                acc = pts[0] - 2 * pts[1] + pts[2]
+                row.jitter_mm = float(1000 * np.linalg.norm(acc, axis=1).mean())
     return rows
 
 
 def thumbnails(work: WorkDir, source: FrameSource, stage: str, n: int) -> list[tuple[int, str]]:
-    """(frame index, JPEG data URI) of the mesh over up to ``n`` frames spread evenly."""
+    """(frame index, JPEG data URI) of the mesh over up to ``n`` frames spread evenly. With
+    several people (docs/multi.md) every person of the frame is drawn in its own colour
+    with its track number, as ``monocap render`` draws them."""
     if n <= 0:
         return []
-    seq = load_sequence(work, stage)
-    pick = np.unique(np.linspace(0, len(seq) - 1, min(n, len(seq))).round().astype(int))
-    names = seq.names("model")
+    people = stage_people(work, stage)
+    seqs = [(pid, load_sequence(work, stage, person=pid)) for pid in people]
+    frames = sorted({int(f) for _, seq in seqs for f in seq.frames})
+    pick = np.unique(np.linspace(0, len(frames) - 1, min(n, len(frames))).round().astype(int))
+    names = seqs[0][1].names("model")
     model = load_body_model(names[0] if names and names[0] != "adam" else "default")
     camera = work.read_meta().camera
-    position = {int(seq.frames[i]): int(i) for i in pick}
+    where = [{int(f): k for k, f in enumerate(seq.frames)} for _, seq in seqs]
     out = []
-    for item in source.iter_frames(sorted(position)):
-        if isinstance(item, Frame):
-            verts = skin_mesh(model, seq.params(position[item.index]))
-            out.append((item.index, image_uri(draw_mesh(item.image, verts, model.faces, camera))))
+    for item in source.iter_frames([frames[i] for i in pick]):
+        if not isinstance(item, Frame):
+            continue
+        image, tags = item.image, []
+        for (pid, seq), at in zip(seqs, where, strict=True):
+            if item.index not in at:
+                continue
+            verts = skin_mesh(model, seq.params(at[item.index]))
+            look = None if pid is None else OverlayStyle(color=person_color(pid))
+            image = draw_mesh(image, verts, model.faces, camera, look)
+            if pid is not None:
+                uv = project_points(verts, camera)
+                tags.append((pid, uv[np.argmin(uv[:, 1])]))
+        for pid, top in tags:
+            image = tag(image, str(pid), (float(top[0]), float(top[1])), person_color(pid))
+        out.append((item.index, image_uri(image)))
     return out
 
 
@@ -179,7 +217,8 @@ def render_html(
     verdict = (
         "<p class='ok'>No frame shows a problem.</p>"
         if not bad
-        else f"<p class='warn'>{len(bad)} of {len(rows)} frames show a problem "
+        else f"<p class='warn'>{len({r.index for r in bad})} of {len({r.index for r in rows})} "
+        "frames show a problem "
         "(highlighted below).</p>"
     )
     parts = [
@@ -209,15 +248,21 @@ def render_html(
         parts += [f"<img src='{file_uri(p)}' alt='{esc(p.name)}'>" for p in plots]
         parts.append("</div>")
     parts += list(sections)
+    tracks = any(r.person is not None for r in rows)  # several people: a track column
     parts.append(
-        "<h2>Frames</h2><table><tr><th>frame</th><th>person</th><th>left hand</th>"
+        "<h2>Frames</h2><table><tr><th>frame</th>"
+        + ("<th>track</th>" if tracks else "")
+        + "<th>person</th><th>left hand</th>"
         "<th>right hand</th><th>face</th><th>body error (px)</th>"
         "<th>jitter (mm/frame²)</th><th>refine</th><th class='l'>problems</th></tr>"
     )
     for r in rows:
         cls = " class='bad'" if r.problems else ""
+        track = ("" if r.person is None else f"<td>{r.person}</td>") if tracks else ""
+        if tracks and r.person is None:
+            track = "<td>–</td>"
         parts.append(
-            f"<tr{cls}><td>{r.index}</td><td>{_fmt(r.presence, 2)}</td>"
+            f"<tr{cls}><td>{r.index}</td>{track}<td>{_fmt(r.presence, 2)}</td>"
             f"<td>{_yes(r.L_hand)}</td><td>{_yes(r.R_hand)}</td><td>{_yes(r.face)}</td>"
             f"<td>{_fmt(r.reproj_px)}</td><td>{_fmt(r.jitter_mm)}</td><td>{esc(r.status)}</td>"
             f"<td class='l'>{esc('; '.join(r.problems))}</td></tr>"

@@ -92,3 +92,15 @@ def quality(work: WorkDir, stage: str) -> Quality:
             if det and f"{prefix}_conf" in det and det[f"{prefix}_conf"].size:
                 conf[g][i] = float(np.nanmean(det[f"{prefix}_conf"]))
     return Quality(frames, reproj, conf)
+
+
+def stage_people(work: WorkDir, stage: str) -> list[int | None]:
+    """The track ids in ``stage``'s records (ascending), or ``[None]`` for one person."""
+    ids: set[int] = set()
+    fresh = Freshness(work)
+    for index in work.frame_indices(stage):
+        rec = work.read_current(stage, index, ("person_ids",), fresh)
+        if rec is None or "person_ids" not in rec:
+            continue
+        ids.update(int(i) for i in np.asarray(rec["person_ids"]).reshape(-1))
+    return sorted(ids) or [None]

@@ -33,10 +33,12 @@ import numpy as np
 
 from monocap.body import BodyModel, load_body_model, posed_joints
 from monocap.export import glb
+from monocap.export.people import merge_glbs
 from monocap.export.rig import rig_motion
 from monocap.export.sequence import StageSequence, load_sequence
 from monocap.io.sources import Frame, FrameSource
 from monocap.io.workdir import WorkDir
+from monocap.viz.series import stage_people
 
 log = logging.getLogger(__name__)
 
@@ -298,14 +300,56 @@ def frame_images(source: FrameSource | None, frames: np.ndarray, n: int = MAX_FR
     return out
 
 
+def people_viewer_data(
+    model: BodyModel,
+    seqs: list[tuple[int, StageSequence]],
+    camera,
+    image_size: tuple[int, int],
+    fps: float,
+    images: dict[int, str],
+) -> tuple[dict, bytes]:
+    """:func:`viewer_data` of several people ``[(track id, sequence)]``: one ``.glb`` of
+    every character on one clock (:func:`monocap.export.people.merge_glbs`; a person who
+    enters later starts later) and the frames of them all."""
+    frames = np.array(sorted({int(f) for _, seq in seqs for f in seq.frames}))
+    t0 = int(frames[0])
+    parts, depths, data = [], [], {}
+    for pid, seq in seqs:
+        data, blob = viewer_data(model, seq, camera, image_size, fps, images)
+        parts.append((pid, blob, (int(seq.frames[0]) - t0) / fps))
+        depths.append(data["depth"])
+    keys = sorted(images)
+    image_of = [max(0, int(np.searchsorted(keys, f, side="right")) - 1) for f in frames]
+    data = {
+        **data,
+        "frames": [int(f) for f in frames],
+        "times": [float(f - t0) / fps for f in frames],
+        "depth": float(min(depths)),
+        "image_of": image_of if keys else [-1] * len(frames),
+        "people": [int(p) for p, _ in seqs],
+    }
+    return data, merge_glbs(parts)
+
+
 def viewer_for_work(work: WorkDir, source: FrameSource | None, stage: str, three: ThreeJs) -> str:
-    """The 3D view section for ``stage``'s results in ``work`` (``source`` for the frames)."""
-    seq = load_sequence(work, stage)
-    names = seq.names("model")
-    model = load_body_model(names[0] if names and names[0] != "adam" else "default")
+    """The 3D view section for ``stage``'s results in ``work`` (``source`` for the frames);
+    with several people (docs/multi.md), every person."""
+    people = stage_people(work, stage)
     meta = work.read_meta()
     fps = meta.fps if meta.fps > 0 else 30.0
-    data, blob = viewer_data(
-        model, seq, meta.camera, meta.image_size, fps, frame_images(source, seq.frames)
+    if people == [None]:
+        seq = load_sequence(work, stage)
+        names = seq.names("model")
+        model = load_body_model(names[0] if names and names[0] != "adam" else "default")
+        data, blob = viewer_data(
+            model, seq, meta.camera, meta.image_size, fps, frame_images(source, seq.frames)
+        )
+        return viewer_section(data, blob, three)
+    seqs = [(int(p), load_sequence(work, stage, person=p)) for p in people]
+    names = seqs[0][1].names("model")
+    model = load_body_model(names[0] if names and names[0] != "adam" else "default")
+    frames = np.array(sorted({int(f) for _, seq in seqs for f in seq.frames}))
+    data, blob = people_viewer_data(
+        model, seqs, meta.camera, meta.image_size, fps, frame_images(source, frames)
     )
     return viewer_section(data, blob, three)
