@@ -1,11 +1,14 @@
 """Speed of `monocap detect` with one and two people (`--max-people`, docs/multi.md).
 
 Two 720p videos of skimage's astronaut panning slowly: one with her alone, one with two
-copies of her side by side. Each runs in a fresh process through the shared driver:
-the one-person video with the default tracker (`max_people` 1) and with the several-people
-tracker (`max_people` 0), the two-person video with the several-people tracker. The
-issue asks that detect's time grow at most linearly with the number of people: the last
-column divides the time per frame by the people tracked. Needs the default networks.
+copies of her side by side. Each runs in a fresh process through the shared driver: the
+one-person video with the default tracker (`max_people` 1) and with the several-people
+tracker (`max_people` 0), the two-person video with the several-people tracker, each
+`REPEATS` times in alternating rounds (the fastest run is kept: the machine may be
+shared). The issue asks that detect's time grow at most linearly with the number of
+people: the table gives wall and CPU time (every thread of the process) per frame and per
+person tracked, and the closing line the CPU time of two people over one, both with the
+several-people tracker in this run (at most 2 is linear). Needs the default networks.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from bench import child_json
 SIZE = (1280, 720)
 FRAMES = 30
 SIDE = 560  # each person's picture, pixels
+REPEATS = 2
 
 
 def make_video(path: Path, people: int, frames: int) -> None:
@@ -52,11 +56,11 @@ def run_once(video: Path, work: Path, max_people: int) -> dict:
 
     stage = DetectStage(DefaultNetworks.open(), max_people=max_people)
     ctx = context_for_source(str(video), work)
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     report = run_stage(stage, ctx, ctx.meta.selected(), progress=False)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     found = [len(persons(ctx.work.read_frame("detect", i))) for i in ctx.meta.selected()]
-    return {"frames": report.computed, "wall": wall, "people": float(np.mean(found))}
+    return {"frames": report.computed, "wall": wall, "cpu": cpu, "people": float(np.mean(found))}
 
 
 def _child(people: int, max_people: int) -> dict:
@@ -74,16 +78,33 @@ def run() -> list[str]:
     lines = [
         f"## detect with several people ({FRAMES} frames of 720p, `--max-people`)",
         "",
-        "| video | --max-people | people found per frame | ms per frame | ms per frame, person |",
-        "|---|---|---|---|---|",
+        "| video | --max-people | people found per frame | wall ms per frame | CPU ms per "
+        "frame | CPU ms per frame and person |",
+        "|---|---|---|---|---|---|",
     ]
-    for people, max_people in ((1, 1), (1, 0), (2, 0)):
-        r = _child(people, max_people)
-        ms = 1000 * r["wall"] / max(r["frames"], 1)
-        per = ms / max(r["people"], 1e-9)
+    configs = ((1, 1), (1, 0), (2, 0))
+    # Alternating rounds, so that a change in the machine's load hits every video alike.
+    runs = {c: [] for c in configs}
+    for _ in range(REPEATS):
+        for c in configs:
+            runs[c].append(_child(*c))
+    cpu = {}
+    for people, max_people in configs:
+        r = min(runs[(people, max_people)], key=lambda x: x["cpu"])
+        n = max(r["frames"], 1)
+        ms, cpu_ms = 1000 * r["wall"] / n, 1000 * r["cpu"] / n
+        cpu[(people, max_people)] = cpu_ms
+        per = cpu_ms / max(r["people"], 1e-9)
         lines.append(
-            f"| {people} person(s) | {max_people} | {r['people']:.2f} | {ms:.0f} | {per:.0f} |"
+            f"| {people} person(s) | {max_people} | {r['people']:.2f} | {ms:.0f} | "
+            f"{cpu_ms:.0f} | {per:.0f} |"
         )
+    ratio = cpu[(2, 0)] / cpu[(1, 0)]
+    lines += [
+        "",
+        f"CPU time of two people over one (`--max-people 0`, this run): {ratio:.2f} "
+        f"({'at most linear' if ratio <= 2.0 else 'more than linear'}).",
+    ]
     return lines
 
 
