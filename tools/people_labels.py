@@ -15,7 +15,9 @@ of view V are the body keypoints triangulated from the **other three views alone
 projected into V, so no label contains view V's own detections. A keypoint is flagged
 hidden (COCO flag 1) when it lies on the other person's projected body (capsules,
 ``monocap.track.visibility``) and that person is nearer the camera; a keypoint that did not
-triangulate or falls outside the image is left unlabelled.
+triangulate or falls outside the image is left unlabelled. The labels were drawn alone
+over frames of every view and looked at; a person whose labels are visibly off in a view
+is left out there (``EXCLUDED``, with the reason, also written into the file's ``info``).
 
 Writes ``pose2sim_multi_camNN_coco.json`` (COCO-WholeBody, 17 body keypoints; one image per
 video frame, ``NNNNNN.png``, so frame i is image i; annotations on every ``--every``-th
@@ -49,6 +51,14 @@ PEOPLE = (1, 2)
 K = len(BODY_KEYPOINTS)
 COCO_ROWS = [BODY_KEYPOINTS.index(n) for n in COCO_BODY_TO_STANDARD]
 MIN_POINTS = 8  # an annotation needs this many labelled body keypoints (of 17)
+# (view, person) left unlabelled, with why: found by drawing the labels alone over frames
+# 10, 40, 70, 90 of each view and looking (not by comparing them with any detection).
+EXCLUDED = {
+    ("cam01", 2): "the other three views' triangulation of the woman, nearest cam01 and at "
+    "its image's lower edge, projects 60-110 px off her body there (her feet below the "
+    "image, her head beside it), while it fits her in the other views: cam01's calibration "
+    "does not hold that near its lens's edge; the man in cam01 is labelled",
+}
 
 
 def person_tracks(work: Path, labels_path: Path, n: int) -> dict[int, list[int | None]]:
@@ -169,6 +179,8 @@ def build(works: Path, data: Path, every: int) -> dict[str, dict]:
             depth = cam.to_camera(pts)[..., 2]
             err = tri.error_px[inst].reshape(2, K)
             for i, p in enumerate(PEOPLE):
+                if (v, p) in EXCLUDED:
+                    continue
                 ok = np.isfinite(uv[i]).all(axis=1)
                 ok &= (
                     (uv[i, :, 0] >= 0) & (uv[i, :, 0] < w) & (uv[i, :, 1] >= 0) & (uv[i, :, 1] < h)
@@ -193,6 +205,7 @@ def build(works: Path, data: Path, every: int) -> dict[str, dict]:
                 "reading": reading,
                 "consistency_px": round(float(consistency), 2),
                 "tracks": {p: used[v][p] for p in PEOPLE},
+                "excluded": {str(p): why for (w, p), why in EXCLUDED.items() if w == v},
             },
             "images": images,
             "annotations": anns,

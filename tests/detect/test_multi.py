@@ -139,41 +139,34 @@ def test_negative_max_people_is_a_usage_error(frames, tmp_path, fake_open):
     assert res.exit_code == 2 and "--max-people" in res.output
 
 
-def test_people_already_found_are_masked_out_of_a_crop(tmp_path, fake_open):
-    """Two discs close enough that each one's crop holds both: the fake landmark network,
-    like the real one given two people, answers with a mix (the centroid of both). With the
-    found people painted over, each crop finds its own person once the tracks exist (frame
-    0 has no tracks: the first search sees both)."""
+def _close_pair(tmp_path, name: str):
     a, b = np.array([300.0, 210.0]), np.array([460.0, 210.0])
-    d = tmp_path / "close"
+    d = tmp_path / name
     d.mkdir()
     for i in range(4):
         img = np.maximum(
             fakes.scene(W, H, tuple(a + i * SHIFT)), fakes.scene(W, H, tuple(b + i * SHIFT))
         )
         cv2.imwrite(str(d / f"{i:03d}.png"), img)
-    work = tmp_path / "work"
-    _detect(str(d), "--out", str(work), "--max-people", "0")
-    recs = _records(work)
-    first = _where(recs[0])
-    np.testing.assert_allclose(first[1], b, atol=1.0)  # searched with person 0 painted over
-    assert abs(first[0][0] - a[0]) > 10  # the first search: a mix of both
-    for i, rec in enumerate(recs[1:], start=1):
-        where = _where(rec)
-        assert sorted(where) == [0, 1]
-        found = sorted(where.values(), key=lambda p: p[0])
-        np.testing.assert_allclose(found, [a + i * SHIFT, b + i * SHIFT], atol=1.0)
+    return d, a, b
 
 
-def test_without_masking_the_crops_mix_two_close_people():
-    from monocap.detect import multi
-    from monocap.detect import tracker as tr
+def test_people_already_found_are_masked_out_of_a_crop(tmp_path, fake_open, monkeypatch):
+    """Two discs close enough that each one's crop holds both: the fake landmark network,
+    like the real one given two people, answers with a mix (the centroid of both). With the
+    other people painted over, each crop finds its own person once the tracks exist (on
+    frame 0 the detections' crops see both); without, the mix goes on."""
+    from monocap.detect import stage
     from monocap.track.assign import TrackerSettings
 
-    img = np.maximum(fakes.scene(W, H, (300, 210)), fakes.scene(W, H, (460, 210)))
-    hips = {}
-    for mask in (False, True):
-        t = TrackerSettings(mask_others=mask)
-        found = multi.find_people(_nets(), img, None, tr.DetectSettings(), t, 0)
-        hips[mask] = [p.found.pose.xy[23:25].mean(axis=0)[0] for p in found.people]
-    assert abs(hips[False][1] - 460) > 20 and abs(hips[True][1] - 460) < 1.0
+    d, a, b = _close_pair(tmp_path, "close")
+    work = tmp_path / "work"
+    _detect(str(d), "--out", str(work), "--max-people", "0")
+    for i, rec in enumerate(_records(work)[1:], start=1):
+        found = sorted(_where(rec).values(), key=lambda p: p[0])
+        np.testing.assert_allclose(found, [a + i * SHIFT, b + i * SHIFT], atol=1.0)
+    monkeypatch.setattr(stage, "TrackerSettings", lambda: TrackerSettings(mask_others=False))
+    plain = tmp_path / "plain"
+    _detect(str(d), "--out", str(plain), "--max-people", "0")
+    last = sorted(_where(_records(plain)[-1]).values(), key=lambda p: p[0])
+    assert len(last) < 2 or np.abs(np.asarray(last) - [a + 3 * SHIFT, b + 3 * SHIFT]).max() > 10

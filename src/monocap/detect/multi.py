@@ -47,6 +47,11 @@ log = logging.getLogger(__name__)
 
 # Two body regions of sides differing by more than this ratio are two people (same_place).
 SAME_SIZE = 0.6
+# A person found by a masked re-search whose keypoint box lies this much within the box of
+# someone found, and is under REMNANT of that one's size, is what the mask left of them
+# (a pair of legs), not a person behind (detect.multi._remnant).
+INSIDE = 0.7
+REMNANT = 0.5
 
 
 @dataclass(frozen=True)
@@ -117,6 +122,22 @@ def _search_image(
         return image
     near = [p for p in others if _near(roi, p)]
     return mask_others(image, near, own) if near else image
+
+
+def _remnant(a: Body, b: Body) -> bool:
+    """Whether ``a`` is what the mask left of ``b`` (a pair of legs): ``INSIDE`` or more of
+    ``a``'s keypoint box within ``b``'s, and ``a``'s box under ``REMNANT`` of ``b``'s size
+    (diagonal). A person behind ``b`` found this way is not so small beside ``b``."""
+    ba, bb = a.box(), b.box()
+    if ba is None or bb is None:
+        return False
+    w = min(ba[2], bb[2]) - max(ba[0], bb[0])
+    h = min(ba[3], bb[3]) - max(ba[1], bb[1])
+    area = (ba[2] - ba[0]) * (ba[3] - ba[1])
+    small = np.hypot(ba[2] - ba[0], ba[3] - ba[1]) < REMNANT * np.hypot(
+        bb[2] - bb[0], bb[3] - bb[1]
+    )
+    return bool(w > 0 and h > 0 and area > 0 and w * h >= INSIDE * area and small)
 
 
 def _fields(body: Body) -> dict[str, np.ndarray]:
@@ -230,7 +251,8 @@ def find_people(
             continue
         seen = _search_image(image, roi, [_fields(c.body) for c in cands], None, t)
         c = None if seen is image else _candidate(nets, seen, roi, SOURCE_TRACKED, s)
-        if c is not None:
+        # Skip what the mask left of someone found (their legs): not the person behind.
+        if c is not None and not any(_remnant(c.body, o.body) for o in cands):
             cands.append(c)
     # Where the tracked people are now: the regions of this frame's landmarks.
     tracked = [c.body.roi if c.body.roi is not None else c.roi for c in cands]
@@ -239,8 +261,18 @@ def find_people(
         roi = bp.roi_from_detection(det)
         if any(same_place(roi, r, t.covered_distance) for r in tracked):
             continue
-        seen = _search_image(image, roi, [_fields(c.body) for c in cands], None, t)
-        c = _candidate(nets, seen, roi, SOURCE_DETECTOR, s)
+        c = _candidate(nets, image, roi, SOURCE_DETECTOR, s)
+        if (
+            c is not None
+            and t.mask_others
+            and len(duplicates([o.body for o in cands] + [c.body], t)) <= len(cands)
+        ):
+            # It found someone found already: search it again with them painted over, and
+            # keep what it finds unless that lies within one of them (their remnants).
+            seen = _search_image(image, roi, [_fields(o.body) for o in cands], None, t)
+            c = None if seen is image else _candidate(nets, seen, roi, SOURCE_DETECTOR, s)
+            if c is not None and any(_remnant(c.body, o.body) for o in cands):
+                c = None
         if c is not None:
             cands.append(c)
     cands = [cands[i] for i in duplicates([c.body for c in cands], t)]
