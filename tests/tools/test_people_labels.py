@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-import people_labels  # noqa: E402
+import people_labels
 
-from monocap.evaluate.groundtruth import INDEX, coco_annotation_to_standard  # noqa: E402
-from monocap.skeleton import BODY_KEYPOINTS  # noqa: E402
+from monocap.evaluate.groundtruth import INDEX, coco_annotation_to_standard
+from monocap.skeleton import BODY_KEYPOINTS
 
 
 def _standing(x: float) -> np.ndarray:
