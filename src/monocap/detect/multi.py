@@ -124,9 +124,9 @@ def _search_image(
     return mask_others(image, near, own) if near else image
 
 
-def _remnant(a: Body, b: Body) -> bool:
+def _remnant(a: Body, b: Body, remnant: float = REMNANT) -> bool:
     """Whether ``a`` is what the mask left of ``b`` (a pair of legs): ``INSIDE`` or more of
-    ``a``'s keypoint box within ``b``'s, and ``a``'s box under ``REMNANT`` of ``b``'s size
+    ``a``'s keypoint box within ``b``'s, and ``a``'s box under ``remnant`` of ``b``'s size
     (diagonal). A person behind ``b`` found this way is not so small beside ``b``."""
     ba, bb = a.box(), b.box()
     if ba is None or bb is None:
@@ -134,9 +134,8 @@ def _remnant(a: Body, b: Body) -> bool:
     w = min(ba[2], bb[2]) - max(ba[0], bb[0])
     h = min(ba[3], bb[3]) - max(ba[1], bb[1])
     area = (ba[2] - ba[0]) * (ba[3] - ba[1])
-    small = np.hypot(ba[2] - ba[0], ba[3] - ba[1]) < REMNANT * np.hypot(
-        bb[2] - bb[0], bb[3] - bb[1]
-    )
+    diag = np.hypot(ba[2] - ba[0], ba[3] - ba[1])
+    small = diag < remnant * np.hypot(bb[2] - bb[0], bb[3] - bb[1])
     return bool(w > 0 and h > 0 and area > 0 and w * h >= INSIDE * area and small)
 
 
@@ -265,13 +264,15 @@ def find_people(
         if (
             c is not None
             and t.mask_others
-            and len(duplicates([o.body for o in cands] + [c.body], t)) <= len(cands)
+            and any(len(duplicates([o.body, c.body], t)) == 1 for o in cands)
         ):
             # It found someone found already: search it again with them painted over, and
             # keep what it finds unless that lies within one of them (their remnants).
             seen = _search_image(image, roi, [_fields(o.body) for o in cands], None, t)
             c = None if seen is image else _candidate(nets, seen, roi, SOURCE_DETECTOR, s)
-            if c is not None and any(_remnant(c.body, o.body) for o in cands):
+            # A detection is no tracked person hidden behind: whatever of it lies within
+            # someone found, at any size, is what the mask left of them.
+            if c is not None and any(_remnant(c.body, o.body, np.inf) for o in cands):
                 c = None
         if c is not None:
             cands.append(c)
