@@ -32,7 +32,8 @@ on the first take of each CMU *validation* subject: the table ``TARGET_M`` was c
 The file size and export time of a 300-frame ``.glb`` with and without helpers are printed.
 
 ``--fbx`` (with ``--cmu``, in the environment with bpy) measures the ``--max-influences 4``
-FBX through Blender; ``--cost`` prints only the size and time table.
+FBX through Blender (``--validation --helper-keys 1,2``: the choice of ``fbx.HELPER_KEYS``),
+and the FBX's size and export time; ``--cost`` prints only the ``.glb``'s size and time table.
 
 ``python tools/influence_error.py [--cmu DIR] [--choose | --between | --fbx | --cost]
 [--validation] [--helper-keys K[,K...]] [--write]``:
@@ -75,6 +76,7 @@ MARKERS = {
     "helper-cost": ("<!-- helper-cost:begin -->", "<!-- helper-cost:end -->"),
     "between-keys": ("<!-- between-keys:begin -->", "<!-- between-keys:end -->"),
     "fbx-four": ("<!-- fbx-four:begin -->", "<!-- fbx-four:end -->"),
+    "fbx-cost": ("<!-- fbx-cost:begin -->", "<!-- fbx-cost:end -->"),
     "fbx-four-validation": (
         "<!-- fbx-four-validation:begin -->",
         "<!-- fbx-four-validation:end -->",
@@ -370,16 +372,17 @@ def between_table(
     )
 
 
-# Where Blender is sampled in the FBX check: every key, and half-way between keys.
-FBX_BETWEEN = (0.0, 0.5)
+# Where Blender is sampled in the FBX check: every key, and where a 120 Hz display draws
+# between 30 fps keys (as :data:`BETWEEN` for the glTF players).
+FBX_AT = (0.0,) + BETWEEN
 
 
 def _blender_meshes(bpy, path: Path, model, phi: np.ndarray, n: int) -> tuple[np.ndarray, float]:
-    """(n * len(FBX_BETWEEN), V, 3) metres, Z-up: the FBX's mesh as Blender's importer and
-    evaluation show it, per model vertex, at each key and half-way to the next (the last
-    key's half-way time is that key). Vertices are matched to the model's by their rest
-    positions (the mesh before the armature, shape ``phi``: seam copies share a position);
-    also the largest distance of that match, metres."""
+    """(n, len(FBX_AT), V, 3) metres, Z-up: the FBX's mesh as Blender's importer and
+    evaluation show it, per model vertex, at each key and at the fractions :data:`FBX_AT`
+    of the interval to the next (for the last key, that key). Vertices are matched to the
+    model's by their rest positions (the mesh before the armature, shape ``phi``: seam
+    copies share a position); also the largest distance of that match, metres."""
     from scipy.spatial import cKDTree
 
     from monocap.body import rest_vertices
@@ -396,74 +399,137 @@ def _blender_meshes(bpy, path: Path, model, phi: np.ndarray, n: int) -> tuple[np
     rest = rest.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
     ours = rest_vertices(model, phi) @ Z_UP.T
     dist, match = cKDTree(ours).query(rest)
-    out = []
+    out = np.zeros((n, len(FBX_AT), model.n_vertices, 3))
     for k in range(n):
-        for u in FBX_BETWEEN:
-            frame, sub = (start + k, u) if k < n - 1 else (start + k, 0.0)
-            bpy.context.scene.frame_set(frame, subframe=sub)
+        for i, u in enumerate(FBX_AT):
+            bpy.context.scene.frame_set(start + k, subframe=u if k < n - 1 else 0.0)
             ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
             mesh = ev.to_mesh()
             co = np.empty(len(mesh.vertices) * 3)
             mesh.vertices.foreach_get("co", co)
             ev.to_mesh_clear()
-            got = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
-            per_model = np.zeros((model.n_vertices, 3))
-            per_model[match] = got
-            out.append(per_model)
-    return np.array(out), float(dist.max())
+            out[k, i][match] = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+    return out, float(dist.max())
 
 
-def fbx_table(data_dir: Path, rate: float = 30.0, n_keys: int = 31, validation: bool = False):
+def _four_content(model, motion, phi, helper_keys: int, n: int):
+    """What ``monocap export --to X.fbx --max-influences 4`` builds its ``.glb`` from."""
+    return glb.GlbContent(
+        motion,
+        np.zeros((n, model.n_expr)),
+        phi,
+        {},
+        max_influences=4,
+        helper_four=True,
+        helper_keys=helper_keys,
+    )
+
+
+def fbx_table(
+    data_dir: Path,
+    rate: float = 30.0,
+    n_keys: int = 31,
+    validation: bool = False,
+    helper_keys: tuple[int, ...] | None = None,
+) -> str:
     """The FBX for readers of four influences (``--max-influences 4``: the helper joints as
     bones, four influences through them) through Blender: written by Blender's FBX exporter
-    (``monocap.export.fbx``), imported back by its FBX importer and evaluated at every key
-    and half-way between keys, against the plain FBX (every influence: exact) evaluated
-    at the same times (Blender interpolates the joints of both alike), on ``n_keys`` frames
-    at ``rate`` from the middle of each CMU test (``validation``) subject's first take.
-    Blender at 4 influences is the stand-in for Unity at 4 bones, which cannot run here."""
+    (``monocap.export.fbx``, helpers and FBX keyed ``k`` times per frame for each ``k`` of
+    ``helper_keys``, default the shipped ``fbx.HELPER_KEYS``), imported back by its FBX
+    importer and evaluated at every key and at :data:`BETWEEN` of each key interval, against
+    the plain FBX (every influence: exact) keyed as often, evaluated at the same times
+    (Blender interpolates the joints of both alike), on ``n_keys`` frames at ``rate`` from
+    the middle of each CMU test (``validation``) subject's first take. Blender at 4
+    influences is the stand-in for Unity at 4 bones, which cannot run here."""
     import tempfile
 
     from monocap.export import fbx
 
     bpy = fbx.require_bpy()
+    keys = helper_keys or (fbx.HELPER_KEYS,)
     subjects = _subjects(validation)
     model = load_body_model()
-    at_keys, between = [], []
+    at_keys: dict[int, list[np.ndarray]] = {k: [] for k in keys}
+    between: dict[int, list[np.ndarray]] = {k: [] for k in keys}
     offset = 0.0
     for subject in subjects:
         rc, motion = middle_keys(model, data_dir, subject, rate, n_keys)
         n = len(rc.theta)
-        played = {}
+        plain_content = glb.GlbContent(
+            motion, np.zeros((n, model.n_expr)), rc.phi, {}, helpers=False
+        )
         with tempfile.TemporaryDirectory() as tmp:
-            for name, kw in (
-                ("four", {"max_influences": 4, "helper_four": True, "helper_keys": 1}),
-                ("plain", {"helpers": False}),
-            ):
-                content = glb.GlbContent(motion, np.zeros((n, model.n_expr)), rc.phi, {}, **kw)
-                path = Path(tmp) / f"{name}.fbx"
-                fbx.glb_to_fbx(glb.glb_bytes(model, content), path, rate, n)
-                played[name], d = _blender_meshes(bpy, path, model, rc.phi, n)
-                offset = max(offset, d)
-        e = 1000 * np.linalg.norm(played["four"] - played["plain"], axis=2)
-        e = e.reshape(n, len(FBX_BETWEEN), -1)
-        at_keys.append(e[:, 0])
-        between.append(e[:-1, 1])
+            for k in keys:
+                # The reference keyed as often: Blender interpolates its joints as the
+                # four-influence file's (nlerp between keys; far apart on fast motion).
+                played = {}
+                for name, content in (
+                    ("plain", plain_content),
+                    ("four", _four_content(model, motion, rc.phi, k, n)),
+                ):
+                    path = Path(tmp) / f"{name}{k}.fbx"
+                    fbx.glb_to_fbx(glb.glb_bytes(model, content), path, rate, n, keys_per_frame=k)
+                    played[name], d = _blender_meshes(bpy, path, model, rc.phi, n)
+                    offset = max(offset, d)
+                e = 1000 * np.linalg.norm(played["four"] - played["plain"], axis=3)
+                at_keys[k].append(e[:, 0])
+                between[k].append(e[:-1, 1:].reshape(-1, model.n_vertices))
     side = "validation" if validation else "test"
-    label = f"CMU {side} subjects' first takes ({len(subjects)} takes, keys at {rate:g} fps)"
+    label = f"CMU {side} subjects' first takes ({len(subjects)} takes, keys at {rate:g} fps"
     print(f"(rest positions matched to the model's within {1000 * offset:.4f} mm)")
-    return "\n".join(
-        HEADER
-        + [
+    fractions = ", ".join(f"{u:g}" for u in BETWEEN)
+    rows = []
+    for k in keys:
+        name = f"{label}, FBX `--max-influences 4` keyed {k}x per frame, in Blender)"
+        rows.append(row(f"{name}, at the keys", np.concatenate(at_keys[k])))
+        rows.append(
             row(
-                f"{label}, FBX `--max-influences 4` in Blender, at the keys",
-                np.concatenate(at_keys),
-            ),
-            row(
-                f"{label}, FBX `--max-influences 4` in Blender, half-way between keys",
-                np.concatenate(between),
-            ),
-        ]
+                f"{name}, between keys (at {fractions} of the interval)",
+                np.concatenate(between[k]),
+            )
+        )
+    return "\n".join(HEADER + rows)
+
+
+def fbx_cost_table(n_frames: int = 300, rate: float = 30.0) -> str:
+    """Size and export CPU time (this process, Blender included) of an ``n_frames`` FBX of
+    the test motion: every influence, and ``--max-influences 4`` keyed once and
+    ``fbx.HELPER_KEYS`` times per frame."""
+    import tempfile
+
+    from monocap.export import fbx
+
+    fbx.require_bpy()
+    model = load_body_model()
+    seq = [known_params(model, i) for i in range(n_frames)]
+    theta = np.stack([p.theta for p in seq])
+    motion = rig_motion(
+        model, theta, np.stack([p.t for p in seq]), seq[0].phi, np.arange(n_frames) / rate
     )
+    sigma = np.stack([p.sigma for p in seq])
+    lines = [
+        f"| `.fbx` of {n_frames} frames | file (MB) | export CPU time (s) |",
+        "|---|---|---|",
+    ]
+    variants = [("every influence (default)", {"helpers": False}, 1)] + [
+        (
+            f"`--max-influences 4`, keyed {k}x per frame"
+            + (" (shipped)" if k == fbx.HELPER_KEYS else ""),
+            {"max_influences": 4, "helper_four": True, "helper_keys": k},
+            k,
+        )
+        for k in sorted({1, fbx.HELPER_KEYS})
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, kw, k in variants:
+            path = Path(tmp) / "capture.fbx"
+            start = time.process_time()
+            content = glb.GlbContent(motion, sigma, seq[0].phi, {}, **kw)
+            fbx.glb_to_fbx(glb.glb_bytes(model, content), path, rate, n_frames, keys_per_frame=k)
+            elapsed = time.process_time() - start
+            size = path.stat().st_size
+            lines.append(f"| {label} | {size / 1e6:.2f} | {elapsed:.1f} |")
+    return "\n".join(lines)
 
 
 def write(name: str, text: str) -> None:
@@ -487,8 +553,9 @@ def main() -> None:
     )
     ap.add_argument(
         "--helper-keys",
-        default=str(glb.HELPER_KEYS),
-        help="with --between: helper keys per key interval, or several (1,2): one table",
+        default=None,
+        help="with --between or --fbx: helper keys per key interval, or several (1,2): one "
+        "table (default: the shipped glb.HELPER_KEYS, fbx.HELPER_KEYS)",
     )
     args = ap.parse_args()
     if (args.choose or args.between or args.fbx) and args.cmu is None:
@@ -499,12 +566,15 @@ def main() -> None:
         out = {"helper-cost": cost_table()}
     elif args.fbx:
         name = "fbx-four-validation" if args.validation else "fbx-four"
-        out = {name: fbx_table(args.cmu, validation=args.validation)}
+        keys = tuple(int(k) for k in args.helper_keys.split(",")) if args.helper_keys else None
+        out = {name: fbx_table(args.cmu, validation=args.validation, helper_keys=keys)}
+        if not args.validation:
+            out["fbx-cost"] = fbx_cost_table()
     elif args.between:
         name = "between-keys-validation" if args.validation else "between-keys"
         tables = [
             between_table(args.cmu, validation=args.validation, helper_keys=int(k))
-            for k in args.helper_keys.split(",")
+            for k in (args.helper_keys or str(glb.HELPER_KEYS)).split(",")
         ]
         # One header, then each setting's rows.
         out = {name: "\n".join([tables[0]] + [t.split("\n", 2)[2] for t in tables[1:]])}

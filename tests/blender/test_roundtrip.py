@@ -109,19 +109,23 @@ def body_mesh():
     return meshes[0]
 
 
+def evaluated_vertices(obj, frame: int, subframe: float = 0.0) -> np.ndarray:
+    """(V, 3) world positions of the evaluated (skinned, shape-keyed) mesh at that time."""
+    bpy.context.scene.frame_set(frame, subframe=subframe)
+    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = ev.to_mesh()
+    co = np.empty(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    world = np.array(obj.matrix_world)
+    return co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+
+
 def check_mesh(obj, first_frame: int, tol: float = MESH_TOL) -> None:
     """The evaluated (skinned, shape-keyed) mesh lies on monocap's own, frame by frame."""
     model = default_model()
     for f in (0, 5):
-        bpy.context.scene.frame_set(first_frame + f)
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-        ev = obj.evaluated_get(depsgraph)
-        mesh = ev.to_mesh()
-        co = np.empty(len(mesh.vertices) * 3)
-        mesh.vertices.foreach_get("co", co)
-        ev.to_mesh_clear()
-        world = np.array(obj.matrix_world)
-        got = co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+        got = evaluated_vertices(obj, first_frame + f)
         ours = skin_mesh(model, known_params(model, f)) @ Z_UP.T
         dist, _ = cKDTree(ours).query(got)
         assert dist.max() < tol, (f, dist.max())
@@ -204,6 +208,19 @@ def test_fbx_for_four_influences_in_blender(files, reference, tmp_path) -> None:
     start, _ = key_range(arm)
     check_joints(arm, reference, start)
     check_mesh(mesh, start, tol=1e-3)
+    # Keyed twice per frame (fbx.HELPER_KEYS): half-way between frames the helpers hold
+    # their own keys, and the mesh stays on the plain FBX's (every influence) there too.
+    fcurves = arm.animation_data.action.fcurves
+    frames = {round(k.co[0] - start, 3) for fc in fcurves for k in fc.keyframe_points}
+    assert frames == {f / 2 for f in range(2 * (N_FRAMES - 1) + 1)}
+    halfway = {f: evaluated_vertices(mesh, start + f, 0.5) for f in (0, 3)}
+    empty_scene()
+    bpy.ops.import_scene.fbx(filepath=str(files["fbx"]))
+    plain = body_mesh()
+    start, _ = key_range(armature())
+    for f, got in halfway.items():
+        dist, _ = cKDTree(evaluated_vertices(plain, start + f, 0.5)).query(got)
+        assert dist.max() < 1e-3, (f, dist.max())
 
 
 def test_ply_stands_up_in_blender(files) -> None:

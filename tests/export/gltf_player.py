@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-_DTYPES = {5126: np.float32, 5121: np.uint8, 5123: np.uint16, 5125: np.uint32}
+_DTYPES = {5126: np.float32, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
 
@@ -36,6 +36,8 @@ def accessor(doc: dict, blob: bytes, i: int) -> np.ndarray:
         out[idx] = np.frombuffer(blob, dtype, sp["count"] * width, vv.get("byteOffset", 0)).reshape(
             -1, width
         )
+    if acc.get("normalized"):  # glTF's rule for normalised integers
+        return np.maximum(out / float(np.iinfo(dtype).max), -1.0)
     return out
 
 

@@ -153,8 +153,9 @@ def test_four_influence_reader_and_all_sets_reader(chain, amp) -> None:
     src = split_at_seams(chain).source
     for key in range(0, 12, 3):
         truth = ours(chain, theta[key], phi)
-        # Every set: exactly the model's skinning (float32 storage).
-        assert np.abs(skinned_vertices(doc, blob, times[key]) - truth).max() < 2e-6
+        # Every set: the model's skinning, to float32 storage and the helpers' 16-bit
+        # rotations (glb.QUANTIZED_HELPER_CHANNELS): within 0.01 mm.
+        assert np.abs(skinned_vertices(doc, blob, times[key]) - truth).max() < 1e-5
         # JOINTS_0 / WEIGHTS_0 alone, renormalised: within 3 mm, where the four strongest of
         # the plain influences are centimetres off.
         four = np.linalg.norm(skinned_vertices(doc, blob, times[key], sets=1) - truth, axis=1)
@@ -195,7 +196,8 @@ def test_helper_nodes_carry_their_blend(chain) -> None:
         blend = n["extras"]["monocap_blend"]
         assert abs(sum(blend.values()) - 1) < 1e-9
         expect = sum(c * mats[j] for j, c in blend.items())
-        assert np.abs(mats[n["name"]] - expect).max() < 1e-5
+        # The helpers' rotations are 16-bit (glb.QUANTIZED_HELPER_CHANNELS): about 6e-5 rad.
+        assert np.abs(mats[n["name"]] - expect).max() < 5e-5
 
 
 def test_no_helpers_writes_the_plain_skeleton(chain) -> None:
@@ -256,7 +258,7 @@ def test_effective_weights_skin_like_the_file(chain) -> None:
     src = split_at_seams(chain).source
     shortcut = to_y_up(skin_with(chain, p, inf))[src]
     played = skinned_vertices(doc, blob, key_times(doc, blob)[2], sets=1)
-    assert np.abs(played - shortcut).max() < 2e-6
+    assert np.abs(played - shortcut).max() < 1e-5  # 16-bit helper rotations
 
 
 def test_no_helpers_option(work, model, tmp_path) -> None:
@@ -290,7 +292,7 @@ def test_four_influences_through_helpers_alone(chain) -> None:
     p = BodyParams(theta[2], np.zeros(3), phi, np.zeros(0))
     shortcut = to_y_up(skin_with(chain, p, inf))[split_at_seams(chain).source]
     played = skinned_vertices(doc, blob, key_times(doc, blob)[2])
-    assert np.abs(played - shortcut).max() < 2e-6
+    assert np.abs(played - shortcut).max() < 1e-5  # 16-bit helper rotations
 
 
 def test_baked_in_chunks_as_at_once(chain) -> None:
@@ -323,4 +325,4 @@ def test_helper_keys_between_the_joints_keys(chain) -> None:
     for t in (times[:-1] + times[1:]) / 2:
         got = skinned_vertices(doc, blob, t)
         ref = skinned_vertices(plain_doc, plain_blob, t)
-        assert np.abs(got - ref).max() < 2e-6
+        assert np.abs(got - ref).max() < 1e-5  # 16-bit helper rotations

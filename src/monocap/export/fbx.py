@@ -13,7 +13,8 @@ capture's, and lets ``bpy.ops.export_scene.fbx`` write the file:
   by its four influences through them, for readers of four (Unity at 4 bones); fewer, the
   best that many of the vertex's own joints;
 - the animation baked at every frame from the first to the last exported one (FBX keys
-  frames, so gaps are interpolated, as in BVH), no key reduction;
+  frames, so gaps are interpolated, as in BVH), no key reduction; with the helper bones
+  twice per frame (:data:`HELPER_KEYS`), so that they stay on their blends between frames;
 - FBX axes -Z forward, Y up, metres with unit scale applied (what Unity and Unreal read
   without settings), no leaf bones; the frame rate is the file's time mode, which Blender's
   FBX importer and the engines apply.
@@ -39,6 +40,12 @@ from monocap.errors import MissingExtra
 log = logging.getLogger(__name__)
 
 INSTALL_HINT = "pip install 'monocap[blender]' (Blender's bpy module, needs Python 3.11)"
+
+# Keys per frame of the FBX with helper bones (``--max-influences 4``): Blender's importer,
+# like the engines, interpolates each bone's curves on its own, so the helpers are keyed
+# half-way between frames as well (baked there from the joints as players interpolate
+# them), which keeps them on their blends between frames (docs/export.md, fbx-four table).
+HELPER_KEYS = 2
 
 
 def require_bpy() -> ModuleType:
@@ -74,9 +81,15 @@ def set_scene_rate(scene, fps: float) -> None:
     scene.render.fps_base = scene.render.fps / fps
 
 
-def glb_to_fbx(glb: bytes, target: Path, fps: float, n_frames: int) -> None:
+def glb_to_fbx(
+    glb: bytes, target: Path, fps: float, n_frames: int, keys_per_frame: int = 1
+) -> None:
     """Write ``target`` from the ``.glb`` bytes of a capture at ``fps`` spanning ``n_frames``
-    frames (first to last exported, gaps included)."""
+    frames (first to last exported, gaps included), its animation baked ``keys_per_frame``
+    times per frame (the file's time mode stays ``fps``; :data:`HELPER_KEYS` where the
+    ``.glb`` keys its helpers as often)."""
+    if keys_per_frame < 1:
+        raise ValueError(f"keys_per_frame must be at least 1, got {keys_per_frame}")
     bpy = require_bpy()
     with tempfile.TemporaryDirectory() as tmp, _quiet_stdout():
         src = Path(tmp) / "capture.glb"
@@ -103,7 +116,7 @@ def glb_to_fbx(glb: bytes, target: Path, fps: float, n_frames: int) -> None:
             bake_anim_use_nla_strips=False,
             bake_anim_use_all_actions=False,
             bake_anim_force_startend_keying=True,
-            bake_anim_step=1.0,
+            bake_anim_step=1.0 / keys_per_frame,
             bake_anim_simplify_factor=0.0,
             axis_forward="-Z",
             axis_up="Y",

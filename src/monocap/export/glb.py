@@ -43,9 +43,15 @@ from monocap.render import vertex_normals
 
 log = logging.getLogger(__name__)
 
-FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
+FLOAT, UBYTE, SHORT, USHORT, UINT = 5126, 5121, 5122, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-_NP = {FLOAT: np.float32, UBYTE: np.uint8, USHORT: np.uint16, UINT: np.uint32}
+_NP = {FLOAT: np.float32, UBYTE: np.uint8, SHORT: np.int16, USHORT: np.uint16, UINT: np.uint32}
+# The helpers' rotation keys are normalised 16-bit integers (glTF allows them for rotation
+# outputs; three.js and Blender read them): half the bytes of floats, and a rotation off
+# by at most about 6e-5 rad (a few hundredths of a millimetre at a helper's vertices).
+# The joints' rotations stay floats: errors there add up along the chains.
+QUANTIZED_HELPER_CHANNELS = frozenset({"turn", "axes", "inner"})
+_SHORT_MAX = 32767
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 _MAGIC, _JSON, _BIN = 0x46546C67, 0x4E4F534A, 0x004E4942
 SKIN_COLOR = [0.80, 0.62, 0.52, 1.0]
@@ -105,22 +111,24 @@ class _Builder:
         self.accessors.append(acc)
         return len(self.accessors) - 1
 
-    def later(self, count: int, kind: str) -> tuple[int, int]:
-        """A float accessor of ``count`` ``kind`` elements whose bytes are written after the
-        blob (:meth:`finish`, then the writer): its index and its view's."""
-        nbytes = 4 * _WIDTH[kind] * count
+    def later(self, count: int, kind: str, component: int = FLOAT) -> tuple[int, int]:
+        """A float (or normalised ``SHORT``) accessor of ``count`` ``kind`` elements whose
+        bytes are written after the blob (:meth:`finish`, then the writer): its index and its
+        view's."""
+        nbytes = np.dtype(_NP[component]).itemsize * _WIDTH[kind] * count
         self.deferred_size += -self.deferred_size % 4
         self.views.append({"buffer": 0, "byteOffset": self.deferred_size, "byteLength": nbytes})
         self.deferred_size += nbytes
         self.deferred.append(len(self.views) - 1)
-        self.accessors.append(
-            {
-                "bufferView": len(self.views) - 1,
-                "componentType": FLOAT,
-                "count": int(count),
-                "type": kind,
-            }
-        )
+        acc: dict[str, Any] = {
+            "bufferView": len(self.views) - 1,
+            "componentType": component,
+            "count": int(count),
+            "type": kind,
+        }
+        if component != FLOAT:
+            acc["normalized"] = True
+        self.accessors.append(acc)
         return len(self.accessors) - 1, len(self.views) - 1
 
     def finish(self) -> int:
@@ -349,8 +357,15 @@ def _write_helpers(
         }
         for name, h, view in later:
             values = np.ascontiguousarray(arrays[name][:, h], np.float32)
+            if name in QUANTIZED_HELPER_CHANNELS:
+                values = quantize_unit(values)
             stream.seek(bin_start + b.views[view]["byteOffset"] + part.start * values[0].nbytes)
             stream.write(values.tobytes())
+
+
+def quantize_unit(values: np.ndarray) -> np.ndarray:
+    """Components in [-1, 1] as glTF's normalised signed shorts (``c / 32767``), nearest."""
+    return np.round(np.clip(values, -1.0, 1.0) * _SHORT_MAX).astype(np.int16)
 
 
 def _scene_extras(content: GlbContent) -> dict[str, Any]:
@@ -377,6 +392,15 @@ class _Skinning:
     per_key: int = 1
 
 
+def helper_four_applies(model: BodyModel, max_influences: int | None) -> bool:
+    """Whether ``helper_four`` content with ``max_influences`` skins through helper joints
+    (at least four influences, fewer than the model's most), unless their bake fails."""
+    if max_influences is None:
+        return False
+    most = int((model.skin_weight > 0).sum(axis=1).max())
+    return helpers.N_INFLUENCES <= max_influences < most
+
+
 def _skinning(model: BodyModel, content: GlbContent, use_helpers: bool) -> _Skinning:
     """All the model's influences, fitted ones (``max_influences``), or helpers and layers."""
     none = np.zeros((0, model.n_joints)), np.zeros((0, 3)), np.zeros(0, np.int64), None
@@ -387,7 +411,7 @@ def _skinning(model: BodyModel, content: GlbContent, use_helpers: bool) -> _Skin
             return found
     if limit is None or limit >= int((model.skin_weight > 0).sum(axis=1).max()):
         return _Skinning(*skin_sets(model.skin_index, model.skin_weight), *none)
-    if use_helpers and content.helper_four and limit >= helpers.N_INFLUENCES:
+    if use_helpers and content.helper_four and helper_four_applies(model, limit):
         found = _with_helpers(model, content, four_only=True)
         if found is not None:
             return found
@@ -548,7 +572,8 @@ def _animation(
             ("scale", nodes[1], "scale", "VEC3"),
             ("inner", nodes[2], "rotation", "VEC4"),
         ):
-            acc, view = b.later(n_f, kind)
+            short = name in QUANTIZED_HELPER_CHANNELS
+            acc, view = b.later(n_f, kind, SHORT if short else FLOAT)
             add(acc, node, path, helper_keys)
             later.append((name, h, view))
     return {"name": "capture", "samplers": samplers, "channels": channels}, later

@@ -231,6 +231,7 @@ def export_work(
             # FBX readers take every influence by default (the plain file is exact); for
             # readers of four (Unity at 4 bones), --max-influences 4 carries the helper
             # joints as bones with the four influences through them.
+            keys = fbx.HELPER_KEYS if glb.helper_four_applies(model, max_influences) else 1
             content = _glb_content(
                 model,
                 seq,
@@ -240,8 +241,8 @@ def export_work(
                 max_influences=max_influences,
                 helpers=max_influences is not None,
                 helper_four=True,
-                # Blender bakes the FBX's animation on whole frames: keys between are lost.
-                helper_keys=1,
+                # The helpers are keyed between frames as well, and the FBX baked as often.
+                helper_keys=keys,
             )
             blob = glb.glb_bytes(model, content)
             span = seq.frames[-1] - seq.frames[0] + 1
@@ -252,7 +253,7 @@ def export_work(
             # Written beside the target, then renamed: a file on disk is complete or absent.
             partial = out.with_name(f".{out.name}.partial.fbx")
             try:
-                fbx.glb_to_fbx(blob, partial, rate, int(span))
+                fbx.glb_to_fbx(blob, partial, rate, int(span), keys_per_frame=keys)
                 os.replace(partial, out)
             finally:
                 partial.unlink(missing_ok=True)
