@@ -233,3 +233,85 @@ def make_batch(
         "keypoints": nz.root_relative(target).astype(np.float32),
         "ok": ok,
     }
+
+
+class Detected:
+    """Windows of real detections (``tools/lifter_detected.py pack``): per frame the detected
+    ``uv (F, K, 2)`` pixels, ``conf (F, K)`` (outside the image zeroed), the true keypoints
+    ``truth (F, K, 3)`` camera axes metres; per sequence the intrinsics and frame bounds."""
+
+    def __init__(self, path: Path) -> None:
+        with np.load(path, allow_pickle=False) as d:
+            self.uv = d["uv"].astype(np.float64)
+            self.conf = d["conf"].astype(np.float64)
+            self.truth = d["truth"].astype(np.float64)
+            self.intrinsics = d["intrinsics"].astype(np.float64)
+            self.starts = d["starts"].astype(np.int64)
+        self.seq_of = np.repeat(np.arange(len(self.starts) - 1), np.diff(self.starts))
+        self.n = len(self.uv)
+        self.sequences = len(self.starts) - 1
+
+    def batch(
+        self,
+        rng: np.random.Generator | None,
+        n: int,
+        window: int,
+        centre: np.ndarray | None = None,
+    ) -> dict[str, np.ndarray]:
+        """``n`` windows as :func:`make_batch` gives them, at random centre frames (or the
+        frames ``centre (n,)``), the window's frames consecutive video frames as fit reads
+        them (beyond the sequence: masked). With ``rng``, half are mirror images (about the
+        principal point: u -> 2 cx - u, left and right swapped, x negated in 3D) and each is
+        rolled about the optical axis by N(0, 4 deg), the detections and the truth alike;
+        without, none is changed (evaluation)."""
+        if centre is None:
+            centre = rng.integers(0, self.n, n)
+        n = len(centre)
+        seq = self.seq_of[centre]
+        lo, hi = self.starts[seq], self.starts[seq + 1] - 1
+        idx = centre[:, None] + nz.window_offsets(window)[None, :]
+        inside = (idx >= lo[:, None]) & (idx <= hi[:, None])
+        idx = np.clip(idx, lo[:, None], hi[:, None])
+        intr = self.intrinsics[seq]
+        # Pixels to normalised image coordinates: the augmentations act on those.
+        xy = (self.uv[idx] - intr[:, None, None, 2:]) / intr[:, None, None, :2]
+        conf = np.where(inside[..., None], self.conf[idx], 0.0)
+        truth = self.truth[centre]
+        if rng is not None:
+            mirror = rng.random(n) < 0.5
+            roll = np.radians(rng.normal(0.0, 4.0, n))
+            xy, conf, truth = mirror_roll(xy, conf, truth, mirror, roll)
+        window_in, log_scale, rot, ok = nz.normalise(xy, conf, np.array([1.0, 1.0, 0.0, 0.0]))
+        target = np.einsum("nab,nkb->nka", rot, truth)
+        return {
+            "window": window_in,
+            "log_scale": log_scale,
+            "dirs": nz.part_directions(target).astype(np.float32),
+            "keypoints": nz.root_relative(target).astype(np.float32),
+            "ok": ok,
+        }
+
+
+def mirror_roll(
+    xy: np.ndarray, conf: np.ndarray, truth: np.ndarray, mirror: np.ndarray, roll: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same windows seen in a mirror (``mirror (n,) bool``: x negated, left and right
+    swapped) and then by a camera rolled by ``roll (n,)`` radians about its optical axis.
+
+    ``xy (n, T, K, 2)`` normalised image coordinates, ``conf (n, T, K)``, ``truth (n, K, 3)``
+    camera axes; a point's projection stays its detection's (the test checks it)."""
+    flip = np.array([-1.0, 1.0])
+    xy = np.where(mirror[:, None, None, None], xy[:, :, nz.MIRROR] * flip, xy)
+    conf = np.where(mirror[:, None, None], conf[:, :, nz.MIRROR], conf)
+    truth = np.where(mirror[:, None, None], truth[:, nz.MIRROR] * [-1.0, 1.0, 1.0], truth)
+    c, s = np.cos(roll), np.sin(roll)
+    r2 = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
+    xy = np.einsum("nab,ntkb->ntka", r2, xy)
+    truth = truth.copy()
+    truth[..., :2] = np.einsum("nab,nkb->nka", r2, truth[..., :2])
+    return xy, conf, truth
+
+
+def concat_batches(*batches: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """One batch of several (same keys), in order."""
+    return {k: np.concatenate([b[k] for b in batches]) for k in batches[0]}

@@ -26,6 +26,15 @@ on the VALIDATION subjects every ``--eval-every`` steps and the one with the low
 (noisy inputs: keypoint distance in m + (1 - cos)) is kept (and exported to ``--checkpoint``
 as it goes, so a run cut short still yields weights).
 
+Real detections (``--detected``, ``tools/lifter_detected.py pack`` of ``monocap synth`` renders
+of TRAIN subjects detected by the default detector): ``--detected-fraction`` of every batch are
+their windows (the detected 2D as input, the exact truth as target, the same normalisation,
+half mirrored, rolled by N(0, 4 deg)) beside the modelled-noise windows. ``--detected-val`` (the
+same of the VALIDATION renders of tools/val_sequences.py) is evaluated at every evaluation and
+added to the score that picks the weights. ``--init`` starts from the weights of a network this
+tool exported (fine-tuning; step 0 evaluates it, so the result is never worse by that score);
+the provenance then records that network's command, commit and minutes.
+
 Usage: ``python tools/train_lifter.py --data build/lifter-data --out src/monocap/data/lifter.onnx``
 """
 
@@ -44,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lifter_samples import NoiseModel, Pieces, make_batch
+from lifter_samples import Detected, NoiseModel, Pieces, concat_batches, make_batch
 from torch import nn
 
 from monocap.lift import normalise as nz
@@ -117,11 +126,22 @@ def losses(net: Net, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 
 class BatchStream(torch.utils.data.IterableDataset):
-    """Endless training batches, drawn in a worker process (seeded: one worker, one order)."""
+    """Endless training batches, drawn in a worker process (seeded: one worker, one order):
+    ``n`` windows, the last ``n_detected`` of them from ``detected`` (real detections)."""
 
-    def __init__(self, pieces: Pieces, noise: NoiseModel, seed: int, n: int, window: int):
+    def __init__(
+        self,
+        pieces: Pieces,
+        noise: NoiseModel,
+        seed: int,
+        n: int,
+        window: int,
+        detected: Detected | None = None,
+        n_detected: int = 0,
+    ):
         super().__init__()
         self.pieces, self.noise, self.seed, self.n, self.window = pieces, noise, seed, n, window
+        self.detected, self.n_detected = detected, n_detected if detected is not None else 0
 
     def __iter__(self):
         if torch.utils.data.get_worker_info() is not None:
@@ -129,7 +149,11 @@ class BatchStream(torch.utils.data.IterableDataset):
             os.nice(WORKER_NICE)
         rng = np.random.default_rng([self.seed, 2])
         while True:
-            yield to_torch(make_batch(self.pieces, self.noise, rng, self.n, self.window))
+            batch = make_batch(self.pieces, self.noise, rng, self.n - self.n_detected, self.window)
+            if self.n_detected:
+                real = self.detected.batch(rng, self.n_detected, self.window)
+                batch = concat_batches(batch, real)
+            yield to_torch(batch)
 
 
 def to_torch(batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
@@ -182,6 +206,44 @@ def export_onnx(net: Net, path: Path, provenance: dict) -> None:
     onnx.save(proto, str(path))
 
 
+def load_init(net: Net, path: Path) -> dict:
+    """Set ``net``'s weights from a network this tool exported (``--init``: fine-tuning); the
+    architecture must match. Returns that network's provenance."""
+    import onnx
+    from onnx import numpy_helper
+
+    proto = onnx.load(str(path))
+    weights = {
+        i.name.removeprefix("net."): torch.from_numpy(numpy_helper.to_array(i).copy())
+        for i in proto.graph.initializer
+    }
+    state = net.state_dict()
+    if set(weights) != set(state) or any(weights[k].shape != v.shape for k, v in state.items()):
+        raise SystemExit(f"{path}: not a network of --window/--width/--blocks as given")
+    net.load_state_dict(weights)
+    meta = {p.key: p.value for p in proto.metadata_props}
+    return json.loads(meta.get("provenance", "{}"))
+
+
+def detected_batches(path: Path, window: int, chunk: int = 1024) -> list[dict[str, torch.Tensor]]:
+    """Every frame of a packed set of real detections as unchanged windows (evaluation)."""
+    det = Detected(path)
+    frames = np.arange(det.n)
+    return [
+        to_torch(det.batch(None, 0, window, centre=frames[i : i + chunk]))
+        for i in range(0, det.n, chunk)
+    ]
+
+
+def file_info(path: Path | None) -> str | None:
+    """A packed file and the JSON beside it (how it was made), for the provenance."""
+    if path is None:
+        return None
+    info = path.with_suffix(".json")
+    extra = json.loads(info.read_text()) if info.is_file() else {}
+    return f"{path}: " + json.dumps(extra, sort_keys=True)
+
+
 def git_commit() -> str:
     try:
         return subprocess.run(
@@ -221,6 +283,10 @@ def provenance(args: argparse.Namespace, argv: list[str] | None) -> dict:
         "dir_weight": args.dir_weight,
         "noise": "lifter_samples.NoiseModel (exact 0.2, levels 0.5-2.5, failures on, "
         + ("no swap runs)" if args.no_swap_runs else "swap runs)"),
+        "lr": args.lr,
+        "detected": file_info(args.detected),
+        "detected_fraction": args.detected_fraction if args.detected is not None else 0.0,
+        "detected_validation": file_info(args.detected_val),
     }
 
 
@@ -254,6 +320,24 @@ def main(argv: list[str] | None = None) -> int:
         help="batch-drawing processes (0: in the training process, one core in all)",
     )
     ap.add_argument("--checkpoint", type=Path, default=None, help="export the best so far here")
+    ap.add_argument(
+        "--init", type=Path, default=None, help="start from this network's weights (.onnx)"
+    )
+    ap.add_argument(
+        "--detected",
+        type=Path,
+        default=None,
+        help="real detections of TRAIN renders (tools/lifter_detected.py pack) mixed in",
+    )
+    ap.add_argument(
+        "--detected-fraction", type=float, default=0.25, help="of each batch, from --detected"
+    )
+    ap.add_argument(
+        "--detected-val",
+        type=Path,
+        default=None,
+        help="real detections of VALIDATION renders: evaluated and part of the best's score",
+    )
     ap.add_argument("--max-minutes", type=float, default=85.0, help="stop early past this")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -265,10 +349,12 @@ def main(argv: list[str] | None = None) -> int:
     vrng = np.random.default_rng([args.seed, 1])
     val_noisy = [to_torch(make_batch(val, noise, vrng, 1024, args.window)) for _ in range(4)]
     val_exact = [to_torch(make_batch(val, None, vrng, 1024, args.window)) for _ in range(2)]
+    val_det = detected_batches(args.detected_val, args.window) if args.detected_val else None
     net = Net(args.window, args.width, args.blocks)
+    init = load_init(net, args.init) if args.init is not None else None
     # An exponential moving average of the weights is what is evaluated and shipped: it is
     # good at any step (a run stopped by --max-minutes still gives a settled network).
-    ema = copy.deepcopy(net)
+    ema = copy.deepcopy(net)  # after --init: the average starts from those weights
     for p in ema.parameters():
         p.requires_grad_(False)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
@@ -286,37 +372,57 @@ def main(argv: list[str] | None = None) -> int:
     history = []
     stream = iter(
         torch.utils.data.DataLoader(
-            BatchStream(train, noise, args.seed, args.batch, args.window),
+            BatchStream(
+                train,
+                noise,
+                args.seed,
+                args.batch,
+                args.window,
+                Detected(args.detected) if args.detected is not None else None,
+                round(args.detected_fraction * args.batch),
+            ),
             batch_size=None,
             num_workers=args.workers,
             prefetch_factor=4 if args.workers else None,
         )
     )
-    for step in range(1, args.steps + 1):
-        batch = next(stream)
-        lo = losses(net, batch)
-        total = lo["mpjpe"] + args.dir_weight * lo["dir"] + 0.1 * lo["conf"]
-        opt.zero_grad()
-        total.backward()
-        opt.step()
-        sched.step()
-        with torch.no_grad():
-            for e, p in zip(ema.parameters(), net.parameters(), strict=True):
-                e.lerp_(p, 1.0 - args.ema)
+    train_mm = math.nan
+    # Step 0 (with --init only) evaluates the starting network: fine-tuning must beat it.
+    for step in range(0 if init is not None else 1, args.steps + 1):
+        if step > 0:
+            batch = next(stream)
+            lo = losses(net, batch)
+            total = lo["mpjpe"] + args.dir_weight * lo["dir"] + 0.1 * lo["conf"]
+            opt.zero_grad()
+            total.backward()
+            opt.step()
+            sched.step()
+            with torch.no_grad():
+                for e, p in zip(ema.parameters(), net.parameters(), strict=True):
+                    e.lerp_(p, 1.0 - args.ema)
+            train_mm = 1000 * float(lo["mpjpe"].detach())
         if step % args.eval_every == 0 or step == args.steps:
             vn, ve = evaluate(ema, val_noisy), evaluate(ema, val_exact)
             score = vn["mpjpe"] + vn["dir"]
             history.append({"step": step, "noisy": vn, "exact": ve})
+            if val_det is not None:
+                # The real detections count as much as the modelled noise in the choice.
+                vd = evaluate(ema, val_det)
+                score += vd["mpjpe"] + vd["dir"]
+                history[-1]["detected"] = vd
             log.info(
                 "step %d (%.1f min): train mpjpe %.1f mm; validation noisy %.1f mm %.1f deg, "
-                "exact %.1f mm %.1f deg",
+                "exact %.1f mm %.1f deg%s",
                 step,
                 (time.time() - t0) / 60,
-                1000 * float(lo["mpjpe"].detach()),
+                train_mm,
                 1000 * vn["mpjpe"],
                 vn["angle_deg"],
                 1000 * ve["mpjpe"],
                 ve["angle_deg"],
+                ""
+                if val_det is None
+                else f", detected {1000 * vd['mpjpe']:.1f} mm {vd['angle_deg']:.1f} deg",
             )
             if score < best:
                 best, best_step = score, step
@@ -338,6 +444,12 @@ def main(argv: list[str] | None = None) -> int:
         "minutes": round(minutes, 1),
         "validation": best_entry,
     }
+    if init is not None:
+        prov["init"] = {
+            "file": str(args.init),
+            **{k: init.get(k) for k in ("command", "commit", "seed", "steps_run", "minutes")},
+        }
+        prov["minutes_total"] = round(minutes + float(init.get("minutes") or 0.0), 1)
     export_onnx(ema, args.out, prov)
     sidecar = args.out.with_suffix(".json")
     sidecar.write_text(json.dumps({**prov, "history": history}, indent=1) + "\n")

@@ -1,0 +1,254 @@
+"""Training windows of the lifter from REAL detections: ``monocap synth`` renders of CMU
+clips of the TRAIN subjects, detected by the default detector, against their exact truth.
+
+The lifter trained on posed keypoints with a modelled noise loses in fit on side and
+three-quarter views to the detector's real 2D errors (docs/lifter.md); these windows give
+``tools/train_lifter.py --detected`` those errors themselves. Three steps, each resumable::
+
+    python tools/lifter_detected.py plan CMU_DIR --out build/lifter-det --sequences 180
+    python tools/lifter_detected.py render CMU_DIR --out build/lifter-det --max-minutes 35
+    python tools/lifter_detected.py pack build/lifter-det              # -> detected.npz
+    python tools/lifter_detected.py pack /work/wt/valset --out build/lifter-det/validation.npz
+
+``plan`` picks (seeded, ``--seed``) ``--sequences`` segments of WINDOW frames among the TRAIN
+subjects' takes (``monocap.mocap.split``; never a validation or test subject), by the motion
+kinds of tools/acc_unseen.py (walk, run, reach, sit, jump: a random window of that kind of a
+random subject, not the best one) and any clean upright window, and gives each a view (side
+and three-quarter first: azimuth near 90 / 270 degrees in 35 %, near 40 / 320 in 35 %, front
+15 %, back 15 %, jittered), an image size (640x360 or 1280x720), a framing (full, 1 in 7
+upper body) and a camera travel; ``OUT/plan.json``. ``render`` retargets each segment with the
+project's LM (``monocap.mocap.retarget``, what every scored truth uses), renders it with
+``monocap synth`` and detects it with the default detector as tools/val_sequences.py
+``prepare`` does (the frames are deleted after detection; gt.npz and detect/ stay), skipping
+finished ones. ``pack`` reads every finished sequence of a folder (``*/clip/gt.npz`` and
+``*/work/detect``, so also a tools/val_sequences.py folder) into one .npz: per frame the
+detected 2D of the lifter's K keypoints (pixels, NaN where missing), their confidences with
+keypoints outside the image zeroed as fit does (``monocap.fit.pof_source.mask_outside``), the
+true 3D keypoints (camera axes, metres), the intrinsics, and the sequence bounds.
+``lifter_samples.Detected`` turns them into windows with the same normalisation as the runtime.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+log = logging.getLogger("lifter_detected")
+
+WINDOW = 36  # frames per sequence (1.5 s at the CMU rate), as the validation renders
+FPS = 24.0  # the CMU rate: every frame of the segment is rendered
+KINDS = ("walk", "run", "reach", "sit", "jump", "any")
+TRAVEL = {"walk": ("pan", "remove", "keep"), "run": ("pan", "remove", "pan")}
+SIZES = ("640x360", "640x360", "1280x720")
+PACKED = ("uv", "conf", "truth", "intrinsics", "starts")
+
+
+def candidates(data: Path) -> dict[str, list[tuple[str, int]]]:
+    """Per kind, every ``(clip name, first frame)`` window of that kind among the TRAIN
+    subjects (tools/acc_unseen.py's motion statistics; ``any``: every clean upright one)."""
+    from acc_unseen import score, window_features
+
+    from monocap.mocap.cmu import clip_names, load_clip, subject_file
+    from monocap.mocap.split import Split, split_of
+
+    out: dict[str, list[tuple[str, int]]] = {k: [] for k in KINDS}
+    for path in sorted(Path(data).glob("[0-9]*.npz")):
+        subject = path.stem
+        if split_of(subject) is not Split.TRAIN:
+            continue
+        for name in clip_names(subject_file(data, subject)):
+            feats = window_features(load_clip(data, name).positions)
+            if not feats:
+                continue
+            for kind in KINDS[:-1]:
+                ok = np.isfinite(score(kind, feats))
+                out[kind] += [(name, int(s)) for s in feats["start"][ok]]
+            ok = feats["upright"] & feats["clean"]
+            out["any"] += [(name, int(s)) for s in feats["start"][ok]]
+    return out
+
+
+def view_angle(rng: np.random.Generator) -> float:
+    """An azimuth (degrees, monocap synth's ``--view``): side and three-quarter views first."""
+    r = rng.random()
+    if r < 0.35:
+        base = 90.0
+    elif r < 0.70:
+        base = 40.0
+    elif r < 0.85:
+        base = 0.0
+    else:
+        base = 180.0
+    angle = base + rng.normal(0.0, 12.0)
+    if rng.random() < 0.5:
+        angle = -angle  # the other side
+    return round(float(angle % 360.0), 1)
+
+
+def make_plan(data: Path, n: int, seed: int) -> list[dict]:
+    """``n`` sequences (see the module docstring), seeded."""
+    cands = candidates(data)
+    rng = np.random.default_rng([seed, 13])
+    plan = []
+    for i in range(n):
+        kind = KINDS[i % len(KINDS)]
+        pool = cands[kind] or cands["any"]
+        name, start = pool[int(rng.integers(len(pool)))]
+        travel = TRAVEL.get(kind, ("keep",))
+        plan.append(
+            {
+                "label": f"{i:04d}-{kind}-{name}-{start}",
+                "kind": kind,
+                "clip": name,
+                "start": start,
+                "view": f"{view_angle(rng):g}",
+                "size": SIZES[int(rng.integers(len(SIZES)))],
+                "framing": "upper" if rng.random() < 1 / 7 else "full",
+                "travel": travel[int(rng.integers(len(travel)))],
+                "seed": int(1000 + i),
+            }
+        )
+    return plan
+
+
+def retarget_segment(data: Path, name: str, start: int, out: Path) -> None:
+    """Frames ``start .. start + WINDOW`` of a TRAIN clip retargeted by the LM into ``out``."""
+    from monocap.body import load_body_model
+    from monocap.mocap.cmu import load_clip
+    from monocap.mocap.retarget import retarget_clip, save_retargeted
+    from monocap.mocap.split import Split, split_of
+
+    clip = load_clip(data, name)
+    if split_of(clip.subject) is not Split.TRAIN:
+        raise SystemExit(f"{name}: not a TRAIN subject's clip")
+    seg = dataclasses.replace(
+        clip,
+        positions=clip.positions[start : start + WINDOW],
+        rotations=clip.rotations[start : start + WINDOW],
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_retargeted(out, retarget_clip(load_body_model(), seg))
+
+
+def render(data: Path, out: Path, max_minutes: float) -> int:
+    """Retarget, render and detect every planned sequence not yet done; how many are done."""
+    from acc_synthetic import Sequence, synth_and_detect
+
+    plan = json.loads((out / "plan.json").read_text())
+    t0 = time.perf_counter()
+    frames = 0
+    for item in plan:
+        root = out / item["label"]
+        if (root / "done").is_file():
+            continue
+        if (time.perf_counter() - t0) / 60 > max_minutes:
+            log.info("stopping: past --max-minutes")
+            break
+        motion = root / "motion.npz"
+        if not motion.is_file():
+            retarget_segment(data, item["clip"], item["start"], motion)
+        seq = Sequence(
+            name=item["label"],
+            seed=item["seed"],
+            motion=str(motion),
+            view=item["view"],
+            framing=item["framing"],
+            size=item["size"],
+            frames=WINDOW,
+            fps=FPS,
+            travel=item["travel"],
+        )
+        synth_and_detect(seq, root / "clip", root / "work")
+        shutil.rmtree(root / "clip" / "frames", ignore_errors=True)  # gt.npz and detect/ stay
+        (root / "done").write_text(json.dumps(item))
+        frames += WINDOW
+        minutes = (time.perf_counter() - t0) / 60
+        log.info("%s: %d frames in %.1f min (%.0f / min)", root.name, frames, minutes,
+                 frames / max(minutes, 1e-6))  # fmt: skip
+    return sum((out / item["label"] / "done").is_file() for item in plan)
+
+
+def load_sequence(root: Path) -> dict[str, np.ndarray]:
+    """One finished sequence: detected ``uv (F, K, 2)`` px, ``conf (F, K)`` (outside the image
+    zeroed), ``truth (F, K, 3)`` camera axes metres, ``intrinsics (4,)`` fx fy cx cy."""
+    from lifter_renders import load
+
+    from monocap.fit.pof_source import mask_outside
+
+    s = load(root)
+    cam = s["camera"]
+    return {
+        "uv": s["det_uv"].astype(np.float32),
+        "conf": mask_outside(s["det_uv"], s["det_conf"], s["size"]).astype(np.float32),
+        "truth": s["true_3d"].astype(np.float32),
+        "intrinsics": np.array(cam[:4], np.float64),
+    }
+
+
+def pack(folder: Path, out: Path) -> dict:
+    """Every finished sequence under ``folder`` into ``out`` (.npz, PACKED arrays)."""
+    roots = sorted(p.parent for p in Path(folder).glob("*/done"))
+    if not roots:
+        raise SystemExit(f"{folder}: no finished sequences (*/done)")
+    seqs = [load_sequence(r) for r in roots]
+    lengths = [len(s["uv"]) for s in seqs]
+    arrays = {
+        "uv": np.concatenate([s["uv"] for s in seqs]),
+        "conf": np.concatenate([s["conf"] for s in seqs]),
+        "truth": np.concatenate([s["truth"] for s in seqs]),
+        "intrinsics": np.stack([s["intrinsics"] for s in seqs]),
+        "starts": np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+        "labels": np.array([r.name for r in roots]),
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(out)
+    info = {"folder": str(folder), "sequences": len(roots), "frames": int(sum(lengths))}
+    out.with_suffix(".json").write_text(json.dumps(info, indent=1) + "\n")
+    return info
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plan", help="pick the TRAIN segments, views and sizes")
+    p.add_argument("data", type=Path)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--sequences", type=int, default=180)
+    p.add_argument("--seed", type=int, default=0)
+    r = sub.add_parser("render", help="retarget, render and detect the planned sequences")
+    r.add_argument("data", type=Path)
+    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("--max-minutes", type=float, default=35.0, help="stop after this")
+    k = sub.add_parser("pack", help="finished sequences into one .npz")
+    k.add_argument("folder", type=Path)
+    k.add_argument("--out", type=Path, default=None, help="default FOLDER/detected.npz")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.command == "plan":
+        args.out.mkdir(parents=True, exist_ok=True)
+        plan = make_plan(args.data, args.sequences, args.seed)
+        (args.out / "plan.json").write_text(json.dumps(plan, indent=1) + "\n")
+        log.info("%d sequences planned", len(plan))
+    elif args.command == "render":
+        done = render(args.data, args.out, args.max_minutes)
+        log.info("%d sequences done", done)
+    else:
+        info = pack(args.folder, args.out or args.folder / "detected.npz")
+        log.info("packed %d sequences, %d frames", info["sequences"], info["frames"])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
