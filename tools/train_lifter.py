@@ -33,7 +33,8 @@ half mirrored, rolled by N(0, 4 deg)) beside the modelled-noise windows. ``--det
 same of the VALIDATION renders of tools/val_sequences.py) is evaluated at every evaluation and
 added to the score that picks the weights. ``--init`` starts from the weights of a network this
 tool exported (fine-tuning; step 0 evaluates it, so the result is never worse by that score);
-the provenance then records that network's command, commit and minutes.
+the provenance then records that network's command, commit and minutes. ``--last`` also
+exports the weights of the last step.
 
 Usage: ``python tools/train_lifter.py --data build/lifter-data --out src/monocap/data/lifter.onnx``
 """
@@ -324,6 +325,9 @@ def main(argv: list[str] | None = None) -> int:
         "--init", type=Path, default=None, help="start from this network's weights (.onnx)"
     )
     ap.add_argument(
+        "--last", type=Path, default=None, help="also export the last weights (not the best) here"
+    )
+    ap.add_argument(
         "--detected",
         type=Path,
         default=None,
@@ -434,6 +438,10 @@ def main(argv: list[str] | None = None) -> int:
         if (time.time() - t0) / 60 > args.max_minutes:
             log.info("stopping at step %d: past --max-minutes", step)
             break
+    if args.last is not None:
+        # The end of the schedule, for a choice by fit when the validation score's best is
+        # an early step (session 4's run G kept step 1000 of 13,000).
+        export_onnx(ema, args.last, {**provenance(args, argv), "step": step})
     if best_state is not None:
         ema.load_state_dict(best_state)
     minutes = (time.time() - t0) / 60
