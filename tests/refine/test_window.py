@@ -184,6 +184,7 @@ ONE_TERM = {
     "tex": {"tex": 18.0},
     "accel": {"accel_rot": 6e5, "accel_root": 90.0},
     "accel_points": {"accel_points": 30.0},
+    "accel_points_robust": {"accel_points": 30.0, "accel_points_robust_cm": 0.5},
     "hand_2d": {"keypoints_hand": 1.0},
     "face_2d": {"keypoints_face": 1.0},
     "hand_pof": {"pof_hand": 2500.0},
@@ -210,3 +211,54 @@ def test_window_gradient_matches_finite_differences_of_its_cost(small_window, te
             2 * eps
         )
         assert num == pytest.approx(float((at.g * d).sum()), rel=1e-4, abs=1e-8)
+
+
+def _h_times(blocks, d):
+    """H d for the banded blocks (H symmetric: block (f, f+k) and its transpose)."""
+    out = np.zeros_like(d)
+    n_f = d.shape[0]
+    for f in range(n_f):
+        for k in range(3):
+            if f + k >= n_f:
+                continue
+            out[f] += blocks.h[f, k] @ d[f + k]
+            if k:
+                out[f + k] += blocks.h[f, k].T @ d[f]
+    return out
+
+
+@pytest.mark.parametrize("term", ["accel", "tex"])
+def test_normal_equations_are_the_hessian_where_it_is_gauss_newtons(small_window, term):
+    """H = J^T J equals the cost's Hessian where the residuals vanish (the accel term at a
+    constant velocity) or are affine (the tex term, its robust scale out of reach): the
+    block-diagonal shortcut of the accel term and the tex term's precomputed pieces build
+    the same normal equations as the dense Jacobians."""
+    import dataclasses
+
+    from monocap.refine.window import WindowSolver, WindowWeights
+
+    km, layout, wp = small_window
+    off = {**OFF, "keypoints_hand": 0.0, "keypoints_face": 0.0, "pof_hand": 0.0}
+    off.update(accel_points=0.0, joints3d=0.0)
+    if term == "accel":
+        weights = WindowWeights(**{**off, "accel_rot": 6e5, "accel_root": 90.0})
+        theta = wp.base[0].theta
+        t = [np.array([0.03 * f, 0.1, 3.0]) for f in range(len(wp.base))]
+        base = [b.replace(theta=theta, t=tf) for b, tf in zip(wp.base, t, strict=True)]
+        wp = dataclasses.replace(wp, base=base)
+    else:
+        weights = WindowWeights(**{**off, "tex": 18.0, "tex_robust_px": 1e9})
+    solver = WindowSolver(km, layout, weights)
+    x = np.stack([layout.pack(b) for b in wp.base])
+    if term == "tex":
+        x = x + np.random.default_rng(6).normal(0, 0.01, x.shape)
+    at = solver.evaluate(wp, x)
+    if term == "accel":
+        assert at.cost == pytest.approx(0.0, abs=1e-12)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        d = rng.normal(size=x.shape)
+        eps = 1e-6
+        num = (solver.evaluate(wp, x + eps * d).g - solver.evaluate(wp, x - eps * d).g) / (2 * eps)
+        want = _h_times(at, d)
+        assert np.abs(num - want).max() <= 1e-4 * np.abs(want).max()

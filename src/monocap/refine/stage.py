@@ -78,13 +78,26 @@ def spread_vertices(vertices: np.ndarray, n: int) -> np.ndarray:
 
 
 def _farthest_points(v: np.ndarray, n: int) -> np.ndarray:
+    # Squared distances per coordinate, updated in place: the same order as distances,
+    # and 800 vertices of 13,718 took 0.8 s of CPU with a norm per step (8 ms per frame of
+    # a 100-frame clip, each process).
     n = min(int(n), len(v))
     chosen = np.empty(n, np.int64)
-    chosen[0] = int(np.argmin(np.linalg.norm(v - v.mean(axis=0), axis=1)))
-    dist = np.linalg.norm(v - v[chosen[0]], axis=1)
+    x, y, z = (np.ascontiguousarray(v[:, i]) for i in range(3))
+    c = v.mean(axis=0)
+    chosen[0] = int(np.argmin((x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2))
+    dist = np.full(len(v), np.inf)
+    step, tmp = np.empty(len(v)), np.empty(len(v))
     for k in range(1, n):
+        j = chosen[k - 1]
+        np.subtract(x, x[j], out=step)
+        np.multiply(step, step, out=step)
+        np.subtract(y, y[j], out=tmp)
+        step += tmp * tmp
+        np.subtract(z, z[j], out=tmp)
+        step += tmp * tmp
+        np.minimum(dist, step, out=dist)
         chosen[k] = int(np.argmax(dist))
-        dist = np.minimum(dist, np.linalg.norm(v - v[chosen[k]], axis=1))
     return np.sort(chosen)
 
 
@@ -145,7 +158,7 @@ class RefineStage:
     """Sequence-level refinement after the fit (module docstring)."""
 
     name = "refine"
-    version = 2
+    version = 3  # 3: the window stops at a 1 % gain (ftol 1e-2)
     needs_frames = False  # the stage reads its windows' frames itself
 
     def __init__(

@@ -88,8 +88,13 @@ class WindowWeights:
     # 30 fps: what the acceleration error measures. A rotation's acceleration weighs every
     # joint alike, so it smoothed the limbs' real swings as hard as the spine's jitter.
     accel_points: float = 100.0
+    # pseudo-Huber scale of each keypoint's second difference, cm at 30 fps; 0: plain
+    accel_points_robust_cm: float = 0.0
     max_iter: int = 12
-    ftol: float = 1e-4
+    # stop when a step gains at most this fraction of the cost: at 1e-4 the last half of
+    # the steps each gained under 1 % (cam03: 9-11 steps a window, 5-6 at 1e-2), and
+    # validation moved by at most 0.1 mm MPJPE / PA-MPJPE (docs/refine.md, fourth round)
+    ftol: float = 1e-2
 
 
 @dataclass(frozen=True)
@@ -194,6 +199,17 @@ def linearise_vertices(
 
 
 @dataclass(frozen=True)
+class _TexTerm:
+    """One pair's ``tex`` residual before the robust loss, affine in the unknowns:
+    ``r0 (2n,) + jb (2n, P) x_b - ja_neg (2n, P) x_a``, robust scale ``delta``."""
+
+    r0: np.ndarray
+    ja_neg: np.ndarray
+    jb: np.ndarray
+    delta: float
+
+
+@dataclass(frozen=True)
 class WindowProblem:
     """What stays fixed while a window is solved.
 
@@ -238,6 +254,7 @@ class WindowSolver:
         if weights.keypoints_face > 0:
             include.add(Term.face_2d)
         self.include = frozenset(include)
+        self._tex_cache: tuple[WindowProblem, dict[int, _TexTerm]] | None = None
 
     def _weight_2d(self, name: str) -> float:
         """The weight of the 2D term ``name`` (its robust scale grows with its root)."""
@@ -276,23 +293,50 @@ class WindowSolver:
             residuals = frame_residuals(
                 prob, mk, lay, params[f], PALM_KEYPOINTS, PALM_PARTS, include=self.include
             )
+            # One frame's rows go into the normal equations together: a product per term
+            # was a fifth of an evaluation's time in call overhead.
+            rs, jacs, cost = [], [], 0.0
             for res in residuals:
                 if res.name.endswith("_2d"):
                     scale = w.robust_px * np.sqrt(self._weight_2d(res.name))
                     r, jac, rho = _robust(res.r, res.jac, scale)
-                    blocks.add((f,), r, [jac], rho)
                 else:
-                    blocks.add((f,), res.r, [res.jac])
+                    r, jac, rho = res.r, res.jac, float(res.r @ res.r)
+                rs.append(r)
+                jacs.append(jac)
+                cost += rho
             sw = np.sqrt(w.root) * CM
             jac = np.zeros((3, p))
             jac[:, lay.t_slice] = sw * np.eye(3)
-            blocks.add((f,), sw * (params[f].t - wp.base[f].t), [jac])
+            rs.append(sw * (params[f].t - wp.base[f].t))
+            jacs.append(jac)
+            cost += float(rs[-1] @ rs[-1])
             anchor = None if wp.anchors is None else wp.anchors[f]
             if w.joints3d > 0 and anchor is not None:
                 rows = mk.slices["body"]
                 sj = np.sqrt(w.joints3d) * CM
-                r = (sj * (mk.points[rows] - anchor)).reshape(-1)
-                blocks.add((f,), r, [sj * mk.d_points[rows].reshape(-1, p)])
+                rs.append((sj * (mk.points[rows] - anchor)).reshape(-1))
+                jacs.append(sj * mk.d_points[rows].reshape(-1, p))
+                cost += float(rs[-1] @ rs[-1])
+            blocks.add((f,), np.concatenate(rs), [np.concatenate(jacs)], cost)
+        for f, tex in self._tex_terms(wp).items():
+            r = (tex.r0 + tex.jb @ x[f + 1] - tex.ja_neg @ x[f]).reshape(-1)
+            jab = np.concatenate([-tex.ja_neg, tex.jb], 1)
+            r, jab, rho = _robust(r, jab, tex.delta)
+            ja, jb = jab[:, :p] * wp.solve[f], jab[:, p:] * wp.solve[f + 1]
+            blocks.add((f, f + 1), r, [ja, jb], rho)
+        self._accel(wp, params, blocks)
+        if w.accel_points > 0:
+            self._accel_points(wp, relative, blocks)
+        return blocks
+
+    def _tex_terms(self, wp: WindowProblem) -> dict[int, _TexTerm]:
+        """The ``tex`` term's linear pieces per pair (the vertices are linearised, so its
+        residual is affine in the two frames' unknowns), built once per problem: looking up
+        800 vertices' projections twice per pair and evaluation was a quarter of it."""
+        if self._tex_cache is not None and self._tex_cache[0] is wp:
+            return self._tex_cache[1]
+        w, out = self.w, {}
         for f, pair in enumerate(wp.pairs):
             if w.tex <= 0 or pair is None or not len(pair.ids):
                 continue
@@ -301,38 +345,44 @@ class WindowSolver:
             lin_a, lin_b = wp.vertices[f], wp.vertices[f + 1]
             if lin_a is None or lin_b is None:
                 continue
-            uv_a, d_a = lin_a.at(x[f]), lin_a.d_uv
-            uv_b, d_b = lin_b.at(x[f + 1]), lin_b.d_uv
             ids = pair.ids
             scale = terms.REF_BOX_PX / wp.problems[f + 1].box_px
             s = np.sqrt(w.tex / len(ids)) * scale
-            r = (s * (uv_b[ids] - uv_a[ids] - pair.disp)).reshape(-1)
-            jab = np.concatenate([-s * d_a[ids].reshape(-1, p), s * d_b[ids].reshape(-1, p)], 1)
-            r, jab, rho = _robust(r, jab, w.tex_robust_px * s)
-            ja, jb = jab[:, :p] * wp.solve[f], jab[:, p:] * wp.solve[f + 1]
-            blocks.add((f, f + 1), r, [ja, jb], rho)
-        self._accel(wp, params, blocks)
-        if w.accel_points > 0:
-            self._accel_points(wp, relative, blocks)
-        return blocks
+            p = lin_a.d_uv.shape[-1]
+            ja = s * lin_a.d_uv[ids].reshape(-1, p)
+            jb = s * lin_b.d_uv[ids].reshape(-1, p)
+            # r(x_a, x_b) = s (uv_b(x_b) - uv_a(x_a) - disp), uv(x) = uv + d_uv (x - x0)
+            r0 = (s * (lin_b.uv[ids] - lin_a.uv[ids] - pair.disp)).reshape(-1)
+            r0 = r0 - jb @ lin_b.x0 + ja @ lin_a.x0
+            out[f] = _TexTerm(r0, ja, jb, w.tex_robust_px * s)
+        self._tex_cache = (wp, out)
+        return out
 
     def _accel_points(self, wp: WindowProblem, relative: list, blocks: Blocks) -> None:
         """The ``accel_points`` term: second differences of the hip-relative body keypoints
         (cm), times (fps / 30)^2, over frames joined in one shot."""
         sp = np.sqrt(self.w.accel_points) * CM * (wp.fps / 30.0) ** 2
+        delta = np.sqrt(self.w.accel_points) * self.w.accel_points_robust_cm  # 0: plain
         for m in range(1, len(relative) - 1):
             trio = relative[m - 1 : m + 2]
             if not (wp.joined[m - 1] and wp.joined[m]) or any(q is None for q in trio):
                 continue
             r = sp * (trio[0][0] - 2.0 * trio[1][0] + trio[2][0])
-            jacs = [sp * c * q[1] for c, q in zip((1.0, -2.0, 1.0), trio, strict=True)]
-            blocks.add((m - 1, m, m + 1), r, jacs)
+            coef = (1.0, -2.0, 1.0)
+            jac = np.concatenate([sp * c * q[1] for c, q in zip(coef, trio, strict=True)], 1)
+            r, jac, rho = _robust(r, jac, delta, dim=3)
+            blocks.add((m - 1, m, m + 1), r, np.split(jac, 3, axis=1), rho)
 
     def _accel(self, wp: WindowProblem, params: list[BodyParams], blocks: Blocks) -> None:
+        """The ``accel`` term at every interior frame joined to both neighbours. Its
+        Jacobian is block-diagonal (one 3x3 block per joint, the identity on the
+        translation), so the normal equations' blocks are built from the 3x3 blocks
+        directly, all frames at once: dense products of 72 columns per frame were most
+        of the term's time."""
         n_f = len(params)
         if n_f < 3:
             return
-        lay, w, p = self.layout, self.w, blocks.p
+        lay, w = self.layout, self.w
         time_scale = (wp.fps / 30.0) ** 2
         theta = np.stack([np.asarray(q.theta, float)[self.rot_joints] for q in params])
         a, d_prev, d_mid, d_next = so3.accel(theta)
@@ -340,20 +390,42 @@ class WindowSolver:
         n_j = len(self.rot_joints)
         sr = np.sqrt(w.accel_rot) * time_scale
         st = np.sqrt(w.accel_root) * CM * time_scale
-        for m in range(1, n_f - 1):
-            if not (wp.joined[m - 1] and wp.joined[m]):
-                continue
-            if not wp.solve[m - 1 : m + 2].any():
-                continue
-            r = np.concatenate([sr * a[m - 1].reshape(-1), st * (t[m - 1] - 2 * t[m] + t[m + 1])])
-            jacs = []
-            for k, d in enumerate((d_prev, d_mid, d_next)):
-                jac = np.zeros((3 * n_j + 3, p))
-                for j in range(n_j):
-                    jac[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = sr * d[m - 1, j]
-                jac[3 * n_j :, lay.t_slice] = st * (-2.0 if k == 1 else 1.0) * np.eye(3)
-                jacs.append(jac * wp.solve[m - 1 + k])
-            blocks.add((m - 1, m, m + 1), r, jacs)
+        solve = np.asarray(wp.solve, bool)
+        mids = np.array(
+            [
+                m
+                for m in range(1, n_f - 1)
+                if wp.joined[m - 1] and wp.joined[m] and solve[m - 1 : m + 2].any()
+            ],
+            np.int64,
+        )
+        if not len(mids):
+            return
+        r_rot = sr * a[mids - 1]  # (M, J, 3)
+        r_t = st * (t[mids - 1] - 2.0 * t[mids] + t[mids + 1])  # (M, 3)
+        blocks.cost += 0.5 * float((r_rot**2).sum() + (r_t**2).sum())
+        # per neighbour k (previous, middle, next): the 3x3 blocks, zero where k is fixed
+        on = np.stack([solve[mids - 1 + k] for k in range(3)]).astype(float)  # (3, M)
+        d = [
+            sr * dk[mids - 1] * on[k][:, None, None, None]
+            for k, dk in enumerate((d_prev, d_mid, d_next))
+        ]
+        coef = [st * c * on[k][:, None] for k, c in enumerate((1.0, -2.0, 1.0))]  # (M, 1)
+        rot = 3 * np.arange(n_j)[:, None, None] + np.zeros((1, 3, 3), np.int64)
+        rows, cols = rot + np.arange(3)[None, :, None], rot + np.arange(3)[None, None, :]
+        ts = lay.t_slice
+        for i in range(3):
+            fi = mids - 1 + i
+            g = blocks.g[fi]  # a copy (fancy index): written back below
+            g[:, : 3 * n_j] += np.einsum("mjab,mja->mjb", d[i], r_rot).reshape(len(mids), -1)
+            g[:, ts] += coef[i] * r_t
+            blocks.g[fi] = g
+            for k in range(i, 3):
+                blk = np.einsum("mjab,mjac->mjbc", d[i], d[k])  # (M, J, 3, 3)
+                blocks.h[fi[:, None, None, None], k - i, rows[None], cols[None]] += blk
+                tt = (coef[i] * coef[k])[:, :, None] * np.eye(3)[None]
+                blocks.h[fi[:, None, None], k - i, ts.start + np.arange(3)[None, :, None],
+                         ts.start + np.arange(3)[None, None, :]] += tt  # fmt: skip
 
     def solve(self, wp: WindowProblem, x0: np.ndarray | None = None) -> WindowResult:
         """Levenberg-Marquardt from ``x0 (F, P)`` (default: ``base``)."""
