@@ -13,8 +13,9 @@ linked to the fitted copy); the configurations of one sequence share its views, 
 correspondences and vertex linearisations (they do not depend on the window's weights),
 so a configuration after the first costs only the window solves. Printed: per sequence
 fit / fit + 6 Hz Butterworth / refine, with ground truth body MPJPE / PA-MPJPE / root
-error / acceleration error (mm), and always the median 2D distance of the body keypoints
-to the detections (px) and the body's root-relative acceleration (mm/frame^2); then how
+error / acceleration error (mm; beside it the truth's own root-relative acceleration),
+and always the median 2D distance of the body keypoints to the detections (px) and the
+body's root-relative acceleration (mm/frame^2); then how
 many sequences meet each target of issue #14 (acceleration error <= 0.7 x Butterworth's,
 MPJPE, PA-MPJPE and root no worse than fit's; 2D <= 1.05 x and acceleration <= 0.5 x
 fit's). Written to ``--json``.
@@ -160,6 +161,7 @@ def score(work: Path, gt_path: Path | None) -> dict:
                 sub = filtered(sub, cam, meta.fps)
             body = evaluate(truth, sub, in_image_only=True).groups["body"]
             row.update({m: float(getattr(body, m)) for m in GT_METRICS})
+            row["truth_accel_mm"] = float(body.jitter_gt_mm)  # the truth's own acceleration
         out[name] = row
     return out
 
@@ -196,6 +198,8 @@ def table(name: str, results: dict[str, dict]) -> list[str]:
     lines.append("|---|" + "---|" * (len(keys) + 1))
     for seq, r in results.items():
         cells = [" / ".join(f"{r[s][k]:.1f}" for s in STAGES) for k in keys]
+        if "truth_accel_mm" in r["refine"]:
+            cells[keys.index("accel_error_mm")] += f" (truth {r['refine']['truth_accel_mm']:.1f})"
         miss = [k for k, ok in verdicts(r).items() if not ok]
         lines.append(f"| {seq} | " + " | ".join(cells) + f" | {' '.join(miss)} |")
     mean = {
