@@ -44,7 +44,9 @@ INSTALL_HINT = "pip install 'monocap[blender]' (Blender's bpy module, needs Pyth
 # Keys per frame of the FBX with helper bones (``--max-influences 4``): Blender's importer,
 # like the engines, interpolates each bone's curves on its own, so the helpers are keyed
 # half-way between frames as well (baked there from the joints as players interpolate
-# them), which keeps them on their blends between frames (docs/export.md, fbx-four table).
+# them), which keeps them on their blends between frames. Chosen on the CMU validation
+# takes through Blender (tools/influence_error.py --fbx --validation --helper-keys 1,2):
+# keyed once, 3.5 mm off between frames; twice, 1.3 mm (docs/export.md).
 HELPER_KEYS = 2
 
 
