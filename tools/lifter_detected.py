@@ -31,7 +31,6 @@ true 3D keypoints (camera axes, metres), the intrinsics, and the sequence bounds
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import logging
 import shutil
@@ -121,23 +120,17 @@ def make_plan(data: Path, n: int, seed: int) -> list[dict]:
     return plan
 
 
-def retarget_segment(data: Path, name: str, start: int, out: Path) -> None:
-    """Frames ``start .. start + WINDOW`` of a TRAIN clip retargeted by the LM into ``out``."""
-    from monocap.body import load_body_model
-    from monocap.mocap.cmu import load_clip
-    from monocap.mocap.retarget import retarget_clip, save_retargeted
+def retarget_train_segment(data: Path, name: str, start: int, out: Path) -> None:
+    """acc_unseen's segment retarget, refused for any clip that is not a TRAIN subject's."""
+    from acc_unseen import retarget_segment
+
+    from monocap.mocap.cmu import parse_clip_name
     from monocap.mocap.split import Split, split_of
 
-    clip = load_clip(data, name)
-    if split_of(clip.subject) is not Split.TRAIN:
+    subject, _ = parse_clip_name(name)
+    if split_of(subject) is not Split.TRAIN:
         raise SystemExit(f"{name}: not a TRAIN subject's clip")
-    seg = dataclasses.replace(
-        clip,
-        positions=clip.positions[start : start + WINDOW],
-        rotations=clip.rotations[start : start + WINDOW],
-    )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save_retargeted(out, retarget_clip(load_body_model(), seg))
+    retarget_segment(data, name, start, out)
 
 
 def render(data: Path, out: Path, max_minutes: float) -> int:
@@ -156,7 +149,7 @@ def render(data: Path, out: Path, max_minutes: float) -> int:
             break
         motion = root / "motion.npz"
         if not motion.is_file():
-            retarget_segment(data, item["clip"], item["start"], motion)
+            retarget_train_segment(data, item["clip"], item["start"], motion)
         seq = Sequence(
             name=item["label"],
             seed=item["seed"],

@@ -200,6 +200,24 @@ def border_cut(rng: np.random.Generator, uv: np.ndarray, allowed: np.ndarray) ->
     return cut
 
 
+def normalised_batch(xy: np.ndarray, conf: np.ndarray, truth: np.ndarray) -> dict[str, np.ndarray]:
+    """Network inputs and targets of ``n`` windows, through the runtime's normalisation.
+
+    ``xy (n, T, K, 2)`` normalised image coordinates (unit focal length, principal point 0),
+    ``conf (n, T, K)``, ``truth (n, K, 3)`` the centre frame's keypoints in camera
+    coordinates (metres); targets are expressed in each window's virtual camera.
+    """
+    window_in, log_scale, rot, ok = nz.normalise(xy, conf, np.array([1.0, 1.0, 0.0, 0.0]))
+    target = np.einsum("nab,nkb->nka", rot, truth)
+    return {
+        "window": window_in,
+        "log_scale": log_scale,
+        "dirs": nz.part_directions(target).astype(np.float32),
+        "keypoints": nz.root_relative(target).astype(np.float32),
+        "ok": ok,
+    }
+
+
 def make_batch(
     pieces: Pieces,
     noise: NoiseModel | None,
@@ -224,15 +242,7 @@ def make_batch(
     else:
         uv, conf = noise.apply(rng, uv, box)
     conf = np.where(inside[..., None], conf, 0.0)
-    window_in, log_scale, rot, ok = nz.normalise(uv, conf, np.array([1.0, 1.0, 0.0, 0.0]))
-    target = np.einsum("nab,nkb->nka", rot, pc[:, mid])
-    return {
-        "window": window_in,
-        "log_scale": log_scale,
-        "dirs": nz.part_directions(target).astype(np.float32),
-        "keypoints": nz.root_relative(target).astype(np.float32),
-        "ok": ok,
-    }
+    return normalised_batch(uv, conf, pc[:, mid])
 
 
 class Detected:
@@ -281,15 +291,7 @@ class Detected:
             mirror = rng.random(n) < 0.5
             roll = np.radians(rng.normal(0.0, 4.0, n))
             xy, conf, truth = mirror_roll(xy, conf, truth, mirror, roll)
-        window_in, log_scale, rot, ok = nz.normalise(xy, conf, np.array([1.0, 1.0, 0.0, 0.0]))
-        target = np.einsum("nab,nkb->nka", rot, truth)
-        return {
-            "window": window_in,
-            "log_scale": log_scale,
-            "dirs": nz.part_directions(target).astype(np.float32),
-            "keypoints": nz.root_relative(target).astype(np.float32),
-            "ok": ok,
-        }
+        return normalised_batch(xy, conf, truth)
 
 
 def mirror_roll(
