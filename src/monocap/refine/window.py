@@ -457,4 +457,6 @@ class WindowSolver:
                 if lam > 1e6:
                     break
         params = [lay.unpack(x[f], wp.base[f]) for f in range(len(wp.base))]
+        # The tex pieces are this window's alone; dropping them keeps one window in memory.
+        self._tex_cache = None
         return WindowResult(params, float(cur.cost), it, accepted)
