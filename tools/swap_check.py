@@ -25,6 +25,7 @@ import numpy as np
 from monocap.fit import swaps
 from monocap.fit.pof_source import LIFT_FIELDS, window_inputs
 from monocap.io.npz import read_npz
+from monocap.stage import format_ranges
 
 
 def work_dirs(paths: list[Path]) -> list[tuple[str, Path, Path | None]]:
@@ -70,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.process_time()
         got = swaps.swap_states(uv, conf, args.flip_cost, args.back_cost, args.max_facing)
         ms = 1000.0 * (time.process_time() - t0)
-        frames = swaps.ranges_text([int(i) for i in np.flatnonzero(got)]) or "none"
+        frames = format_ranges([int(i) for i in np.flatnonzero(got)]) or "none"
         print(
             f"{label}: {int(got.sum())} of {len(got)} frames relabelled ({frames}); "
             f"{ms / max(len(got), 1):.3f} CPU ms per frame"

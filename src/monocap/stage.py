@@ -17,7 +17,7 @@ import hashlib
 import json
 import logging
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -303,3 +303,17 @@ def run_stage(
         report.seconds = time.perf_counter() - t0
     work.record_failures(stage.name)
     return report
+
+
+def format_ranges(indices: Iterable[int]) -> str:
+    """Integers as ascending ``"a-b, c"`` runs (consecutive values merged), e.g. frame indices."""
+    out: list[str] = []
+    idx = sorted(indices)
+    i = 0
+    while i < len(idx):
+        j = i
+        while j + 1 < len(idx) and idx[j + 1] == idx[j] + 1:
+            j += 1
+        out.append(str(idx[i]) if i == j else f"{idx[i]}-{idx[j]}")
+        i = j + 1
+    return ", ".join(out)

@@ -159,11 +159,6 @@ def test_unswap_relabels_and_turns_the_3d_round():
         np.testing.assert_array_equal(back.pofs[g].dirs, m.pofs[g].dirs)
 
 
-def test_ranges_text():
-    assert swaps.ranges_text([1, 2, 3, 7, 9, 10]) == "1-3, 7, 9-10"
-    assert swaps.ranges_text([]) == ""
-
-
 CAMERA = Intrinsics(400.0, 400.0, 160.0, 120.0, "test")
 SWAPPED = (4, 5, 6)
 

@@ -20,6 +20,7 @@ import numpy as np
 from monocap.body.model import BodyParams
 from monocap.errors import NoFrames, StageInputMissing, UsageError
 from monocap.io.workdir import Freshness, WorkDir
+from monocap.stage import format_ranges
 from monocap.track.records import fit_person, is_multi
 
 log = logging.getLogger(__name__)
@@ -147,20 +148,6 @@ class StageSequence:
     def gap_text(self) -> str:
         """The gaps as short ranges, e.g. ``"12-14, 20"`` (empty string when none)."""
         return format_ranges(self.gaps)
-
-
-def format_ranges(indices: tuple[int, ...] | list[int]) -> str:
-    """Ascending integers as ``"a-b, c"`` runs (consecutive values merged)."""
-    out: list[str] = []
-    idx = sorted(indices)
-    i = 0
-    while i < len(idx):
-        j = i
-        while j + 1 < len(idx) and idx[j + 1] == idx[j] + 1:
-            j += 1
-        out.append(str(idx[i]) if i == j else f"{idx[i]}-{idx[j]}")
-        i = j + 1
-    return ", ".join(out)
 
 
 def pick_stage(work: WorkDir, requested: str | None) -> str:

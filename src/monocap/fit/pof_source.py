@@ -35,7 +35,7 @@ from monocap.fit import swaps
 from monocap.fit.measurements import Measurements, Orientations
 from monocap.lift import normalise as nz
 from monocap.lift.runtime import Lifter
-from monocap.stage import StageContext
+from monocap.stage import StageContext, format_ranges
 from monocap.track.visibility import multi_fields, visible_person
 
 log = logging.getLogger(__name__)
@@ -195,7 +195,7 @@ class WindowLifter:
                     "relabelled before fitting",
                     len(self._swapped),
                     len(frames),
-                    swaps.ranges_text(sorted(self._swapped)),
+                    format_ranges(self._swapped),
                 )
         return index in self._swapped
 

@@ -196,14 +196,3 @@ def unswap(meas: Measurements) -> Measurements:
         pofs[Group.body] = Orientations(dirs, np.asarray(bp.conf)[PART_MIRROR])
     _swap_group(pofs, Group.L_hand, Group.R_hand)
     return replace(meas, keypoints=kps, pofs=pofs)
-
-
-def ranges_text(frames: list[int]) -> str:
-    """Sorted frame indices as runs, e.g. ``[1, 2, 3, 7] -> "1-3, 7"``."""
-    runs: list[list[int]] = []
-    for i in frames:
-        if runs and i == runs[-1][1] + 1:
-            runs[-1][1] = i
-        else:
-            runs.append([i, i])
-    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in runs)
