@@ -155,9 +155,9 @@ def test_hand_restart_only_when_the_warm_cost_jumps(default, monkeypatch):
     calls: list[str] = []
     real = solver.solve_stage
 
-    def counting(problem, model, params, layout, spec, *how):
+    def counting(problem, model, params, layout, spec, **how):
         calls.append(spec.name)
-        return real(problem, model, params, layout, spec, *how)
+        return real(problem, model, params, layout, spec, **how)
 
     monkeypatch.setattr(solver, "solve_stage", counting)
     first = solver.fit_frame(problem, km, truth, stages, warm=True)

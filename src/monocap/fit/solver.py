@@ -218,6 +218,7 @@ def solve_stage(
     params: BodyParams,
     layout: ParamLayout,
     spec: StageSpec,
+    *,
     jacobian: lm.Jacobian = lm.Jacobian.analytic,
     method: lm.Method = lm.Method.normal,
 ) -> tuple[BodyParams, StageInfo]:
@@ -246,6 +247,7 @@ def fit_frame(
     model: KeypointModel,
     init: BodyParams,
     stages: Sequence[StageSpec],
+    *,
     warm: bool = False,
     jacobian: lm.Jacobian = lm.Jacobian.analytic,
     previous_costs: Mapping[str, float] | None = None,
@@ -265,11 +267,11 @@ def fit_frame(
         layout = model.layout(
             spec.groups, spec.translation, spec.shape, spec.expression, spec.with_parents
         )
-        best = solve_stage(problem, model, params, layout, spec, jacobian, method)
+        best = solve_stage(problem, model, params, layout, spec, jacobian=jacobian, method=method)
         before = previous_costs.get(spec.name)
         if warm and spec.restart and (before is None or best[1].cost > RESTART_COST_RATIO * before):
             start = prior_mean(problem, params, model.layout(spec.groups, False).joints)
-            got = solve_stage(problem, model, start, layout, spec, jacobian, method)
+            got = solve_stage(problem, model, start, layout, spec, jacobian=jacobian, method=method)
             if got[1].cost < best[1].cost:
                 best = got
         params, info = best
