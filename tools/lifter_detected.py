@@ -15,8 +15,10 @@ subjects' takes (``monocap.mocap.split``; never a validation or test subject), b
 kinds of tools/acc_unseen.py (walk, run, reach, sit, jump: a random window of that kind of a
 random subject, not the best one) and any clean upright window, and gives each a view (side
 and three-quarter first: azimuth near 90 / 270 degrees in 35 %, near 40 / 320 in 35 %, front
-15 %, back 15 %, jittered), an image size (640x360 or 1280x720), a framing (full, 1 in 7
-upper body) and a camera travel; ``OUT/plan.json``. ``render`` retargets each segment with the
+15 %, back 15 %, jittered; ``--views`` other weights, ``--kinds`` another cycle of kinds), an
+image size (640x360 or 1280x720), a framing (full, 1 in 7 upper body) and a camera travel;
+``OUT/plan.json``. A second set beside the first takes another ``--seed`` and ``--out``;
+``pack`` packs several folders into one file. ``render`` retargets each segment with the
 project's LM (``monocap.mocap.retarget``, what every scored truth uses), renders it with
 ``monocap synth`` and detects it with the default detector as tools/val_sequences.py
 ``prepare`` does (the frames are deleted after detection; gt.npz and detect/ stay), skipping
@@ -77,30 +79,36 @@ def candidates(data: Path) -> dict[str, list[tuple[str, int]]]:
     return out
 
 
-def view_angle(rng: np.random.Generator) -> float:
-    """An azimuth (degrees, monocap synth's ``--view``): side and three-quarter views first."""
+VIEWS = (0.35, 0.35, 0.15, 0.15)  # side, three-quarter, front, back: side views first
+
+
+def view_angle(rng: np.random.Generator, weights: tuple[float, ...] = VIEWS) -> float:
+    """An azimuth (degrees, monocap synth's ``--view``), its base view drawn with ``weights``
+    (side, three-quarter, front, back; summing to 1)."""
     r = rng.random()
-    if r < 0.35:
-        base = 90.0
-    elif r < 0.70:
-        base = 40.0
-    elif r < 0.85:
-        base = 0.0
-    else:
-        base = 180.0
+    edges = np.cumsum(weights)
+    base = (90.0, 40.0, 0.0, 180.0)[min(int(np.searchsorted(edges, r, side="right")), 3)]
     angle = base + rng.normal(0.0, 12.0)
     if rng.random() < 0.5:
         angle = -angle  # the other side
     return round(float(angle % 360.0), 1)
 
 
-def make_plan(data: Path, n: int, seed: int) -> list[dict]:
-    """``n`` sequences (see the module docstring), seeded."""
+def make_plan(
+    data: Path,
+    n: int,
+    seed: int,
+    kinds: tuple[str, ...] = KINDS,
+    views: tuple[float, ...] = VIEWS,
+) -> list[dict]:
+    """``n`` sequences (see the module docstring), seeded; the i-th of kind ``kinds[i % len]``,
+    its view drawn with ``views`` (:func:`view_angle`). A seed other than 0 also moves the
+    renders' own seeds, so a second set beside the first renders other bodies and scenes."""
     cands = candidates(data)
     rng = np.random.default_rng([seed, 13])
     plan = []
     for i in range(n):
-        kind = KINDS[i % len(KINDS)]
+        kind = kinds[i % len(kinds)]
         pool = cands[kind] or cands["any"]
         name, start = pool[int(rng.integers(len(pool)))]
         travel = TRAVEL.get(kind, ("keep",))
@@ -110,11 +118,11 @@ def make_plan(data: Path, n: int, seed: int) -> list[dict]:
                 "kind": kind,
                 "clip": name,
                 "start": start,
-                "view": f"{view_angle(rng):g}",
+                "view": f"{view_angle(rng, views):g}",
                 "size": SIZES[int(rng.integers(len(SIZES)))],
                 "framing": "upper" if rng.random() < 1 / 7 else "full",
                 "travel": travel[int(rng.integers(len(travel)))],
-                "seed": int(1000 + i),
+                "seed": int(1000 + i + 100_000 * seed),
             }
         )
     return plan
@@ -188,11 +196,14 @@ def load_sequence(root: Path) -> dict[str, np.ndarray]:
     }
 
 
-def pack(folder: Path, out: Path) -> dict:
-    """Every finished sequence under ``folder`` into ``out`` (.npz, PACKED arrays)."""
-    roots = sorted(p.parent for p in Path(folder).glob("*/done"))
-    if not roots:
-        raise SystemExit(f"{folder}: no finished sequences (*/done)")
+def pack(folders: list[Path], out: Path) -> dict:
+    """Every finished sequence under each of ``folders`` into ``out`` (.npz, PACKED arrays)."""
+    roots = []
+    for folder in folders:
+        found = sorted(p.parent for p in Path(folder).glob("*/done"))
+        if not found:
+            raise SystemExit(f"{folder}: no finished sequences (*/done)")
+        roots += found
     seqs = [load_sequence(r) for r in roots]
     lengths = [len(s["uv"]) for s in seqs]
     arrays = {
@@ -207,7 +218,8 @@ def pack(folder: Path, out: Path) -> dict:
     tmp = out.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, **arrays)
     tmp.replace(out)
-    info = {"folder": str(folder), "sequences": len(roots), "frames": int(sum(lengths))}
+    where = str(folders[0]) if len(folders) == 1 else [str(f) for f in folders]
+    info = {"folder": where, "sequences": len(roots), "frames": int(sum(lengths))}
     out.with_suffix(".json").write_text(json.dumps(info, indent=1) + "\n")
     return info
 
@@ -220,25 +232,38 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--sequences", type=int, default=180)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--kinds", default=",".join(KINDS), help=f"cycled, of {','.join(KINDS)}")
+    p.add_argument("--views", default=",".join(map(str, VIEWS)), help="side,3/4,front,back weights")
     r = sub.add_parser("render", help="retarget, render and detect the planned sequences")
     r.add_argument("data", type=Path)
     r.add_argument("--out", type=Path, required=True)
     r.add_argument("--max-minutes", type=float, default=35.0, help="stop after this")
     k = sub.add_parser("pack", help="finished sequences into one .npz")
-    k.add_argument("folder", type=Path)
+    k.add_argument("folder", type=Path, nargs="+", help="one or more, packed together")
     k.add_argument("--out", type=Path, default=None, help="default FOLDER/detected.npz")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if args.command == "plan":
+        kinds = tuple(args.kinds.split(","))
+        if not kinds or not set(kinds) <= set(KINDS):
+            raise SystemExit(f"--kinds: each of {','.join(KINDS)}")
+        try:
+            views = tuple(float(v) for v in args.views.split(","))
+        except ValueError as err:
+            raise SystemExit(f"--views: four numbers ({err})") from err
+        if len(views) != 4 or min(views) < 0 or abs(sum(views) - 1) > 1e-6:
+            raise SystemExit("--views: four weights >= 0 summing to 1")
         args.out.mkdir(parents=True, exist_ok=True)
-        plan = make_plan(args.data, args.sequences, args.seed)
+        plan = make_plan(args.data, args.sequences, args.seed, kinds, views)
         (args.out / "plan.json").write_text(json.dumps(plan, indent=1) + "\n")
         log.info("%d sequences planned", len(plan))
     elif args.command == "render":
         done = render(args.data, args.out, args.max_minutes)
         log.info("%d sequences done", done)
     else:
-        info = pack(args.folder, args.out or args.folder / "detected.npz")
+        if args.out is None and len(args.folder) > 1:
+            raise SystemExit("pack: --out is needed with several folders")
+        info = pack(args.folder, args.out or args.folder[0] / "detected.npz")
         log.info("packed %d sequences, %d frames", info["sequences"], info["frames"])
     return 0
 
