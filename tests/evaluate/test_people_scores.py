@@ -3,6 +3,8 @@ overlap, scored on the body, pooled per labelled person."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -78,3 +80,23 @@ def test_an_annotation_without_an_overlapping_person_is_not_captured() -> None:
     assert scores[0].person is None and scores[0].label == 1
     (p,) = person_scores(scores)
     assert p.captured == 0 and np.isnan(p.pck)
+
+
+def test_a_person_the_stage_has_no_result_for_scores_na_not_zero() -> None:
+    a = _body(0, 0)
+    pred = _pred([a])
+    # Before fit: detections only, no stage keypoints.
+    pred = replace(
+        pred,
+        points_2d=np.full_like(pred.points_2d, np.nan),
+        valid_3d=np.zeros_like(pred.valid_3d),
+        has_stage=np.zeros_like(pred.has_stage),
+    )
+    (s,) = annotation_scores(_people([[(1, a)]]), {3: pred}, None, min_iou=0.3)
+    assert s.person == 3 and not s.staged
+    (p,) = person_scores([s])
+    assert np.isnan(p.pck) and np.isnan(p.worst_pck) and p.detect_pck == 1.0
+    # Fitted with every point wrong: 0, not n/a.
+    (s,) = annotation_scores(_people([[(1, a)]]), {3: _pred([a + [0, 200]])}, None, 0.0)
+    (p,) = person_scores([s])
+    assert p.pck == 0.0

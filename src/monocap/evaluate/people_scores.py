@@ -33,7 +33,9 @@ class AnnotationScore:
     """One annotation: its ``frame`` (row of the labels), ``annotation`` id, ``label`` (the
     scene's person it shows), the captured ``person`` (None: not captured) with box ``iou``,
     its ``points`` (labelled body keypoints), how many the stage (``correct``) and detect
-    (``detect_correct``) put within the PCK threshold, and the stage's 2D ``errors_px``."""
+    (``detect_correct``) put within the PCK threshold, the stage's 2D ``errors_px`` and
+    whether the stage has a result for that person on that frame (``staged``; before fit,
+    or a frame fit left the person out, it has none)."""
 
     frame: int
     annotation: int
@@ -44,13 +46,15 @@ class AnnotationScore:
     correct: int
     detect_correct: int
     errors_px: tuple[float, ...]
+    staged: bool = True
 
 
 @dataclass(frozen=True)
 class PersonScore:
     """A labelled person's annotations pooled: ``annotations``, ``captured``, body PCK of
-    the stage and of detect over the captured ones' points (NaN without any), the median 2D
-    error in pixels, the worst annotation's PCK and the captured people (track ids)."""
+    the stage and of detect over the captured ones' points (NaN without any; the stage's
+    NaN too when it has no result on any of them), the median 2D error in pixels, the worst
+    annotation's PCK and the captured people (track ids)."""
 
     label: int
     annotations: int
@@ -103,12 +107,14 @@ def annotation_scores(
             pid, overlap = pairs.get(row, (None, float("nan")))
             correct = detect_correct = 0
             errors: tuple[float, ...] = ()
+            staged = False
             if pid is not None:
                 pred = predictions[pid]
                 dist = np.linalg.norm(pred.points_2d[f, BODY] - gt, axis=-1)
                 use = ok & pred.valid_3d[f, BODY] & np.isfinite(dist)
                 correct = int((dist[use] <= thr).sum())
                 errors = tuple(float(d) for d in dist[use])
+                staged = bool(pred.has_stage[f])
                 ddist = np.linalg.norm(pred.detect_2d[f, BODY] - gt, axis=-1)
                 duse = ok & (pred.detect_conf[f, BODY] >= DETECT_MIN_CONF) & np.isfinite(ddist)
                 detect_correct = int((ddist[duse] <= thr).sum())
@@ -123,6 +129,7 @@ def annotation_scores(
                     correct,
                     detect_correct,
                     errors,
+                    staged,
                 )
             )
     return out
@@ -130,22 +137,28 @@ def annotation_scores(
 
 def person_scores(scores: Sequence[AnnotationScore]) -> list[PersonScore]:
     """The annotations of each labelled person pooled (ascending labels). A keypoint the
-    stage leaves out counts as wrong (PCK is over the labelled points)."""
+    stage leaves out counts as wrong (PCK is over the labelled points), unless the stage has
+    no result on any captured annotation of the person (not fitted yet): then its PCK is NaN
+    (n/a), not 0."""
     out = []
     for label in sorted({s.label for s in scores}):
         mine = [s for s in scores if s.label == label]
         got = [s for s in mine if s.person is not None]
         pts = sum(s.points for s in got)
+        staged = any(s.staged for s in got)
         errs = [e for s in got for e in s.errors_px]
         out.append(
             PersonScore(
                 label,
                 len(mine),
                 len(got),
-                sum(s.correct for s in got) / pts if pts else float("nan"),
+                sum(s.correct for s in got) / pts if pts and staged else float("nan"),
                 sum(s.detect_correct for s in got) / pts if pts else float("nan"),
                 float(np.median(errs)) if errs else float("nan"),
-                min((s.correct / s.points for s in got if s.points), default=float("nan")),
+                min(
+                    (s.correct / s.points for s in got if s.points and staged),
+                    default=float("nan"),
+                ),
                 tuple(sorted({s.person for s in got if s.person is not None})),
             )
         )
