@@ -58,6 +58,10 @@ EXCLUDED = {
     "its image's lower edge, projects 60-110 px off her body there (her feet below the "
     "image, her head beside it), while it fits her in the other views: cam01's calibration "
     "does not hold that near its lens's edge; the man in cam01 is labelled",
+    ("cam03", 2): "the other three views' triangulation of the woman, near cam03's image's "
+    "left edge, projects 30-50 px left of her body there (median 39-57 px from the labels by "
+    "hand of frames 10, 50 and 90, pose2sim_multi_cam03_woman_hand_coco.json, about the PCK "
+    "threshold); the man in cam03 is labelled",
 }
 
 
