@@ -49,6 +49,31 @@ def distances(work: Path) -> tuple[dict[str, np.ndarray], np.ndarray]:
     return out, preds["fit"].detect_2d[:, cols]
 
 
+def detection_acceleration(det: np.ndarray) -> np.ndarray:
+    """``(F, n)`` px/frame^2: the norm of the second difference of the detections ``(F, n,
+    2)`` px at each interior frame, NaN at the first and last frame."""
+    acc = np.full(det.shape[:2], np.nan)
+    acc[1:-1] = np.linalg.norm(det[:-2] - 2.0 * det[1:-1] + det[2:], axis=-1)
+    return acc
+
+
+def binned(
+    fit: np.ndarray, refine: np.ndarray, acc: np.ndarray, bins: tuple[float, ...] = BINS
+) -> list[tuple[float, float, int, float, float]]:
+    """Per bin ``[lo, hi)`` of ``acc`` (any shape, px/frame^2), the samples where fit's and
+    refine's distances (same shape, px, NaN: not scored) and ``acc`` are all finite: ``(lo,
+    hi, count, fit's median, refine's median)``; empty bins are left out."""
+    ok = np.isfinite(fit) & np.isfinite(refine) & np.isfinite(acc)
+    rows = []
+    for lo, hi in zip(bins[:-1], bins[1:], strict=True):
+        m = ok & (acc >= lo) & (acc < hi)
+        if m.any():
+            rows.append(
+                (lo, hi, int(m.sum()), float(np.median(fit[m])), float(np.median(refine[m])))
+            )
+    return rows
+
+
 def report(work: Path) -> list[str]:
     d, det = distances(work)
     stages = ("fit", "butterworth", "refine")
@@ -59,22 +84,10 @@ def report(work: Path) -> list[str]:
             f"  {name:11s} " + " / ".join(f"{np.nanmedian(d[s][:, k]):.1f}" for s in stages)
         )
     legs = [BODY_NAMES.index(n) for n in LEGS]
-    acc = np.full((len(det), len(legs)), np.nan)
-    a = det[:-2, legs] - 2.0 * det[1:-1, legs] + det[2:, legs]
-    acc[1:-1] = np.linalg.norm(a, axis=-1)
+    acc = detection_acceleration(det[:, legs])
     lines.append("legs by the detections' acceleration (px/frame^2): samples, fit / refine")
-    for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
-        m = (
-            (acc >= lo)
-            & (acc < hi)
-            & np.isfinite(d["fit"][:, legs])
-            & np.isfinite(d["refine"][:, legs])
-        )
-        f, r = d["fit"][:, legs][m], d["refine"][:, legs][m]
-        if m.any():
-            lines.append(
-                f"  {lo:g}-{hi:g}: {int(m.sum())}, {np.median(f):.1f} / {np.median(r):.1f}"
-            )
+    for lo, hi, n, f, r in binned(d["fit"][:, legs], d["refine"][:, legs], acc):
+        lines.append(f"  {lo:g}-{hi:g}: {n}, {f:.1f} / {r:.1f}")
     return lines
 
 
