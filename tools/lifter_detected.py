@@ -25,7 +25,9 @@ project's LM (``monocap.mocap.retarget``, what every scored truth uses), renders
 finished ones. ``pack`` reads every finished sequence of a folder (``*/clip/gt.npz`` and
 ``*/work/detect``, so also a tools/val_sequences.py folder) into one .npz: per frame the
 detected 2D of the lifter's K keypoints (pixels, NaN where missing), their confidences with
-keypoints outside the image zeroed as fit does (``monocap.fit.pof_source.mask_outside``), the
+keypoints outside the image zeroed as fit does (``monocap.fit.pof_source.mask_outside``),
+the frames fit finds left/right-swapped relabelled first as fit does (``monocap.fit.swaps``;
+``--no-relabel``: as detected; session 4's set was packed before fit relabelled), the
 true 3D keypoints (camera axes, metres), the intrinsics, and the sequence bounds.
 ``lifter_samples.Detected`` turns them into windows with the same normalisation as the runtime.
 """
@@ -179,32 +181,52 @@ def render(data: Path, out: Path, max_minutes: float) -> int:
     return sum((out / item["label"] / "done").is_file() for item in plan)
 
 
-def load_sequence(root: Path) -> dict[str, np.ndarray]:
-    """One finished sequence: detected ``uv (F, K, 2)`` px, ``conf (F, K)`` (outside the image
-    zeroed), ``truth (F, K, 3)`` camera axes metres, ``intrinsics (4,)`` fx fy cx cy."""
-    from lifter_renders import load
-
+def as_fit_reads(
+    uv: np.ndarray, conf: np.ndarray, size: tuple[int, int], relabel: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A sequence's detections as fit hands them to the lifter: ``uv (F, K, 2)`` px and
+    ``conf (F, K)`` (lifter order, every frame of a 36-frame selection) with the frames
+    :func:`monocap.fit.swaps.swap_states` finds left/right-swapped relabelled (``relabel``),
+    then the keypoints outside the image ``size (W, H)`` zeroed; and the ``(F,) bool``
+    relabelled frames."""
+    from monocap.fit import swaps
     from monocap.fit.pof_source import mask_outside
+
+    states = swaps.swap_states(uv, conf) if relabel else np.zeros(len(uv), dtype=bool)
+    mir_uv, mir_conf = swaps.mirror_rows(uv, conf)
+    uv = np.where(states[:, None, None], mir_uv, uv)
+    conf = np.where(states[:, None], mir_conf, conf)
+    return uv, mask_outside(uv, conf, size), states
+
+
+def load_sequence(root: Path, relabel: bool = True) -> dict[str, np.ndarray]:
+    """One finished sequence: detected ``uv (F, K, 2)`` px and ``conf (F, K)`` as fit reads
+    them (:func:`as_fit_reads`), ``truth (F, K, 3)`` camera axes metres, ``intrinsics (4,)``
+    fx fy cx cy, ``relabelled (F,)``."""
+    from lifter_renders import load
 
     s = load(root)
     cam = s["camera"]
+    uv, conf, states = as_fit_reads(s["det_uv"], s["det_conf"], s["size"], relabel)
     return {
-        "uv": s["det_uv"].astype(np.float32),
-        "conf": mask_outside(s["det_uv"], s["det_conf"], s["size"]).astype(np.float32),
+        "uv": uv.astype(np.float32),
+        "conf": conf.astype(np.float32),
         "truth": s["true_3d"].astype(np.float32),
         "intrinsics": np.array(cam[:4], np.float64),
+        "relabelled": states,
     }
 
 
-def pack(folders: list[Path], out: Path) -> dict:
-    """Every finished sequence under each of ``folders`` into ``out`` (.npz, PACKED arrays)."""
+def pack(folders: list[Path], out: Path, relabel: bool = True) -> dict:
+    """Every finished sequence under each of ``folders`` into ``out`` (.npz, PACKED arrays
+    and ``relabelled``, the frames fit relabels; ``relabel`` False: none)."""
     roots = []
     for folder in folders:
         found = sorted(p.parent for p in Path(folder).glob("*/done"))
         if not found:
             raise SystemExit(f"{folder}: no finished sequences (*/done)")
         roots += found
-    seqs = [load_sequence(r) for r in roots]
+    seqs = [load_sequence(r, relabel) for r in roots]
     lengths = [len(s["uv"]) for s in seqs]
     arrays = {
         "uv": np.concatenate([s["uv"] for s in seqs]),
@@ -212,6 +234,7 @@ def pack(folders: list[Path], out: Path) -> dict:
         "truth": np.concatenate([s["truth"] for s in seqs]),
         "intrinsics": np.stack([s["intrinsics"] for s in seqs]),
         "starts": np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+        "relabelled": np.concatenate([s["relabelled"] for s in seqs]),
         "labels": np.array([r.name for r in roots]),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -219,7 +242,12 @@ def pack(folders: list[Path], out: Path) -> dict:
     np.savez_compressed(tmp, **arrays)
     tmp.replace(out)
     where = str(folders[0]) if len(folders) == 1 else [str(f) for f in folders]
-    info = {"folder": where, "sequences": len(roots), "frames": int(sum(lengths))}
+    info = {
+        "folder": where,
+        "sequences": len(roots),
+        "frames": int(sum(lengths)),
+        "relabelled_frames": int(arrays["relabelled"].sum()) if relabel else None,
+    }
     out.with_suffix(".json").write_text(json.dumps(info, indent=1) + "\n")
     return info
 
@@ -241,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     k = sub.add_parser("pack", help="finished sequences into one .npz")
     k.add_argument("folder", type=Path, nargs="+", help="one or more, packed together")
     k.add_argument("--out", type=Path, default=None, help="default FOLDER/detected.npz")
+    k.add_argument("--no-relabel", action="store_true", help="keep the detector's left/right swaps")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if args.command == "plan":
@@ -263,8 +292,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         if args.out is None and len(args.folder) > 1:
             raise SystemExit("pack: --out is needed with several folders")
-        info = pack(args.folder, args.out or args.folder[0] / "detected.npz")
-        log.info("packed %d sequences, %d frames", info["sequences"], info["frames"])
+        out = args.out or args.folder[0] / "detected.npz"
+        info = pack(args.folder, out, relabel=not args.no_relabel)
+        log.info(
+            "packed %d sequences, %d frames (%s relabelled as fit does)",
+            info["sequences"],
+            info["frames"],
+            info["relabelled_frames"],
+        )
     return 0
 
 

@@ -71,3 +71,45 @@ def test_plan_rejects_unknown_kinds_and_bad_views(tmp_path: Path) -> None:
         ld.main(["plan", str(tmp_path), "--out", str(tmp_path / "o"), "--kinds", "swim"])
     with pytest.raises(SystemExit, match="--views"):
         ld.main(["plan", str(tmp_path), "--out", str(tmp_path / "o"), "--views", "0.5,0.5"])
+
+
+def _facing_person(frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """A person facing the camera (their left on the image's right) walking slowly right:
+    ``uv (F, K, 2)`` px, ``conf (F, K)``, the lifter's keypoint order."""
+    from monocap.lift import normalise as nz
+
+    side = {"L": 1.0, "R": -1.0}
+    height = {"nose": 0, "eye": 5, "ear": 5, "neck": 25, "shoulder": 30, "elbow": 80,
+              "wrist": 125, "hip": 130, "knee": 210, "ankle": 290, "heel": 295,
+              "big_toe": 300, "small_toe": 300}  # fmt: skip
+    width = {"eye": 8, "ear": 16, "shoulder": 40, "elbow": 48, "wrist": 50, "hip": 25,
+             "knee": 24, "ankle": 22, "heel": 22, "big_toe": 30, "small_toe": 40}  # fmt: skip
+    base = np.zeros((nz.N_KEYPOINTS, 2))
+    for k, name in enumerate(nz.KEYPOINT_NAMES):
+        if name in ("nose", "neck"):
+            base[k] = (0.0, height[name])
+        else:
+            s, part = name.split("_", 1)
+            base[k] = (side[s] * width[part], height[part])
+    uv = base[None] + np.array([320.0, 40.0]) + np.arange(frames)[:, None, None] * [2.0, 0.0]
+    return uv, np.full((frames, nz.N_KEYPOINTS), 0.95)
+
+
+def test_as_fit_reads_relabels_a_swapped_run_and_masks_outside() -> None:
+    from monocap.fit import swaps
+
+    uv, conf = _facing_person(36)
+    bad_uv, bad_conf = uv.copy(), conf.copy()
+    run = np.zeros(36, dtype=bool)
+    run[10:14] = True
+    bad_uv[run], bad_conf[run] = swaps.mirror_rows(uv[run], conf[run])
+    got_uv, got_conf, states = ld.as_fit_reads(bad_uv, bad_conf, (640, 360))
+    np.testing.assert_array_equal(states, run)
+    np.testing.assert_allclose(got_uv, uv)
+    # The feet (v 335-340 px) are inside a 360-px image, outside a 333-px one (ankles: 330).
+    np.testing.assert_allclose(got_conf, conf)
+    _, cut, _ = ld.as_fit_reads(bad_uv, bad_conf, (640, 333))
+    assert np.all(cut[:, 18:] == 0) and np.all(cut[:, :18] == conf[:, :18])
+    kept_uv, _, none = ld.as_fit_reads(bad_uv, bad_conf, (640, 360), relabel=False)
+    assert not none.any()
+    np.testing.assert_allclose(kept_uv, bad_uv)
