@@ -2,13 +2,15 @@
 
 Usage::
 
-    python tools/people_eval.py WORK LABELS.json [--stage fit|refine] [--min-iou 0.3]
-                                [--json OUT.json]
+    python tools/people_eval.py WORK LABELS.json [MORE_LABELS.json ...] [--stage fit|refine]
+                                [--min-iou 0.3] [--json OUT.json]
 
 The labels are COCO-WholeBody people on any frames of the capture (image i is frame i, in
 natural order of ``file_name``: a photo's one image, or one image per video frame as
 ``tools/people_labels.py`` writes them). An annotation's ``person`` (optional) says which
-person of the scene it shows; without it each annotation is a person of its own.
+person of the scene it shows; without it each annotation is a person of its own. Several
+files are one set of labels (:func:`merge_labels`: a view's triangulated labels and its
+people labelled by hand), so on a frame every labelled person is paired at once.
 
 Every person the capture holds is scored: those fit fitted (``fit/shape_<ID>.npz``; person
 0 of a one-person capture), or, before fit, every track of the detect records. On each
@@ -32,7 +34,7 @@ import numpy as np
 
 from monocap.detect.people import persons
 from monocap.errors import MonocapError
-from monocap.evaluate.groundtruth import read_coco_people
+from monocap.evaluate.groundtruth import K_STANDARD, People, read_coco_people
 from monocap.evaluate.people_scores import annotation_scores, person_scores
 from monocap.evaluate.predictions import load_predictions
 from monocap.io.workdir import WorkDir
@@ -53,11 +55,52 @@ def captured_people(work: Path, frames: list[int]) -> list[int]:
     return sorted(ids) or [0]
 
 
-def score(work: Path, labels: Path, stage: str, min_iou: float) -> tuple[list, list]:
+# Annotation ids of the k-th labels file (from 0) are offset by k times this when merged.
+ID_STRIDE = 1_000_000
+NOBODY = People(
+    np.zeros(0, np.int64),
+    np.zeros((0, K_STANDARD, 2)),
+    np.zeros((0, K_STANDARD)),
+    np.zeros((0, 4)),
+)
+
+
+def merge_labels(files: list[Path]) -> tuple[list[People], dict[int, int]]:
+    """The annotated people of several COCO files, frame by frame (image i of every file is
+    frame i; the longest file's frames), and ``{annotation id: scene person}``; the k-th
+    file's annotation ids offset by ``k * ID_STRIDE`` so that they stay apart."""
+    docs = [(read_coco_people(f), json.loads(f.read_text())) for f in files]
+    n = max(len(people) for people, _ in docs)
+    merged: list[People] = []
+    for f in range(n):
+        rows = [
+            (people[f], k * ID_STRIDE)
+            for k, (people, _) in enumerate(docs)
+            if f < len(people) and len(people[f].ids)
+        ]
+        if not rows:
+            merged.append(NOBODY)
+            continue
+        merged.append(
+            People(
+                np.concatenate([p.ids + off for p, off in rows]),
+                np.concatenate([p.points for p, _ in rows]),
+                np.concatenate([p.flags for p, _ in rows]),
+                np.concatenate([p.boxes for p, _ in rows]),
+            )
+        )
+    label_of = {
+        int(a["id"]) + k * ID_STRIDE: int(a["person"])
+        for k, (_, doc) in enumerate(docs)
+        for a in doc["annotations"]
+        if "person" in a
+    }
+    return merged, label_of
+
+
+def score(work: Path, labels: list[Path], stage: str, min_iou: float) -> tuple[list, list]:
     """Annotation scores and the labelled people's pooled scores."""
-    people = read_coco_people(labels)
-    doc = json.loads(labels.read_text())
-    label_of = {int(a["id"]): int(a["person"]) for a in doc["annotations"] if "person" in a}
+    people, label_of = merge_labels(labels)
     frames = np.arange(len(people))
     labelled = [f for f, p in enumerate(people) if len(p.ids)]
     preds = {
@@ -74,7 +117,7 @@ def _pct(v: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("work", type=Path)
-    ap.add_argument("labels", type=Path)
+    ap.add_argument("labels", type=Path, nargs="+", help="COCO files, merged frame by frame")
     ap.add_argument("--stage", choices=("fit", "refine"), default="fit")
     ap.add_argument("--min-iou", type=float, default=0.3)
     ap.add_argument("--json", type=Path, default=None, help="also write the scores here")
@@ -84,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     except (MonocapError, OSError, ValueError, KeyError, TypeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
-    print(f"{a.work} ({a.stage}) vs {a.labels.name}: {len(anns)} annotations")
+    names = " + ".join(p.name for p in a.labels)
+    print(f"{a.work} ({a.stage}) vs {names}: {len(anns)} annotations")
     for p in pooled:
         print(
             f"  person {p.label}: captured {p.captured}/{p.annotations} by tracks "

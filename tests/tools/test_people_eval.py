@@ -52,3 +52,24 @@ def test_each_annotation_gets_its_own_person(tmp_path: Path, capsys) -> None:
         (2, [2], 1.0),
     ]
     assert "person 1: captured 1/1 by tracks [5], body PCK@0.1 100.0 %" in capsys.readouterr().out
+
+
+def test_several_label_files_are_one_set_of_labels(tmp_path: Path) -> None:
+    """A view's labels and a person labelled by hand in another file: on a frame both are
+    annotations of that frame (paired together), their ids kept apart."""
+    xy = np.zeros((200, 2))
+    files = []
+    # File 0: person 1 on frames 1 and 2 (4 images); file 1: person 2 on frame 2 (3 images).
+    for k, (frames, person, n_images) in enumerate((([1, 2], 1, 4), ([2], 2, 3))):
+        anns = [
+            {**_coco_annotation(xy + 100 * (k + 1), f), "id": i + 1, "person": person}
+            for i, f in enumerate(frames)
+        ]
+        images = [{"id": i, "file_name": f"{i:06d}.png"} for i in range(n_images)]
+        files.append(tmp_path / f"l{k}.json")
+        files[-1].write_text(json.dumps({"images": images, "annotations": anns}))
+    people, label_of = people_eval.merge_labels(files)
+    assert len(people) == 4
+    assert [list(p.ids) for p in people] == [[], [1], [2, people_eval.ID_STRIDE + 1], []]
+    assert label_of == {1: 1, 2: 1, people_eval.ID_STRIDE + 1: 2}
+    assert people[2].points.shape[0] == people[2].boxes.shape[0] == 2
