@@ -48,7 +48,6 @@ class PointSet:
 
 
 def _build(model: BodyModel, names, kp, vidx, vw, jkp, jidx, jw) -> PointSet:
-    n_k = len(names)
     heads_basis = model.joints_shape_basis
     # Vertex terms expand over the vertex's skinning bones.
     nz = model.skin_weight[vidx] > 0  # (Nv, k)
@@ -87,8 +86,18 @@ def _build(model: BodyModel, names, kp, vidx, vw, jkp, jidx, jw) -> PointSet:
     dsig_full = np.zeros((n_q, 3, model.n_expr))
     np.add.at(dsig_full, inv[term_e], dsig_terms)
     expr_pairs = np.flatnonzero(np.abs(dsig_full).reshape(n_q, -1).max(axis=1, initial=0) > 0)
+    return _assemble(
+        model, names, pair_kp, pair_bone, merge(all_a), merge(m0), merge(dphi), expr_pairs,
+        dsig_full[expr_pairs],
+    )  # fmt: skip
+
+
+def _assemble(
+    model: BodyModel, names, pair_kp, pair_bone, a, m0, dm_phi, expr_pairs, dm_sigma
+) -> PointSet:
+    """A :class:`PointSet` from its pairs (sorted by point), with the sums derived from them."""
+    n_k, n_q = len(names), len(pair_kp)
     gather = sp.csr_matrix((np.ones(n_q), (pair_kp, np.arange(n_q))), shape=(n_k, n_q))
-    a = merge(all_a)
     sub = model.subtree[:, pair_bone]  # (J, Q)
     chain = np.flatnonzero(sub.any(axis=1))
     B = np.asarray(gather @ (sub[chain].T * a[:, None]))  # (K, n)
@@ -97,16 +106,36 @@ def _build(model: BodyModel, names, kp, vidx, vw, jkp, jidx, jw) -> PointSet:
         pair_kp=pair_kp,
         pair_bone=pair_bone,
         pair_a=a,
-        m0=merge(m0),
-        dm_phi=merge(dphi),
+        m0=m0,
+        dm_phi=dm_phi,
         expr_pairs=expr_pairs,
-        dm_sigma=dsig_full[expr_pairs],
+        dm_sigma=dm_sigma,
         gather=gather,
         chain=chain,
         B=B,
         expr_gather=sp.csr_matrix(gather[:, expr_pairs]),
         point_weight=np.asarray(gather @ a),
     )
+
+
+def subset(model: BodyModel, points: PointSet, rows: Sequence[int]) -> PointSet:
+    """The points ``rows`` (increasing indices) of ``points`` as a point set of their own: the
+    same pairs in the same order, so each point and its Jacobian row come out the same."""
+    rows = np.asarray(rows, dtype=np.int64)
+    if len(rows) and (np.any(np.diff(rows) <= 0) or rows[0] < 0 or rows[-1] >= points.n_points):
+        raise ValueError("subset rows must be increasing indices of the point set")
+    new_kp = np.full(points.n_points, -1, dtype=np.int64)
+    new_kp[rows] = np.arange(len(rows))
+    keep = np.flatnonzero(new_kp[points.pair_kp] >= 0)
+    new_pair = np.full(len(points.pair_kp), -1, dtype=np.int64)
+    new_pair[keep] = np.arange(len(keep))
+    e_new = new_pair[points.expr_pairs]
+    e_kept = e_new >= 0
+    return _assemble(
+        model, [points.names[r] for r in rows], new_kp[points.pair_kp[keep]],
+        points.pair_bone[keep], points.pair_a[keep], points.m0[keep], points.dm_phi[keep],
+        e_new[e_kept], points.dm_sigma[e_kept],
+    )  # fmt: skip
 
 
 def point_set(model: BodyModel, groups: Sequence[str]) -> PointSet:
@@ -305,17 +334,34 @@ class JacobianPlan:
         )
 
 
-def _pairs(model: BodyModel, params: BodyParams, pts: PointSet):
-    heads = rest_joints(model, params.phi)
+@dataclasses.dataclass(frozen=True)
+class RestPose:
+    """What a point set's forward takes from phi and sigma alone (constant while only pose
+    and translation are solved): rest joint heads ``heads`` (J, 3) and each pair's rest
+    point relative to its bone's head, ``rel`` (Q, 3) = m_q - a_q h_bone, metres."""
+
+    heads: np.ndarray
+    rel: np.ndarray
+
+
+def rest_pose(model: BodyModel, pts: PointSet, phi: np.ndarray, sigma: np.ndarray) -> RestPose:
+    """The :class:`RestPose` of ``pts`` for shape ``phi`` (S,) and expression ``sigma`` (E,)."""
+    heads = rest_joints(model, phi)
+    m = pts.m0 + pts.dm_phi @ np.asarray(phi, float)
+    if len(pts.expr_pairs) and np.any(sigma):
+        m[pts.expr_pairs] += pts.dm_sigma @ np.asarray(sigma, float)
+    return RestPose(heads, m - pts.pair_a[:, None] * heads[pts.pair_bone])
+
+
+def _pairs(model: BodyModel, params: BodyParams, pts: PointSet, rest: RestPose | None = None):
+    if rest is None:
+        rest = rest_pose(model, pts, params.phi, params.sigma)
+    heads = rest.heads
     theta_eff = effective_pose(model, params.theta)
     rot = lbs.rodrigues(theta_eff)
     G, w = lbs.forward_kinematics(rot, np.asarray(params.t, float), heads, model.parents)
-    m = pts.m0 + pts.dm_phi @ np.asarray(params.phi, float)
-    if len(pts.expr_pairs) and np.any(params.sigma):
-        m[pts.expr_pairs] += pts.dm_sigma @ np.asarray(params.sigma, float)
     b = pts.pair_bone
-    a = pts.pair_a[:, None]
-    c = (G[b] @ (m - a * heads[b])[:, :, None])[:, :, 0] + a * w[b]
+    c = (G[b] @ rest.rel[:, :, None])[:, :, 0] + pts.pair_a[:, None] * w[b]
     return c, G, w, heads, theta_eff
 
 
@@ -326,11 +372,12 @@ def points_forward(model: BodyModel, params: BodyParams, points: PointSet) -> np
 
 
 def points_and_jacobian(
-    model: BodyModel, params: BodyParams, plan: JacobianPlan
+    model: BodyModel, params: BodyParams, plan: JacobianPlan, rest: RestPose | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Posed points ``(K, 3)`` and ``d points / d free`` ``(K, 3, N)`` for ``plan.layout``."""
+    """Posed points ``(K, 3)`` and ``d points / d free`` ``(K, 3, N)`` for ``plan.layout``;
+    ``rest``: :func:`rest_pose` at ``params``' phi and sigma, when the caller keeps it."""
     pts, lay = plan.points, plan.layout
-    c, G, w, heads, theta_eff = _pairs(model, params, pts)
+    c, G, w, heads, theta_eff = _pairs(model, params, pts, rest)
     n_k = pts.n_points
     out = np.zeros((n_k, 3, lay.size))
     p = np.asarray(pts.gather @ c)

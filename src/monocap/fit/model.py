@@ -67,7 +67,11 @@ class KeypointModel:
             n = len(model.keypoints[g].names)
             self.slices[g] = slice(start, start + n)
             start += n
-        self._plans: dict[bk.ParamLayout, bk.JacobianPlan] = {}
+        self._plans: dict[tuple[bk.ParamLayout, tuple[int, ...] | None], bk.JacobianPlan] = {}
+        self._subsets: dict[tuple[int, ...], bk.PointSet] = {}
+        # The latest rest pose per point set, keyed by its phi and sigma: a stage that does
+        # not solve them asks for the same one at every evaluation.
+        self._rest: dict[tuple[int, ...] | None, tuple[bytes, bk.RestPose]] = {}
 
     def layout(
         self,
@@ -97,6 +101,15 @@ class KeypointModel:
         if layout.size == 0:
             pts = self.keypoints(params)
             return ModelKeypoints(pts, self.slices, np.zeros((len(pts), 3, 0)))
+        pts, jac = self.evaluate_rows(params, layout, None)
+        return ModelKeypoints(pts, self.slices, jac)
+
+    def evaluate_rows(
+        self, params: BodyParams, layout: bk.ParamLayout, rows: tuple[int, ...] | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Keypoints ``rows`` (increasing indices of the stacked keypoints; None: all) (R, 3)
+        metres and their d / d x (R, 3, N) for ``layout`` (N > 0), equal to those rows of
+        :meth:`evaluate`'s."""
         drop = 0
         solve_layout = layout
         if not layout.joints:
@@ -104,12 +117,24 @@ class KeypointModel:
             root = int(np.flatnonzero(self.model.parents < 0)[0])
             solve_layout = dataclasses.replace(layout, joints=(root,))
             drop = 3
-        plan = self._plans.get(solve_layout)
+        plan = self._plans.get((solve_layout, rows))
         if plan is None:
-            plan = bk.JacobianPlan.build(self.model, self.points, solve_layout)
-            self._plans[solve_layout] = plan
-        pts, jac = bk.points_and_jacobian(self.model, params, plan)
-        return ModelKeypoints(pts, self.slices, jac[:, :, drop:])
+            plan = bk.JacobianPlan.build(self.model, self._point_rows(rows), solve_layout)
+            self._plans[(solve_layout, rows)] = plan
+        key = np.asarray(params.phi, float).tobytes() + np.asarray(params.sigma, float).tobytes()
+        got = self._rest.get(rows)
+        if got is None or got[0] != key:
+            got = (key, bk.rest_pose(self.model, plan.points, params.phi, params.sigma))
+            self._rest[rows] = got
+        pts, jac = bk.points_and_jacobian(self.model, params, plan, got[1])
+        return pts, jac[:, :, drop:]
+
+    def _point_rows(self, rows: tuple[int, ...] | None) -> bk.PointSet:
+        if rows is None:
+            return self.points
+        if rows not in self._subsets:
+            self._subsets[rows] = bk.subset(self.model, self.points, rows)
+        return self._subsets[rows]
 
     def keypoints(self, params: BodyParams) -> np.ndarray:
         """Keypoints (K, 3) metres, camera coordinates, without derivatives."""

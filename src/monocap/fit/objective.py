@@ -258,3 +258,170 @@ def build_problem(
         priors=dict(priors),
         upper_body=upper,
     )
+
+
+class StageObjective:
+    """:func:`frame_residuals`, stacked, for one problem, layout, masks and term selection,
+    with what is constant among them worked out once: which keypoint rows and parts count,
+    their targets and weights, the priors' constant Jacobians; and only the keypoints that
+    count evaluated. ``objective(params)`` gives the residual vector (M,) and Jacobian (M, N)
+    of :func:`monocap.fit.terms.stack` over :func:`frame_residuals` (same rows, same
+    order, the same values to rounding: tests/fit/test_objective.py) less the ``exclude``d
+    terms. ``model``: a :class:`monocap.fit.model.KeypointModel`.
+    """
+
+    def __init__(
+        self,
+        problem: FrameProblem,
+        model,
+        layout: ParamLayout,
+        keypoint_masks: Mapping[str, np.ndarray] | None = None,
+        part_masks: Mapping[str, np.ndarray] | None = None,
+        include: Collection[str] | None = None,
+        exclude: Collection[str] = (),
+    ) -> None:
+        self.problem, self.model, self.layout = problem, model, layout
+        include = None if include is None else frozenset(names.terms(include))
+        exclude = frozenset(names.terms(exclude))
+
+        def want(name: Term) -> bool:
+            return (include is None or name in include) and name not in exclude
+
+        w = problem.weights
+        # 2D: (stacked keypoint row, detected uv, sqrt weight) of each residual pair.
+        rows_2d, det, s_2d = [], [], []
+        for group, kp in problem.meas.keypoints.items():
+            sl = model.slices.get(group)
+            if sl is None or not want(Term.keypoints_2d(group)):
+                continue
+            conf = kp.conf
+            if keypoint_masks is not None and group in keypoint_masks:
+                conf = np.where(keypoint_masks[group], conf, 0.0)
+            c = terms.valid_weights(conf, kp.uv)
+            keep = np.flatnonzero(c > 0)
+            rows_2d.append(sl.start + keep)
+            det.append(kp.uv[keep])
+            s_2d.append(
+                np.sqrt(_weight_2d(group, w) * c[keep]) * (terms.REF_BOX_PX / problem.box_px)
+            )
+        # POF: (child row, parent row, unit target, sqrt weight) of each part's three rows.
+        child, parent, hat, s_pof = [], [], [], []
+        for group, parts in PART_GROUPS.items():
+            sl = model.slices.get(group)
+            po = problem.meas.pofs.get(group)
+            if sl is None or not want(Term.pof(group)) or po is None:
+                continue
+            conf = po.conf
+            if part_masks is not None and group in part_masks:
+                conf = np.where(part_masks[group], conf, 0.0)
+            c = terms.valid_weights(conf, po.dirs)
+            t_norm = np.sqrt(np.einsum("pa,pa->p", po.dirs, po.dirs))
+            c = np.where(t_norm > 1e-6, c, 0.0)
+            keep = np.flatnonzero(c > 0)
+            weight = w.pof_body if group is Group.body else w.pof_hand
+            child.append(sl.start + parts[keep, 1])
+            parent.append(sl.start + parts[keep, 0])
+            hat.append(po.dirs[keep] / t_norm[keep, None])
+            s_pof.append(np.sqrt(weight * c[keep] / 2.0))
+        cat = np.concatenate
+        i2d = cat(rows_2d) if rows_2d else np.zeros(0, np.int64)
+        ich = cat(child) if child else np.zeros(0, np.int64)
+        ipa = cat(parent) if parent else np.zeros(0, np.int64)
+        # Only the rows that count are evaluated; the terms index into them.
+        self.rows = tuple(int(r) for r in np.unique(cat([i2d, ich, ipa])))
+        at = {r: i for i, r in enumerate(self.rows)}
+
+        def local(idx: np.ndarray) -> np.ndarray:
+            return np.array([at[int(r)] for r in idx], dtype=np.int64)
+
+        self.i2d, self.ich, self.ipa = local(i2d), local(ich), local(ipa)
+        self.det = cat(det) if det else np.zeros((0, 2))
+        self.s_2d = cat(s_2d) if s_2d else np.zeros(0)
+        self.hat = cat(hat) if hat else np.zeros((0, 3))
+        self.s_pof = cat(s_pof) if s_pof else np.zeros(0)
+        self.weak = problem.projection != projection.PERSPECTIVE
+        self.d_zref = zref_row(layout)
+        # Priors: residual s A (x - mu) over their joints; their Jacobian is constant.
+        free = set(layout.joints)
+        self.priors = []
+        for name, prior in problem.priors.items():
+            if include is not None and not free.intersection(int(j) for j in prior.joints):
+                continue
+            if Term.prior(name) in exclude:
+                continue
+            s = np.sqrt(w.prior_hand if Group.parse(name).is_hand else w.prior_body)
+            jac = s * (prior.A @ theta_selection(layout, prior.joints))
+            self.priors.append((np.asarray(prior.joints), prior.mu, prior.A, s, jac))
+        self.mixture = None
+        mix_free = include is None or free.intersection(problem.mixture_joints)
+        if problem.mixture is not None and mix_free and Term.body_learned_prior not in exclude:
+            joints = np.asarray(problem.mixture_joints)
+            self.mixture = (joints, theta_selection(layout, joints), w.prior_learned)
+        self.shape = None
+        if want(Term.shape):
+            centre = 0.0 if problem.shape_mean is None else problem.shape_mean
+            jac = np.sqrt(w.shape) * block_selection(layout, "phi", model.model.n_shape)
+            self.shape = (centre, jac)
+        self.expression = None
+        if want(Term.expression):
+            n_sig = model.model.n_expr
+            self.expression = np.sqrt(w.expression) * block_selection(layout, "sigma", n_sig)
+
+    def __call__(self, params: BodyParams) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals (M,) and Jacobian (M, N) at ``params`` (the class docstring)."""
+        lay = self.layout
+        n = lay.size
+        rs, js = [], []
+        if self.rows:
+            if n:
+                pts, dpts = self.model.evaluate_rows(params, lay, self.rows)
+            else:
+                pts = self.model.keypoints(params)[list(self.rows)]
+                dpts = np.zeros((len(pts), 3, 0))
+            if len(self.i2d):
+                s = self.s_2d
+                proj = projection.project(
+                    pts[self.i2d], self.problem.projection, self.problem.intrinsics,
+                    float(params.t[2]),
+                )  # fmt: skip
+                rs.append((s[:, None] * (proj.uv - self.det)).reshape(-1))
+                jac = np.einsum("kab,kbn->kan", proj.d_points, dpts[self.i2d])
+                if self.weak:
+                    jac += proj.d_zref[:, :, None] * self.d_zref[None, None, :]
+                jac *= s[:, None, None]
+                js.append(jac.reshape(len(self.i2d) * 2, n))
+            if len(self.ich):
+                d = pts[self.ich] - pts[self.ipa]
+                length = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+                u = d / length[:, None]
+                s = self.s_pof
+                rs.append((s[:, None] * (u - self.hat)).reshape(-1))
+                du = (np.eye(3)[None] - u[:, :, None] * u[:, None, :]) / length[:, None, None]
+                dd = dpts[self.ich] - dpts[self.ipa]
+                js.append(
+                    (np.einsum("pab,pbn->pan", du, dd) * s[:, None, None]).reshape(3 * len(s), n)
+                )
+        theta = np.asarray(params.theta, float)
+        for joints, mu, a, s, jac in self.priors:
+            rs.append(s * (a @ (theta[joints].reshape(-1) - mu)))
+            js.append(jac)
+        if self.mixture is not None:
+            joints, sel, weight = self.mixture
+            mix = terms.mixture_prior(
+                Term.body_learned_prior, self.problem.mixture, theta[joints].reshape(-1), sel,
+                weight,
+            )  # fmt: skip
+            rs.append(mix.r)
+            js.append(mix.jac)
+        if self.shape is not None:
+            centre, jac = self.shape
+            rs.append(
+                np.sqrt(self.problem.weights.shape) * (np.asarray(params.phi, float) - centre)
+            )
+            js.append(jac)
+        if self.expression is not None:
+            rs.append(np.sqrt(self.problem.weights.expression) * np.asarray(params.sigma, float))
+            js.append(self.expression)
+        if not rs:
+            return np.zeros(0), np.zeros((0, n))
+        return np.concatenate(rs), np.concatenate(js, axis=0)

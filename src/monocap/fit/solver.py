@@ -23,7 +23,13 @@ from monocap.body.model import BodyParams
 from monocap.errors import FrameError
 from monocap.fit import lm, names, terms
 from monocap.fit.model import KeypointModel
-from monocap.fit.objective import FrameProblem, ModelKeypoints, frame_residuals, reprojection_errors
+from monocap.fit.objective import (
+    FrameProblem,
+    ModelKeypoints,
+    StageObjective,
+    frame_residuals,
+    reprojection_errors,
+)
 
 log = logging.getLogger(__name__)
 
@@ -200,6 +206,15 @@ def stacked(
     ``include``: see :func:`monocap.fit.objective.frame_residuals`.
     """
     exclude = names.terms(exclude)
+    kp_masks, part_masks = stage_masks(torso_only, palm_only)
+    res = frame_residuals(problem, mk, layout, params, kp_masks, part_masks, include)
+    return terms.stack([t for t in res if t.name not in exclude], layout.size)
+
+
+def stage_masks(
+    torso_only: bool, palm_only: bool
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """The keypoint and part masks (per group, (K,) / (P,) bool) of a stage's flags."""
     kp_masks: dict[str, np.ndarray] = {}
     part_masks: dict[str, np.ndarray] = {}
     if torso_only:
@@ -208,8 +223,22 @@ def stacked(
     if palm_only:
         kp_masks.update({"L_hand": PALM_KEYPOINTS, "R_hand": PALM_KEYPOINTS})
         part_masks.update({"L_hand": PALM_PARTS, "R_hand": PALM_PARTS})
-    res = frame_residuals(problem, mk, layout, params, kp_masks, part_masks, include)
-    return terms.stack([t for t in res if t.name not in exclude], layout.size)
+    return kp_masks, part_masks
+
+
+def stage_objective(
+    problem: FrameProblem,
+    model: KeypointModel,
+    layout: ParamLayout,
+    torso_only: bool = False,
+    palm_only: bool = False,
+    include: tuple[str, ...] | None = None,
+    exclude: tuple[str, ...] = (),
+) -> StageObjective:
+    """:func:`stacked` as a :class:`monocap.fit.objective.StageObjective`: ``objective(params)``
+    gives the same residuals and Jacobian, its constant work done once."""
+    kp_masks, part_masks = stage_masks(torso_only, palm_only)
+    return StageObjective(problem, model, layout, kp_masks, part_masks, include, exclude)
 
 
 def solve_stage(
@@ -226,10 +255,10 @@ def solve_stage(
     with the stage's terms, masks and evaluation budget (``spec``); ``jacobian`` and
     ``method``: :class:`monocap.fit.lm.LMOptions`."""
 
+    objective = stage_objective(problem, model, layout, spec.torso_only, spec.palm_only, spec.terms)
+
     def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p = layout.unpack(x, params)
-        mk = model.evaluate(p, layout)
-        return stacked(problem, mk, layout, p, spec.torso_only, spec.palm_only, include=spec.terms)
+        return objective(layout.unpack(x, params))
 
     try:
         sol = lm.solve(
