@@ -270,6 +270,18 @@ class JacobianPlan:
     cpl_k: np.ndarray  # (Mc,)
     cpl_f: np.ndarray  # (Mc,)
     cpl_mat: np.ndarray  # (Mc, 3, 3) d theta_eff[coupled] / d theta[free]
+    # The joints the points and Jacobian need (the bones' and eff's ancestors and
+    # themselves); forward kinematics runs on them alone, indexed by their positions.
+    need: np.ndarray  # (n_need,) joints, increasing
+    need_parents: np.ndarray  # (n_need,) position in need of each one's parent, -1 for roots
+    bone_at: np.ndarray  # (Q,) position in need of each pair's bone
+    eff_at: np.ndarray  # (n,) of eff
+    eff_parent_at: np.ndarray  # (n,) of eff's parents, -1 for roots
+    link_joint_at: np.ndarray  # (L,) of each link's joint
+    chain_at: np.ndarray  # (n_chain,) of points.chain
+    chain_parent_at: np.ndarray  # (n_chain,) of its parents, -1 for roots
+    dir_flat: np.ndarray  # (9 Md,) flat positions in the (K, 3, N) Jacobian of the dir links
+    cpl_flat: np.ndarray  # (9 Mc,) the same for the coupled links
 
     @staticmethod
     def build(model: BodyModel, points: PointSet, layout: ParamLayout) -> JacobianPlan:
@@ -317,6 +329,24 @@ class JacobianPlan:
                 np.concatenate(parts[key]).astype(np.int64) if parts[key] else np.zeros(0, np.int64)
             )
 
+        parents = np.asarray(model.parents, dtype=np.int64)
+        need_mask = model.subtree[:, points.pair_bone].any(axis=1)
+        if len(eff):
+            need_mask |= model.subtree[:, eff].any(axis=1)
+        need = np.flatnonzero(need_mask)
+        at = np.full(model.n_joints + 1, -1, dtype=np.int64)  # at[-1] = -1 for "no parent"
+        at[need] = np.arange(len(need))
+        n_cols = layout.size
+        dir_link, dir_k, dir_f = cat("dl"), cat("dk"), cat("df")
+        cpl_link, cpl_k, cpl_f = cat("cl"), cat("ck"), cat("cf")
+
+        def flat(k: np.ndarray, f: np.ndarray) -> np.ndarray:
+            # Element [m, component, e] of the links' (M, 3, 3) block goes to
+            # out[k_m, component, 3 f_m + e] of the C-ordered (K, 3, N) Jacobian.
+            comp, e = np.arange(3)[None, :, None], np.arange(3)[None, None, :]
+            pos = (k[:, None, None] * 3 + comp) * n_cols + 3 * f[:, None, None] + e
+            return pos.reshape(-1)
+
         return JacobianPlan(
             points=points,
             layout=layout,
@@ -324,13 +354,23 @@ class JacobianPlan:
             link_eff=link_eff,
             link_sum=link_sum,
             link_B=np.asarray(link_sum @ points.pair_a),
-            dir_link=cat("dl"),
-            dir_k=cat("dk"),
-            dir_f=cat("df"),
-            cpl_link=cat("cl"),
-            cpl_k=cat("ck"),
-            cpl_f=cat("cf"),
+            dir_link=dir_link,
+            dir_k=dir_k,
+            dir_f=dir_f,
+            cpl_link=cpl_link,
+            cpl_k=cpl_k,
+            cpl_f=cpl_f,
             cpl_mat=np.concatenate(parts["cm"]) if parts["cm"] else np.zeros((0, 3, 3)),
+            need=need,
+            need_parents=at[parents[need]],
+            bone_at=at[points.pair_bone],
+            eff_at=at[eff],
+            eff_parent_at=at[parents[eff]],
+            link_joint_at=at[eff[link_eff]],
+            chain_at=at[points.chain],
+            chain_parent_at=at[parents[points.chain]],
+            dir_flat=flat(dir_k, dir_f),
+            cpl_flat=flat(cpl_k, cpl_f),
         )
 
 
@@ -377,40 +417,49 @@ def points_and_jacobian(
     """Posed points ``(K, 3)`` and ``d points / d free`` ``(K, 3, N)`` for ``plan.layout``;
     ``rest``: :func:`rest_pose` at ``params``' phi and sigma, when the caller keeps it."""
     pts, lay = plan.points, plan.layout
-    c, G, w, heads, theta_eff = _pairs(model, params, pts, rest)
+    if rest is None:
+        rest = rest_pose(model, pts, params.phi, params.sigma)
+    theta_eff = effective_pose(model, params.theta)
+    # Forward kinematics on the joints needed only; G and w are indexed by plan.need.
+    need = plan.need
+    theta_need = theta_eff[need]
+    G, w = lbs.forward_kinematics(
+        lbs.rodrigues(theta_need), np.asarray(params.t, float), rest.heads[need],
+        plan.need_parents,
+    )  # fmt: skip
+    b = plan.bone_at
+    c = (G[b] @ rest.rel[:, :, None])[:, :, 0] + pts.pair_a[:, None] * w[b]
     n_k = pts.n_points
     out = np.zeros((n_k, 3, lay.size))
     p = np.asarray(pts.gather @ c)
-    eff = plan.eff
     n_f = len(lay.joints)
-    G_par = np.concatenate([np.eye(3)[None], G])[model.parents + 1]  # identity above roots
+    G_pad = np.concatenate([G, np.eye(3)[None]])  # G_pad[-1]: the identity above roots
     if n_f:
         # Link (k, i): r = sum of the pairs of k below joint i, minus their weight times w_i.
-        joint = eff[plan.link_eff]
-        r = np.asarray(plan.link_sum @ c) - plan.link_B[:, None] * w[joint]
-        omega = (G_par[eff] @ lbs.left_jacobian(theta_eff[eff]))[plan.link_eff]  # (L, 3, e)
+        r = np.asarray(plan.link_sum @ c) - plan.link_B[:, None] * w[plan.link_joint_at]
+        jl = lbs.left_jacobian(theta_need[plan.eff_at])
+        omega = (G_pad[plan.eff_parent_at] @ jl)[plan.link_eff]  # (L, 3, e)
         # d p_k / d theta_i[e] = omega[:, e] x r, as (L, 3 components, 3 e).
         rx, ry, rz = (r[:, 0, None], r[:, 1, None], r[:, 2, None])
         ox, oy, oz = omega[:, 0], omega[:, 1], omega[:, 2]
         d = np.stack([oy * rz - oz * ry, oz * rx - ox * rz, ox * ry - oy * rx], axis=1)
-        view = out[:, :, : 3 * n_f].reshape(n_k, 3, n_f, 3)  # splitting an axis: a view
-        view[plan.dir_k, :, plan.dir_f, :] = d[plan.dir_link]  # (k, f) unique per free joint
+        flat = out.reshape(-1)  # a view: out is new and C-ordered
+        flat[plan.dir_flat] = d[plan.dir_link].reshape(-1)  # (k, f) unique per free joint
         if len(plan.cpl_link):
-            terms = d[plan.cpl_link] @ plan.cpl_mat
-            np.add.at(view, (plan.cpl_k, slice(None), plan.cpl_f, slice(None)), terms)
+            np.add.at(flat, plan.cpl_flat, (d[plan.cpl_link] @ plan.cpl_mat).reshape(-1))
     if lay.translation:
         out[:, :, lay.t_slice] = pts.point_weight[:, None, None] * np.eye(3)[None]
     if lay.n_shape:
         s = lay.n_shape
-        dm = (G[pts.pair_bone] @ pts.dm_phi[:, :, :s]).reshape(len(pts.pair_bone), -1)
+        dm = (G[b] @ pts.dm_phi[:, :, :s]).reshape(len(b), -1)
         ch = pts.chain
-        Y = (G_par[ch] - G[ch]) @ model.joints_shape_basis[ch, :, :s]
+        Y = (G_pad[plan.chain_parent_at] - G[plan.chain_at]) @ model.joints_shape_basis[ch, :, :s]
         d_phi = np.asarray(pts.gather @ dm) + pts.B @ Y.reshape(len(ch), -1)
         out[:, :, lay.phi_slice] = d_phi.reshape(n_k, 3, s)
     if lay.n_expr and len(pts.expr_pairs):
         e = lay.n_expr
         q = pts.expr_pairs
-        dm = G[pts.pair_bone[q]] @ pts.dm_sigma[:, :, :e]
+        dm = G[b[q]] @ pts.dm_sigma[:, :, :e]
         d_sig = pts.expr_gather @ dm.reshape(len(q), -1)
         out[:, :, lay.sigma_slice] = np.asarray(d_sig).reshape(n_k, 3, e)
     return p, out

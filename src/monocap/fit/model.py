@@ -50,6 +50,11 @@ def model_digest(model: BodyModel) -> str:
     return h.hexdigest()[:16]
 
 
+# Jacobian plans kept per model: one per (layout, evaluated rows) that the stages ask for
+# (a few dozen on a clip; a plan costs a few milliseconds to build and ~100 KB).
+MAX_PLANS = 64
+
+
 class KeypointModel:
     """A :class:`BodyModel` with the keypoint groups of ``KEYPOINT_GROUPS`` it has, stacked.
 
@@ -119,6 +124,8 @@ class KeypointModel:
             drop = 3
         plan = self._plans.get((solve_layout, rows))
         if plan is None:
+            if len(self._plans) >= MAX_PLANS:  # the oldest goes
+                self._plans.pop(next(iter(self._plans)))
             plan = bk.JacobianPlan.build(self.model, self._point_rows(rows), solve_layout)
             self._plans[(solve_layout, rows)] = plan
         key = np.asarray(params.phi, float).tobytes() + np.asarray(params.sigma, float).tobytes()
@@ -133,6 +140,10 @@ class KeypointModel:
         if rows is None:
             return self.points
         if rows not in self._subsets:
+            if len(self._subsets) >= MAX_PLANS:
+                old = next(iter(self._subsets))
+                self._subsets.pop(old)
+                self._rest.pop(old, None)
             self._subsets[rows] = bk.subset(self.model, self.points, rows)
         return self._subsets[rows]
 

@@ -290,6 +290,10 @@ class StageObjective:
         w = problem.weights
         # 2D: (stacked keypoint row, detected uv, sqrt weight) of each residual pair.
         rows_2d, det, s_2d = [], [], []
+        # The rows evaluated: every row a group's masked terms could use, for each group with
+        # a measurement in this frame (so the few row sets recur from frame to frame, and
+        # the model's Jacobian plans for them are built once).
+        evaluated = [np.zeros(0, np.int64)]
         for group, kp in problem.meas.keypoints.items():
             sl = model.slices.get(group)
             if sl is None or not want(Term.keypoints_2d(group)):
@@ -299,6 +303,11 @@ class StageObjective:
                 conf = np.where(keypoint_masks[group], conf, 0.0)
             c = terms.valid_weights(conf, kp.uv)
             keep = np.flatnonzero(c > 0)
+            if len(keep):
+                allowed = np.ones(sl.stop - sl.start, bool)
+                if keypoint_masks is not None and group in keypoint_masks:
+                    allowed = np.asarray(keypoint_masks[group], bool)
+                evaluated.append(sl.start + np.flatnonzero(allowed))
             rows_2d.append(sl.start + keep)
             det.append(kp.uv[keep])
             s_2d.append(
@@ -318,6 +327,11 @@ class StageObjective:
             t_norm = np.sqrt(np.einsum("pa,pa->p", po.dirs, po.dirs))
             c = np.where(t_norm > 1e-6, c, 0.0)
             keep = np.flatnonzero(c > 0)
+            if len(keep):
+                allowed = np.ones(len(parts), bool)
+                if part_masks is not None and group in part_masks:
+                    allowed = np.asarray(part_masks[group], bool)
+                evaluated.append(sl.start + parts[allowed].reshape(-1))
             weight = w.pof_body if group is Group.body else w.pof_hand
             child.append(sl.start + parts[keep, 1])
             parent.append(sl.start + parts[keep, 0])
@@ -328,7 +342,7 @@ class StageObjective:
         ich = cat(child) if child else np.zeros(0, np.int64)
         ipa = cat(parent) if parent else np.zeros(0, np.int64)
         # Only the rows that count are evaluated; the terms index into them.
-        self.rows = tuple(int(r) for r in np.unique(cat([i2d, ich, ipa])))
+        self.rows = tuple(int(r) for r in np.unique(cat(evaluated)))
         at = {r: i for i, r in enumerate(self.rows)}
 
         def local(idx: np.ndarray) -> np.ndarray:
