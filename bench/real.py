@@ -196,9 +196,9 @@ def stages(clip: Path, tmp: Path, frames: int, detect: Proc | None) -> list[str]
         f"{SHORT} frames, {whole.rss_mb:.0f} MB on all {frames} "
         f"({whole.rss_mb / short.rss_mb:.2f}x for {frames / SHORT:.1f}x the frames; target: "
         "flat). "
-        "Frames stream through detect and fit; refine "
-        "holds one window (chunk + 2 x overlap frames) per worker, so memory is bounded by "
-        "the window, not the clip.",
+        "Frames stream through detect and fit; each refine worker holds at most two "
+        "windows (chunk + 2 x overlap frames), so memory is bounded by the window, not the "
+        "clip.",
     ]
     return lines
 

@@ -1,28 +1,39 @@
-"""``run(..., jobs=N)``: refine windows solved in worker processes while fit goes on.
+"""``run(..., jobs=N)``: refine in worker processes while fit goes on.
 
 Detect already keeps two cores busy on its own (the next frame's body search beside this
 frame's hands and face). Fit is one chain (each frame starts from the previous frame's
 result), so it runs here, in order, exactly as in a sequential run. Refine solves chunk
 ``c`` from the fit of its window only (its frames and ``overlap`` frames of context on each
 side, see :mod:`monocap.refine.stage`), and any chunk alone writes the bytes of one
-uninterrupted run; so each chunk goes to a worker process as soon as fit has settled every
-frame of its window. While fit runs, ``jobs - 1`` workers refine; afterwards ``jobs``.
-Memory stays bounded: a worker holds one window's images, and the chunks waiting for a
-worker are only numbers.
+uninterrupted run. Each worker process keeps one refine stage for the whole run
+(:class:`monocap.pipeline.refine.RefineSession`) and owns chunks, lowest first: as fit
+settles a frame, the worker that owns a window holding it computes that frame's inputs,
+view, flow and linearisation (``RefineStage.prepare``, two thirds of refine's time), and
+it solves the chunk once fit has settled the whole window. A frame shared by two windows of
+one worker is prepared once. While fit runs, ``jobs - 1`` workers are busy; once fit is
+inside the last window and afterwards ``jobs``, each taking the lowest chunk nobody owns.
+Memory stays bounded: a worker owns at most two unsolved chunks, so it holds at most two
+windows of prepared frames.
 """
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import replace
+from contextlib import ExitStack
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from monocap.pipeline.context import context_for_work
 from monocap.pipeline.fit import FitOptions, fit
-from monocap.pipeline.refine import RefineOptions, refine
+from monocap.pipeline.refine import RefineOptions, RefineSession, refine
 from monocap.pipeline.summary import StageSummary
+from monocap.stage import FRAME_FAILURES
+
+log = logging.getLogger(__name__)
 
 
 def warm_up(options: RefineOptions) -> None:
@@ -38,43 +49,100 @@ def warm_up(options: RefineOptions) -> None:
     spread_vertices(rest_vertices(model, BodyParams.zeros(model).phi), options.vertices)
 
 
+# In a worker process: the refine session of this run (work directory and options), kept
+# from task to task so that one chunk's prepared frames serve the next.
+_SESSION: dict[tuple[str, RefineOptions], RefineSession] = {}
+
+
+def _session(work: str, options: RefineOptions) -> RefineSession:
+    key = (work, options)
+    if key not in _SESSION:
+        _SESSION.clear()
+        _SESSION[key] = RefineSession(work, options)
+    return _SESSION[key]
+
+
+def prepare_frames(work: str, options: RefineOptions, indices: list[int]) -> None:
+    """Compute ahead what this worker's chunks need of these settled frames."""
+    try:
+        _session(work, options).prepare(indices)
+    except FRAME_FAILURES as err:
+        # The chunk meets the same failure again, and records it on its frame.
+        log.debug("refine: preparing frames %s failed: %s", indices, err)
+
+
 def refine_chunk(
     work: str, options: RefineOptions, chunk: int, n_chunks: int, force: bool
 ) -> StageSummary:
-    """Refine chunk ``chunk`` (0-based) of ``n_chunks``: the shard that holds exactly it."""
-    return refine(work, options, shard=f"{chunk + 1}/{n_chunks}", force=force)
+    """Refine chunk ``chunk`` (0-based) of ``n_chunks``: the shard that holds exactly it,
+    with this worker's session (what earlier tasks prepared)."""
+    shard = f"{chunk + 1}/{n_chunks}"
+    return refine(work, options, shard=shard, force=force, session=_session(work, options))
+
+
+# Frames per prepare task: small enough that a worker soon turns to a window that fit
+# has just completed, large enough that handing out tasks costs nothing.
+PREPARE_BATCH = 4
+# Unsolved chunks a worker may own at once (the memory bound of the module docstring).
+OWNED_AT_MOST = 2
+
+
+@dataclass(frozen=True)
+class Span:
+    """One task of a worker, timed in the scheduling process (``time.perf_counter``, s):
+    ``kind`` ``"prepare"`` (``frames``: their indices) or ``"solve"`` (``frames``: the chunk,
+    0-based)."""
+
+    worker: int
+    kind: str
+    frames: tuple[int, ...]
+    start: float
+    end: float
+
+
+@dataclass
+class _Worker:
+    """One worker process (a pool of one, so tasks reach the process that prepared)."""
+
+    pool: ProcessPoolExecutor
+    busy: bool = False
+    started: float = 0.0  # when the running task was handed out (perf_counter)
+    chunks: list[int] = field(default_factory=list)  # owned, not yet handed out to solve
+    prepared: set[int] = field(default_factory=set)  # positions handed out to prepare
 
 
 class _Scheduler:
-    """Hands refine chunks to the pool as fit settles their windows (thread-safe)."""
+    """Hands refine work to the workers as fit settles frames (thread-safe)."""
 
     def __init__(
         self,
-        pool: ProcessPoolExecutor,
+        workers: list[_Worker],
         work: Path,
         options: RefineOptions,
         selected: list[int],
-        jobs: int,
         force: bool,
     ) -> None:
         from monocap.refine.stage import Chunking
 
-        self.pool, self.work, self.options, self.force = pool, work, options, force
-        chunking = Chunking(options.chunk, options.overlap)
-        self.n_chunks = -(-len(selected) // options.chunk)
+        self.workers, self.work, self.options, self.force = workers, work, options, force
+        self.chunking = Chunking(options.chunk, options.overlap)
+        self.n = len(selected)
+        self.n_chunks = -(-self.n // options.chunk)
         # Positions [0, need[c]) of the selection must be settled before chunk c can start.
-        self.need = [chunking.window(c, len(selected))[1] for c in range(self.n_chunks)]
+        self.need = [self.chunking.window(c, self.n)[1] for c in range(self.n_chunks)]
         self.position = {i: p for p, i in enumerate(selected)}
         self.selected = selected
         self.settled: set[int] = set()
         self.prefix = 0  # positions [0, prefix) are settled
-        self.next = 0  # the next chunk to hand out
-        self.limit = max(jobs - 1, 1)
-        self.jobs = jobs
-        self.running: set[Future] = set()
-        self.done: list[Future] = []
+        self.claimed = 0  # chunks [0, claimed) have an owner
+        self.solving = 0  # chunks handed out to solve
+        self.limit = max(len(workers) - 1, 1)
         self.fit_over = False
+        self.stopped = False
         self.any_result = False
+        self.futures: list[Future] = []
+        self.summaries: list[Future] = []
+        self.spans: list[Span] = []  # every finished task (the timeline of bench/timeline.py)
         # Re-entrant: a future already done when its callback is added runs it right here.
         self.lock = threading.RLock()
 
@@ -83,60 +151,108 @@ class _Scheduler:
             self.settled.add(self.position[index])
             while self.prefix in self.settled:
                 self.prefix += 1
+            if self.n - self.prefix <= self.chunking.size + self.chunking.overlap:
+                # Fit is inside the last window: every worker may start, so that the last
+                # chunks are prepared as they settle instead of all at the end (one worker
+                # from scratch on the last window was the run's tail).
+                self.limit = len(self.workers)
             self._pump()
 
     def fit_finished(self, start_refine: bool) -> None:
         with self.lock:
             self.fit_over = True
-            self.limit = self.jobs
+            self.limit = len(self.workers)
             if not start_refine:
-                self.next = self.n_chunks  # nothing more to hand out
+                self.stopped = True  # nothing more to hand out
             self._pump()
 
-    def _finished(self, future: Future) -> None:
+    def _finished(self, worker: _Worker, task: tuple, future: Future) -> None:
         with self.lock:
-            self.running.discard(future)
-            self.done.append(future)
+            worker.busy = False
+            kind, what = ("solve", (task[3],)) if task[0] is refine_chunk else ("prepare", task[3])
+            w = self.workers.index(worker)
+            self.spans.append(Span(w, kind, tuple(what), worker.started, time.perf_counter()))
+            if future.exception() is not None:
+                self.stopped = True  # wait_all raises it
             self._pump()
 
     def _ready(self, chunk: int) -> bool:
-        if self.fit_over:
-            return True
-        if self.prefix < self.need[chunk]:
-            return False
+        return self.fit_over or self.prefix >= self.need[chunk]
+
+    def _started(self) -> bool:
         # Refine refuses a work directory without any fit result: wait for the first one.
         if not self.any_result:
-            frames = self.selected[: self.prefix]
-            self.any_result = any(self.work_has_fit(i) for i in frames)
+            frames = self.selected[: self.n if self.fit_over else self.prefix]
+            self.any_result = any((self.work / "fit" / f"{i:06d}.npz").is_file() for i in frames)
         return self.any_result
 
-    def work_has_fit(self, index: int) -> bool:
-        return (self.work / "fit" / f"{index:06d}.npz").is_file()
+    def _needs_prepare(self, chunk: int) -> bool:
+        """Whether chunk ``chunk`` will compute anything (a resumed run skips its frames):
+        some frame of it has no refine result yet (or ``force``)."""
+        first, last = chunk * self.chunking.size, min((chunk + 1) * self.chunking.size, self.n)
+        refine_dir = self.work / "refine"
+        return self.force or not all(
+            (refine_dir / f"{self.selected[p]:06d}.npz").is_file() for p in range(first, last)
+        )
+
+    def _task(self, w: _Worker) -> tuple | None:
+        """The next task for free worker ``w``: solve its lowest chunk once its window is
+        settled, else prepare settled frames of its chunks, else own the next chunk."""
+        while True:
+            if w.chunks and self._ready(w.chunks[0]):
+                chunk = w.chunks.pop(0)
+                self.solving += 1
+                args = (str(self.work), self.options, chunk, self.n_chunks, self.force)
+                return (refine_chunk, *args)
+            for chunk in w.chunks:
+                if not self._needs_prepare(chunk):
+                    continue
+                lo, hi = self.chunking.window(chunk, self.n)
+                todo = [p for p in range(lo, min(hi, self.prefix)) if p not in w.prepared]
+                if todo:
+                    todo = todo[:PREPARE_BATCH]
+                    w.prepared.update(todo)
+                    frames = [self.selected[p] for p in todo]
+                    return (prepare_frames, str(self.work), self.options, frames)
+            if len(w.chunks) >= OWNED_AT_MOST or self.claimed >= self.n_chunks:
+                return None
+            lo = self.chunking.window(self.claimed, self.n)[0]
+            if not self.fit_over and self.prefix <= lo:
+                return None  # nothing of the next window is settled yet
+            w.chunks.append(self.claimed)
+            self.claimed += 1
 
     def _pump(self) -> None:
-        while self.next < self.n_chunks and len(self.running) < self.limit:
-            if not self._ready(self.next):
+        if self.stopped or not self._started():
+            return
+        for w in self.workers:
+            if sum(x.busy for x in self.workers) >= self.limit:
                 return
-            future = self.pool.submit(
-                refine_chunk, str(self.work), self.options, self.next, self.n_chunks, self.force
-            )
-            self.next += 1
-            self.running.add(future)
-            future.add_done_callback(self._finished)
+            if w.busy:
+                continue
+            task = self._task(w)
+            if task is None:
+                continue
+            w.busy, w.started = True, time.perf_counter()
+            future = w.pool.submit(*task)
+            self.futures.append(future)
+            if task[0] is refine_chunk:
+                self.summaries.append(future)
+            future.add_done_callback(lambda f, w=w, task=task: self._finished(w, task, f))
 
     def wait_all(self) -> list[StageSummary]:
-        """Block until every chunk handed out has finished; their summaries (raises the
-        first failure)."""
+        """Block until every chunk has been solved; their summaries (raises the first
+        failure)."""
         while True:
             with self.lock:
-                running = set(self.running)
-                if not running and self.next >= self.n_chunks:
-                    return [f.result() for f in self.done]
-            wait(running, timeout=1.0, return_when=FIRST_COMPLETED)
-            with self.lock:
-                for f in self.done:
-                    if f.exception() is not None:
+                for f in self.futures:
+                    if f.done() and f.exception() is not None:
                         raise f.exception()
+                pending = [f for f in self.futures if not f.done()]
+                over = self.stopped or self.solving >= self.n_chunks
+                if over and not pending:
+                    return [f.result() for f in self.summaries]
+            wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
 
 
 def merged(parts: list[StageSummary], directory: Path) -> StageSummary | None:
@@ -175,10 +291,13 @@ def fit_and_refine(
     selected = context_for_work(work).meta.selected()
     # spawn: the workers must not inherit this process's onnxruntime and OpenCV threads.
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-        # One task each: the pool starts a worker per task waiting (results never change).
-        warming = [pool.submit(warm_up, options) for _ in range(jobs)]
-        sched = _Scheduler(pool, work, options, selected, jobs, force)
+    with ExitStack() as stack:
+        workers = [
+            _Worker(stack.enter_context(ProcessPoolExecutor(max_workers=1, mp_context=context)))
+            for _ in range(jobs)
+        ]
+        warming = [w.pool.submit(warm_up, options) for w in workers]
+        sched = _Scheduler(workers, work, options, selected, force)
         try:
             fit_summary = fit(
                 work, fit_options, force=force, progress=progress, on_settled=sched.frame_settled

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from monocap.errors import StageInputMissing, UsageError
 from monocap.io.threads import blas_threads
@@ -12,6 +13,9 @@ from monocap.pipeline.context import context_for_work, model_label
 from monocap.pipeline.people import PeopleStage, fitted_people
 from monocap.pipeline.summary import StageSummary
 from monocap.stage import Shard, run_stage
+
+if TYPE_CHECKING:
+    from monocap.refine.stage import RefineStage
 
 
 @dataclass(frozen=True)
@@ -53,50 +57,72 @@ def refine(
     shard: str | None = None,
     force: bool = False,
     progress: bool = False,
+    session: RefineSession | None = None,
 ) -> StageSummary:
     """Smooth motion that stays on the person, window by window (docs/refine.md).
 
     Reads the frames, ``work/fit`` and ``work/detect``; writes ``work/refine`` with fit's
-    layout.
+    layout. ``session`` (the same work directory and options) carries the stage from one
+    call to the next: a worker of ``monocap run --jobs`` keeps what one chunk read and
+    computed for the next (:mod:`monocap.pipeline.parallel`); the files are the same.
     """
-    from monocap.body import load_body_model
-    from monocap.fit.model import KeypointModel
-    from monocap.refine.settings import RefineSettings
-    from monocap.refine.stage import RefineStage
-    from monocap.refine.window import WindowWeights
-    from monocap.track.records import REFINE_PERSON_FIELDS
-
     t0 = time.perf_counter()
-    o = options or RefineOptions()
-    ctx = context_for_work(Path(work), needs_frames=True)
-    if not ctx.work.frame_indices("fit"):
-        raise StageInputMissing(f"{work} has no fit results; run `monocap fit` first")
-    selected = ctx.meta.selected()
-    w = WindowWeights()
-    settings = RefineSettings(
-        chunk=o.chunk,
-        overlap=o.overlap,
-        n_vertices=o.vertices,
-        segmentation=o.segmentation,
-        weights=replace(
-            w,
-            accel_rot=w.accel_rot * o.smoothness,
-            accel_root=w.accel_root * o.smoothness,
-            accel_points=w.accel_points * o.smoothness,
-        ),
-    )
-    kmodel = KeypointModel(load_body_model(o.model, o.model_dir))
-    label = model_label(o.model)
-    stage = RefineStage(kmodel, label, settings, selected, o.models_dir)
-    indices = stage.chunking.shard_blocks(selected, Shard.parse(shard))
-    people = fitted_people(ctx.work.root)
-    if people:
-        # Several people (docs/multi.md): one refine per track, everyone in one record.
-        inner = {
-            pid: RefineStage(kmodel, label, settings, selected, o.models_dir, person=pid)
-            for pid in people
-        }
-        stage = PeopleStage(inner, REFINE_PERSON_FIELDS)
+    if session is None:
+        session = RefineSession(work, options)
+    ctx, stage = session.ctx, session.stage
+    indices = session.chunking.shard_blocks(ctx.meta.selected(), Shard.parse(shard))
     with blas_threads(1):  # one core's work (monocap.io.threads)
         report = run_stage(stage, ctx, indices, force=force, progress=progress)
     return StageSummary.of(report, ctx.work.stage_dir(stage.name), time.perf_counter() - t0)
+
+
+class RefineSession:
+    """A work directory opened for refine: its context and the refine stage (for several
+    people, one per track), built once and kept by the caller between chunks."""
+
+    def __init__(self, work: str | Path, options: RefineOptions | None = None) -> None:
+        from monocap.body import load_body_model
+        from monocap.fit.model import KeypointModel
+        from monocap.refine.settings import RefineSettings
+        from monocap.refine.stage import Chunking, RefineStage
+        from monocap.refine.window import WindowWeights
+        from monocap.track.records import REFINE_PERSON_FIELDS
+
+        o = options or RefineOptions()
+        ctx = context_for_work(Path(work), needs_frames=True)
+        if not ctx.work.frame_indices("fit"):
+            raise StageInputMissing(f"{work} has no fit results; run `monocap fit` first")
+        selected = ctx.meta.selected()
+        w = WindowWeights()
+        settings = RefineSettings(
+            chunk=o.chunk,
+            overlap=o.overlap,
+            n_vertices=o.vertices,
+            segmentation=o.segmentation,
+            weights=replace(
+                w,
+                accel_rot=w.accel_rot * o.smoothness,
+                accel_root=w.accel_root * o.smoothness,
+                accel_points=w.accel_points * o.smoothness,
+            ),
+        )
+        kmodel = KeypointModel(load_body_model(o.model, o.model_dir))
+        label = model_label(o.model)
+        self.ctx = ctx
+        self.chunking = Chunking(o.chunk, o.overlap)
+        self.stages = {None: RefineStage(kmodel, label, settings, selected, o.models_dir)}
+        self.stage: RefineStage | PeopleStage = self.stages[None]
+        people = fitted_people(ctx.work.root)
+        if people:
+            # Several people (docs/multi.md): one refine per track, everyone in one record.
+            self.stages = {
+                pid: RefineStage(kmodel, label, settings, selected, o.models_dir, person=pid)
+                for pid in people
+            }
+            self.stage = PeopleStage(self.stages, REFINE_PERSON_FIELDS)
+
+    def prepare(self, indices: list[int]) -> None:
+        """Each person's inputs of these frames computed ahead (RefineStage.prepare)."""
+        with blas_threads(1):
+            for stage in self.stages.values():
+                stage.prepare(self.ctx, indices)

@@ -328,6 +328,42 @@ class RefineStage:
             self._pairs[a] = pair
         return self._pairs[a]
 
+    def prepare(self, ctx: StageContext, indices: list[int]) -> None:
+        """Compute ahead what the chunks will need of these selected frames, whose fit is
+        final: their inputs, views, the flow to the next selected frame (once both ends are
+        prepared) and vertex linearisations. ``monocap run --jobs`` calls it as fit settles
+        frames, so a chunk finds them done; each is the value the chunk would compute (it
+        depends only on its frames' records and images), so the files do not change."""
+        todo = sorted(i for i in set(indices) if i in self.position)
+        if not todo:
+            return
+        self._make_views(ctx, todo, [self._load(ctx, i) for i in todo])
+        sel = self.selected
+
+        def after(i: int) -> int | None:
+            p = self.position[i] + 1
+            return sel[p] if p < len(sel) else None
+
+        def before(i: int) -> int | None:
+            p = self.position[i] - 1
+            return sel[p] if p >= 0 else None
+
+        near = sorted({j for i in todo for j in (before(i), i, after(i)) if j is not None})
+        for a in near:  # the pairs (a, next) this batch completes, as _solve_chunk takes them
+            b = after(a)
+            if a in self._pairs or b is None or a not in self._views or b not in self._views:
+                continue
+            fa, fb = self._frames.get(a), self._frames.get(b)
+            if fa is not None and fb is not None:
+                self._pair(a, fa, b, fb)
+        for i in near:  # a frame with flow on either side carries the texture term
+            frame = self._frames.get(i)
+            if frame is None or i in self._lins:
+                continue
+            sides = (self._pairs.get(before(i)), self._pairs.get(i))
+            if any(p is not None and len(p.ids) for p in sides):
+                self._lin(i, frame)
+
     def _forget_before(self, index: int) -> None:
         for store in (self._views, self._frames, self._lins, self._pairs):
             for old in [i for i in store if i < index]:
