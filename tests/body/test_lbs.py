@@ -57,3 +57,29 @@ def test_subtree_matrix():
     sub = lbs.subtree_matrix(np.array([-1, 0, 1, 0]))
     assert sub[0].all() and sub[1].tolist() == [False, True, True, False]
     assert sub[3].tolist() == [False, False, False, True]
+
+
+def test_rotations_and_left_jacobians_are_the_separate_ones_exactly():
+    rng = np.random.default_rng(3)
+    theta = rng.normal(size=(60, 3))
+    theta[:5] *= 1e-6  # the series branch near zero
+    rows = np.array([7, 0, 3, 59, 3])
+    rot, jl = lbs.rotations_and_left_jacobians(theta, rows)
+    assert rot.tobytes() == lbs.rodrigues(theta).tobytes()
+    assert jl.tobytes() == lbs.left_jacobian(theta[rows]).tobytes()
+
+
+def test_forward_kinematics_composes_down_the_tree():
+    rng = np.random.default_rng(4)
+    parents = np.array([-1, 0, 1, 2, 3, 4, 5, 6, 7, 1, 9, -1, 11])
+    rot = lbs.rodrigues(rng.normal(size=(len(parents), 3)))
+    heads = rng.normal(size=(len(parents), 3))
+    t = np.array([0.1, -0.2, 3.0])
+    G, w = lbs.forward_kinematics(rot, t, heads, parents)
+    for j, p in enumerate(parents):  # the definition, joint by joint
+        want_G = rot[j] if p < 0 else G[p] @ rot[j]
+        want_w = heads[j] + t if p < 0 else w[p] + G[p] @ (heads[j] - heads[p])
+        assert np.allclose(G[j], want_G, atol=1e-12) and np.allclose(w[j], want_w, atol=1e-12)
+    # A kept schedule gives the same bytes.
+    G2, w2 = lbs.forward_kinematics(rot, t, heads, parents, lbs.doubling_rounds(parents))
+    assert G2.tobytes() == G.tobytes() and w2.tobytes() == w.tobytes()

@@ -13,6 +13,7 @@ d/dphi and d/dsigma follow from the telescoped form
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -217,10 +218,15 @@ class ParamLayout:
         parts.append(np.asarray(params.sigma, float)[: self.n_expr])
         return np.concatenate(parts)
 
+    @functools.cached_property
+    def joint_index(self) -> np.ndarray:
+        """``joints`` as an index array (n,) int64, made once (unpack runs per evaluation)."""
+        return np.asarray(self.joints, dtype=np.int64)
+
     def unpack(self, vector: np.ndarray, base: BodyParams) -> BodyParams:
         """``base`` with the free parameters replaced from ``vector`` (N,)."""
         theta = np.array(base.theta, dtype=np.float64)
-        theta[list(self.joints)] = vector[: 3 * len(self.joints)].reshape(-1, 3)
+        theta[self.joint_index] = vector[: 3 * len(self.joints)].reshape(-1, 3)
         t = vector[self.t_slice] if self.translation else np.asarray(base.t, float)
         phi = np.array(base.phi, dtype=np.float64)
         phi[: self.n_shape] = vector[self.phi_slice]
@@ -274,6 +280,7 @@ class JacobianPlan:
     # themselves); forward kinematics runs on them alone, indexed by their positions.
     need: np.ndarray  # (n_need,) joints, increasing
     need_parents: np.ndarray  # (n_need,) position in need of each one's parent, -1 for roots
+    fk_rounds: tuple  # lbs.doubling_rounds(need_parents)
     bone_at: np.ndarray  # (Q,) position in need of each pair's bone
     eff_at: np.ndarray  # (n,) of eff
     eff_parent_at: np.ndarray  # (n,) of eff's parents, -1 for roots
@@ -363,6 +370,7 @@ class JacobianPlan:
             cpl_mat=np.concatenate(parts["cm"]) if parts["cm"] else np.zeros((0, 3, 3)),
             need=need,
             need_parents=at[parents[need]],
+            fk_rounds=lbs.doubling_rounds(at[parents[need]]),
             bone_at=at[points.pair_bone],
             eff_at=at[eff],
             eff_parent_at=at[parents[eff]],
@@ -422,11 +430,10 @@ def points_and_jacobian(
     theta_eff = effective_pose(model, params.theta)
     # Forward kinematics on the joints needed only; G and w are indexed by plan.need.
     need = plan.need
-    theta_need = theta_eff[need]
+    rot, jl = lbs.rotations_and_left_jacobians(theta_eff[need], plan.eff_at)
     G, w = lbs.forward_kinematics(
-        lbs.rodrigues(theta_need), np.asarray(params.t, float), rest.heads[need],
-        plan.need_parents,
-    )  # fmt: skip
+        rot, np.asarray(params.t, float), rest.heads[need], plan.need_parents, plan.fk_rounds
+    )
     b = plan.bone_at
     c = (G[b] @ rest.rel[:, :, None])[:, :, 0] + pts.pair_a[:, None] * w[b]
     n_k = pts.n_points
@@ -437,7 +444,6 @@ def points_and_jacobian(
     if n_f:
         # Link (k, i): r = sum of the pairs of k below joint i, minus their weight times w_i.
         r = np.asarray(plan.link_sum @ c) - plan.link_B[:, None] * w[plan.link_joint_at]
-        jl = lbs.left_jacobian(theta_need[plan.eff_at])
         omega = (G_pad[plan.eff_parent_at] @ jl)[plan.link_eff]  # (L, 3, e)
         # d p_k / d theta_i[e] = omega[:, e] x r, as (L, 3 components, 3 e).
         rx, ry, rz = (r[:, 0, None], r[:, 1, None], r[:, 2, None])

@@ -37,18 +37,21 @@ def _angle_terms(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     return a, s, c, d
 
 
+_OFF_DIAG = np.array([1, 2, 3, 5, 6, 7])
+_SKEW_COMPONENT = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
 def _with_skew(theta: np.ndarray, diag: np.ndarray, k: np.ndarray, o: np.ndarray) -> np.ndarray:
     """``diag * I + k * skew(theta) + o * theta theta^T`` for (N, 3) theta and (N,) scalars."""
     out = o[..., None, None] * theta[..., :, None] * theta[..., None, :]
-    for i in range(3):
-        out[..., i, i] += diag
-    kx, ky, kz = (k * theta[..., 0], k * theta[..., 1], k * theta[..., 2])
-    out[..., 0, 1] -= kz
-    out[..., 0, 2] += ky
-    out[..., 1, 0] += kz
-    out[..., 1, 2] -= kx
-    out[..., 2, 0] -= ky
-    out[..., 2, 1] += kx
+    flat = out.reshape(out.shape[:-2] + (9,))  # a view: out is new
+    flat[..., ::4] += diag[..., None]
+    # The skew part in two whole-array steps: + k theta_c * sign at (0,1) (0,2) (1,0) (1,2)
+    # (2,0) (2,1) (subtracting is adding the negated value, so each entry comes out the same
+    # as entry by entry).
+    kt = k[..., None] * theta
+    flat[..., _OFF_DIAG] += kt[..., _SKEW_COMPONENT] * _SKEW_SIGN
     return out
 
 
@@ -65,6 +68,18 @@ def left_jacobian(theta: np.ndarray) -> np.ndarray:
     theta = np.asarray(theta, dtype=np.float64)
     a, _, c, d = _angle_terms(theta)
     return _with_skew(theta, 1.0 - d * a * a, c, d)
+
+
+def rotations_and_left_jacobians(
+    theta: np.ndarray, rows: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`rodrigues` of ``theta`` (N, 3) and :func:`left_jacobian` of ``theta[rows]``
+    ((N, 3, 3) and (R, 3, 3)), the angle terms worked out once for both (the same values)."""
+    theta = np.asarray(theta, dtype=np.float64)
+    a, s, c, d = _angle_terms(theta)
+    rot = _with_skew(theta, 1.0 - c * a * a, s, c)
+    a, c, d = a[rows], c[rows], d[rows]
+    return rot, _with_skew(theta[rows], 1.0 - d * a * a, c, d)
 
 
 def rotation_log(rot: np.ndarray) -> np.ndarray:
@@ -120,13 +135,34 @@ def kinematic_levels(parents: np.ndarray) -> list[np.ndarray]:
     return [np.flatnonzero(depth == d) for d in range(depth.max() + 1)]
 
 
+def doubling_rounds(parents: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The pointer-doubling schedule of :func:`forward_kinematics` for ``parents`` (J,):
+    per round, the joints ``idx`` still composing and the ancestor ``up`` each takes its
+    frame from (both (n_r,) int64); it depends on the tree alone, so callers that pose one
+    tree many times compute it once."""
+    anc = np.asarray(parents, dtype=np.int64).copy()
+    idx = np.flatnonzero(anc >= 0)
+    rounds = []
+    while len(idx):
+        up = anc[idx]
+        rounds.append((idx, up))
+        anc[idx] = anc[up]
+        idx = idx[anc[idx] >= 0]
+    return tuple(rounds)
+
+
 def forward_kinematics(
-    rot_local: np.ndarray, transl: np.ndarray, heads: np.ndarray, parents: np.ndarray
+    rot_local: np.ndarray,
+    transl: np.ndarray,
+    heads: np.ndarray,
+    parents: np.ndarray,
+    rounds: tuple[tuple[np.ndarray, np.ndarray], ...] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Global rotations and posed heads down the tree.
 
     rot_local: (J, 3, 3) per-joint rotations ``R(theta_j)``; transl: (3,) metres, added to the
-    root's head; heads: (J, 3) rest joint heads, metres; parents: (J,) int, -1 for roots.
+    root's head; heads: (J, 3) rest joint heads, metres; parents: (J,) int, -1 for roots;
+    rounds: :func:`doubling_rounds` of ``parents`` when the caller keeps it.
     Returns ``G`` (J, 3, 3) with ``G_j = G_parent @ R_j`` and ``w`` (J, 3) with
     ``w_j = w_parent + G_parent (h_j - h_parent)``.
     """
@@ -138,12 +174,8 @@ def forward_kinematics(
     A[:, :3, :3] = rot_local
     A[:, :3, 3] = np.where(is_root[:, None], heads + transl, heads - heads[parents])
     A[:, 3, 3] = 1.0
-    anc = np.asarray(parents, dtype=np.int64).copy()
-    idx = np.flatnonzero(anc >= 0)
-    while len(idx):
-        A[idx] = A[anc[idx]] @ A[idx]
-        anc[idx] = anc[anc[idx]]
-        idx = idx[anc[idx] >= 0]
+    for idx, up in doubling_rounds(parents) if rounds is None else rounds:
+        A[idx] = A[up] @ A[idx]
     return A[:, :3, :3], A[:, :3, 3]
 
 

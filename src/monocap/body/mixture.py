@@ -60,14 +60,24 @@ class PoseMixture:
 def mixture_residuals(mix: PoseMixture, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """Residuals ``(D + 1,)``, their Jacobian ``(D + 1, D)`` wrt ``x (D,)`` and the chosen
     component (module docstring)."""
+    r, k = mixture_values(mix, x)
+    return r, mixture_jacobian(mix, k), k
+
+
+def mixture_values(mix: PoseMixture, x: np.ndarray) -> tuple[np.ndarray, int]:
+    """:func:`mixture_residuals` without the Jacobian: residuals ``(D + 1,)`` and the chosen
+    component, whose Jacobian (constant) :func:`mixture_jacobian` gives."""
     x = np.asarray(x, dtype=np.float64)
     d = x[None, :] - mix.means  # (K, D)
     r_all = np.einsum("kab,ka->kb", mix.chol, d)  # L_k^T d_k
     energy = np.sum(r_all * r_all, axis=1) + mix.constants
     k = int(np.argmin(energy))
-    r = np.concatenate([r_all[k], [np.sqrt(mix.constants[k])]])
-    jac = np.concatenate([mix.chol[k].T, np.zeros((1, x.size))])
-    return r, jac, k
+    return np.concatenate([r_all[k], [np.sqrt(mix.constants[k])]]), k
+
+
+def mixture_jacobian(mix: PoseMixture, k: int) -> np.ndarray:
+    """d residuals / d x ``(D + 1, D)`` of component ``k`` (:func:`mixture_residuals`)."""
+    return np.concatenate([mix.chol[k].T, np.zeros((1, mix.means.shape[1]))])
 
 
 def log_density(mix: PoseMixture, x: np.ndarray) -> np.ndarray:

@@ -22,12 +22,13 @@ Used by fit's stages and sequence shape.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from scipy.linalg import cho_solve, solve_triangular
+from scipy.linalg.lapack import dpotrs, dtrtrs
 
 from monocap.errors import FrameError
 
@@ -138,6 +139,18 @@ _TINY = np.finfo(np.float64).tiny
 _EPS = np.finfo(np.float64).eps
 
 
+def _norm(v: np.ndarray) -> float:
+    """``|v|`` of a vector (N,), as np.linalg.norm computes it (sqrt of v.v), without its
+    argument checks: the LM takes many norms of small vectors per step."""
+    return math.sqrt(v.dot(v))
+
+
+def _cho_solve(low: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``(L L^T)^-1 b`` for the lower factor ``low`` (N, N): LAPACK's potrs, as
+    scipy.linalg.cho_solve calls it, without its checks and batching."""
+    return dpotrs(low, b, lower=1)[0]
+
+
 def _cholesky(a: np.ndarray) -> np.ndarray | None:
     """Lower Cholesky factor of ``a`` (N, N), None when ``a`` is not positive definite."""
     try:
@@ -148,7 +161,8 @@ def _cholesky(a: np.ndarray) -> np.ndarray | None:
 
 def _inv_norm2(low: np.ndarray, v: np.ndarray) -> float:
     """``|L^-1 v|^2`` = ``v^T (L L^T)^-1 v`` for the lower factor ``low``."""
-    y = solve_triangular(low, v, lower=True, check_finite=False)
+    # scipy.linalg.solve_triangular's own call for a C-ordered factor: the transposed system.
+    y = dtrtrs(low.T, v, lower=0, trans=1)[0]
     return float(y @ y)
 
 
@@ -168,9 +182,9 @@ def _lm_parameter(
     if low is None:  # singular: the least-norm Gauss-Newton step, no lower bound
         x = np.linalg.lstsq(jac, r, rcond=None)[0]
     else:
-        x = cho_solve((low, True), g, check_finite=False)
+        x = _cho_solve(low, g)
     dx = diag * x
-    dxnorm = float(np.linalg.norm(dx))
+    dxnorm = _norm(dx)
     fp = dxnorm - delta
     if fp <= 0.1 * delta:
         return 0.0, x
@@ -178,7 +192,7 @@ def _lm_parameter(
     if low is not None:
         temp = _inv_norm2(low, diag * dx / dxnorm)
         parl = fp / delta / temp
-    gnorm = float(np.linalg.norm(g / diag))
+    gnorm = _norm(g / diag)
     paru = gnorm / delta
     if paru == 0.0:
         paru = _TINY / min(delta, 0.1)
@@ -194,9 +208,9 @@ def _lm_parameter(
             parl = max(parl, par)
             par = max(10.0 * par, _TINY)
             continue
-        x = cho_solve((low, True), g, check_finite=False)
+        x = _cho_solve(low, g)
         dx = diag * x
-        dxnorm = float(np.linalg.norm(dx))
+        dxnorm = _norm(dx)
         temp, fp = fp, dxnorm - delta
         if abs(fp) <= 0.1 * delta or (parl == 0.0 and fp <= temp < 0.0) or it == 10:
             break
@@ -219,16 +233,16 @@ def _more(
 ) -> LMResult:
     """MINPACK ``lmder``'s iteration from ``x`` (N,) with ``r``, ``jac`` there (module
     docstring); the comments name MINPACK's variables where ours differ."""
-    fnorm = float(np.linalg.norm(r))
+    fnorm = _norm(r)
     nfev, it, par = 1, 1, 0.0
     diag = np.ones(len(x))
     delta = xnorm = 0.0
     info = 0
     while not info:
-        acnorm = np.linalg.norm(jac, axis=0)  # J's column norms (MINPACK wa2)
+        acnorm = np.sqrt(np.add.reduce(jac * jac, axis=0))  # J's column norms (MINPACK wa2)
         if it == 1:
             diag = np.where(acnorm == 0.0, 1.0, acnorm)
-            xnorm = float(np.linalg.norm(diag * x))
+            xnorm = _norm(diag * x)
             delta = FACTOR * xnorm if xnorm else FACTOR
         g = jac.T @ r
         gnorm = 0.0
@@ -245,17 +259,17 @@ def _more(
             par, step = _lm_parameter(a, g, jac, r, diag, delta, par)
             step = -step
             x_new = x + step
-            pnorm = float(np.linalg.norm(diag * step))
+            pnorm = _norm(diag * step)
             if it == 1:
                 delta = min(delta, pnorm)
             r_new, jac_new = residuals(x_new)
             r_new = np.asarray(r_new, float)
             nfev += 1
-            fnorm1 = float(np.linalg.norm(r_new))
+            fnorm1 = _norm(r_new)
             if not np.isfinite(fnorm1):
                 fnorm1 = np.inf
             actred = 1.0 - (fnorm1 / fnorm) ** 2 if 0.1 * fnorm1 < fnorm else -1.0
-            temp1 = float(np.linalg.norm(jac @ step)) / fnorm
+            temp1 = _norm(jac @ step) / fnorm
             temp2 = np.sqrt(par) * pnorm / fnorm
             prered = temp1 * temp1 + temp2 * temp2 / 0.5
             dirder = -(temp1 * temp1 + temp2 * temp2)
@@ -272,7 +286,7 @@ def _more(
             accepted = ratio >= 1e-4
             if accepted:
                 x, r, jac = x_new, r_new, np.asarray(jac_new, float)
-                xnorm = float(np.linalg.norm(diag * x))
+                xnorm = _norm(diag * x)
                 fnorm = fnorm1
                 it += 1
             if abs(actred) <= o.ftol and prered <= o.ftol and 0.5 * ratio <= 1.0:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from monocap.body.keypoints import ParamLayout
-from monocap.body.mixture import PoseMixture
+from monocap.body.mixture import PoseMixture, mixture_jacobian, mixture_values
 from monocap.body.model import BodyParams, PriorBlock
 from monocap.fit import names, projection, terms
 from monocap.fit.measurements import PART_GROUPS, Measurements, box_size, drop_outside_image
@@ -370,7 +370,9 @@ class StageObjective:
         mix_free = include is None or free.intersection(problem.mixture_joints)
         if problem.mixture is not None and mix_free and Term.body_learned_prior not in exclude:
             joints = np.asarray(problem.mixture_joints)
-            self.mixture = (joints, theta_selection(layout, joints), w.prior_learned)
+            self.mixture = (joints, theta_selection(layout, joints), np.sqrt(w.prior_learned))
+        # Each component's Jacobian is constant: kept per component as the solve meets it.
+        self._mixture_jac: dict[int, np.ndarray] = {}
         self.shape = None
         if want(Term.shape):
             centre = 0.0 if problem.shape_mean is None else problem.shape_mean
@@ -406,7 +408,8 @@ class StageObjective:
                 js.append(jac.reshape(len(self.i2d) * 2, n))
             if len(self.ich):
                 d = pts[self.ich] - pts[self.ipa]
-                length = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+                # np.linalg.norm(d, axis=1)'s own arithmetic, without its checks.
+                length = np.maximum(np.sqrt(np.add.reduce(d * d, axis=1)), 1e-9)
                 u = d / length[:, None]
                 s = self.s_pof
                 rs.append((s[:, None] * (u - self.hat)).reshape(-1))
@@ -420,13 +423,13 @@ class StageObjective:
             rs.append(s * (a @ (theta[joints].reshape(-1) - mu)))
             js.append(jac)
         if self.mixture is not None:
-            joints, sel, weight = self.mixture
-            mix = terms.mixture_prior(
-                Term.body_learned_prior, self.problem.mixture, theta[joints].reshape(-1), sel,
-                weight,
-            )  # fmt: skip
-            rs.append(mix.r)
-            js.append(mix.jac)
+            joints, sel, s = self.mixture
+            mix = self.problem.mixture
+            r, k = mixture_values(mix, theta[joints].reshape(-1))
+            if k not in self._mixture_jac:  # as terms.mixture_prior computes it
+                self._mixture_jac[k] = s * (mixture_jacobian(mix, k) @ sel)
+            rs.append(s * r)
+            js.append(self._mixture_jac[k])
         if self.shape is not None:
             centre, jac = self.shape
             rs.append(
