@@ -17,19 +17,21 @@ random subject, not the best one) and any clean upright window, and gives each a
 and three-quarter first: azimuth near 90 / 270 degrees in 35 %, near 40 / 320 in 35 %, front
 15 %, back 15 %, jittered; ``--views`` other weights, ``--kinds`` another cycle of kinds), an
 image size (640x360 or 1280x720), a framing (full, 1 in 7 upper body) and a camera travel;
-``OUT/plan.json``. A second set beside the first takes another ``--seed`` and ``--out``;
-``pack`` packs several folders into one file. ``render`` retargets each segment with the
-project's LM (``monocap.mocap.retarget``, what every scored truth uses), renders it with
-``monocap synth`` and detects it with the default detector as tools/val_sequences.py
-``prepare`` does (the frames are deleted after detection; gt.npz and detect/ stay), skipping
-finished ones. ``pack`` reads every finished sequence of a folder (``*/clip/gt.npz`` and
-``*/work/detect``, so also a tools/val_sequences.py folder) into one .npz: per frame the
-detected 2D of the lifter's K keypoints (pixels, NaN where missing), their confidences with
-keypoints outside the image zeroed as fit does (``monocap.fit.pof_source.mask_outside``),
-the frames fit finds left/right-swapped relabelled first as fit does (``monocap.fit.swaps``;
-``--no-relabel``: as detected; session 4's set was packed before fit relabelled), the
-true 3D keypoints (camera axes, metres), the intrinsics, and the sequence bounds.
-``lifter_samples.Detected`` turns them into windows with the same normalisation as the runtime.
+``OUT/plan.json``. A second set beside the first takes another ``--seed`` and ``--out``; ``pack``
+packs several folders into one file. ``plan --split test`` picks the segments among the TEST
+subjects instead: a set only for a final measurement of a chosen network (``tools/eval_lifter.py
+--detected``), never for training or choosing. ``render`` retargets each segment with the project's
+LM (``monocap.mocap.retarget``, what every scored truth uses), renders it with ``monocap synth`` and
+detects it with the default detector as tools/val_sequences.py ``prepare`` does (the frames are
+deleted after detection; gt.npz and detect/ stay), skipping finished ones. ``pack`` reads every
+finished sequence of a folder (``*/clip/gt.npz`` and ``*/work/detect``, so also a
+tools/val_sequences.py folder) into one .npz: per frame the detected 2D of the lifter's K keypoints
+(pixels, NaN where missing), their confidences with keypoints outside the image zeroed as fit does
+(``monocap.fit.pof_source.mask_outside``), the frames fit finds left/right-swapped relabelled first
+as fit does (``monocap.fit.swaps``; ``--no-relabel``: as detected; session 4's set was packed before
+fit relabelled), the true 3D keypoints (camera axes, metres), the intrinsics, and the sequence
+bounds. ``lifter_samples.Detected`` turns them into windows with the same normalisation as the
+runtime.
 """
 
 from __future__ import annotations
@@ -56,18 +58,24 @@ SIZES = ("640x360", "640x360", "1280x720")
 PACKED = ("uv", "conf", "truth", "intrinsics", "starts")
 
 
-def candidates(data: Path) -> dict[str, list[tuple[str, int]]]:
-    """Per kind, every ``(clip name, first frame)`` window of that kind among the TRAIN
-    subjects (tools/acc_unseen.py's motion statistics; ``any``: every clean upright one)."""
+SPLITS = ("train", "test")  # validation subjects are tools/val_sequences.py's renders
+
+
+def candidates(data: Path, split: str = "train") -> dict[str, list[tuple[str, int]]]:
+    """Per kind, every ``(clip name, first frame)`` window of that kind among the subjects of
+    ``split`` (TRAIN; TEST only for a measurement; tools/acc_unseen.py's motion statistics;
+    ``any``: every clean upright one)."""
     from acc_unseen import score, window_features
 
     from monocap.mocap.cmu import clip_names, load_clip, subject_file
     from monocap.mocap.split import Split, split_of
 
+    if split not in SPLITS:
+        raise ValueError(f"split {split!r}: one of {SPLITS}")
     out: dict[str, list[tuple[str, int]]] = {k: [] for k in KINDS}
     for path in sorted(Path(data).glob("[0-9]*.npz")):
         subject = path.stem
-        if split_of(subject) is not Split.TRAIN:
+        if split_of(subject) is not Split(split):
             continue
         for name in clip_names(subject_file(data, subject)):
             feats = window_features(load_clip(data, name).positions)
@@ -102,11 +110,13 @@ def make_plan(
     seed: int,
     kinds: tuple[str, ...] = KINDS,
     views: tuple[float, ...] = VIEWS,
+    split: str = "train",
 ) -> list[dict]:
     """``n`` sequences (see the module docstring), seeded; the i-th of kind ``kinds[i % len]``,
-    its view drawn with ``views`` (:func:`view_angle`). A seed other than 0 also moves the
-    renders' own seeds, so a second set beside the first renders other bodies and scenes."""
-    cands = candidates(data)
+    its view drawn with ``views`` (:func:`view_angle`), its clip of a ``split`` subject. A seed
+    other than 0 also moves the renders' own seeds, so a second set beside the first renders
+    other bodies and scenes."""
+    cands = candidates(data, split)
     rng = np.random.default_rng([seed, 13])
     plan = []
     for i in range(n):
@@ -125,21 +135,25 @@ def make_plan(
                 "framing": "upper" if rng.random() < 1 / 7 else "full",
                 "travel": travel[int(rng.integers(len(travel)))],
                 "seed": int(1000 + i + 100_000 * seed),
+                "split": split,
             }
         )
     return plan
 
 
-def retarget_train_segment(data: Path, name: str, start: int, out: Path) -> None:
-    """acc_unseen's segment retarget, refused for any clip that is not a TRAIN subject's."""
+def retarget_split_segment(
+    data: Path, name: str, start: int, out: Path, split: str = "train"
+) -> None:
+    """acc_unseen's segment retarget, refused for any clip that is not a subject's of
+    ``split`` (one of SPLITS: never a VALIDATION subject's)."""
     from acc_unseen import retarget_segment
 
     from monocap.mocap.cmu import parse_clip_name
     from monocap.mocap.split import Split, split_of
 
     subject, _ = parse_clip_name(name)
-    if split_of(subject) is not Split.TRAIN:
-        raise SystemExit(f"{name}: not a TRAIN subject's clip")
+    if split not in SPLITS or split_of(subject) is not Split(split):
+        raise SystemExit(f"{name}: not a {split.upper()} subject's clip")
     retarget_segment(data, name, start, out)
 
 
@@ -159,7 +173,10 @@ def render(data: Path, out: Path, max_minutes: float) -> int:
             break
         motion = root / "motion.npz"
         if not motion.is_file():
-            retarget_train_segment(data, item["clip"], item["start"], motion)
+            # Plans written before the split was recorded are TRAIN plans.
+            retarget_split_segment(
+                data, item["clip"], item["start"], motion, item.get("split", "train")
+            )
         seq = Sequence(
             name=item["label"],
             seed=item["seed"],
@@ -255,13 +272,16 @@ def pack(folders: list[Path], out: Path, relabel: bool = True) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("plan", help="pick the TRAIN segments, views and sizes")
+    p = sub.add_parser("plan", help="pick the segments (TRAIN subjects), views and sizes")
     p.add_argument("data", type=Path)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--sequences", type=int, default=180)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--kinds", default=",".join(KINDS), help=f"cycled, of {','.join(KINDS)}")
     p.add_argument("--views", default=",".join(map(str, VIEWS)), help="side,3/4,front,back weights")
+    p.add_argument(
+        "--split", choices=SPLITS, default="train", help="test: a set for a final measurement"
+    )
     r = sub.add_parser("render", help="retarget, render and detect the planned sequences")
     r.add_argument("data", type=Path)
     r.add_argument("--out", type=Path, required=True)
@@ -283,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         if len(views) != 4 or min(views) < 0 or abs(sum(views) - 1) > 1e-6:
             raise SystemExit("--views: four weights >= 0 summing to 1")
         args.out.mkdir(parents=True, exist_ok=True)
-        plan = make_plan(args.data, args.sequences, args.seed, kinds, views)
+        plan = make_plan(args.data, args.sequences, args.seed, kinds, views, args.split)
         (args.out / "plan.json").write_text(json.dumps(plan, indent=1) + "\n")
         log.info("%d sequences planned", len(plan))
     elif args.command == "render":

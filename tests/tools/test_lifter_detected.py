@@ -56,7 +56,7 @@ def test_view_angle_default_mix() -> None:
 
 def test_plan_cycles_the_kinds_and_moves_render_seeds(monkeypatch: pytest.MonkeyPatch) -> None:
     pools = {k: [(f"01_0{i}", 10 * i) for i in range(1, 4)] for k in ld.KINDS}
-    monkeypatch.setattr(ld, "candidates", lambda data: pools)
+    monkeypatch.setattr(ld, "candidates", lambda data, split="train": pools)
     kinds = ("sit", "reach", "sit")
     plan = ld.make_plan(Path("unused"), 7, seed=2, kinds=kinds, views=(0.0, 0.0, 1.0, 0.0))
     assert [p["kind"] for p in plan] == ["sit", "reach", "sit", "sit", "reach", "sit", "sit"]
@@ -64,6 +64,27 @@ def test_plan_cycles_the_kinds_and_moves_render_seeds(monkeypatch: pytest.Monkey
     first = ld.make_plan(Path("unused"), 7, seed=0)
     assert {p["seed"] for p in plan}.isdisjoint(p["seed"] for p in first)
     assert [p["kind"] for p in first] == [ld.KINDS[i % len(ld.KINDS)] for i in range(7)]
+
+
+def test_plan_records_its_split_and_render_refuses_other_subjects(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from monocap.mocap.split import TEST_SUBJECTS, VALIDATION_SUBJECTS
+
+    with pytest.raises(ValueError, match="split"):
+        ld.candidates(tmp_path, "validation")
+    seen = []
+    pools = {k: [("01_01", 0)] for k in ld.KINDS}
+    monkeypatch.setattr(ld, "candidates", lambda data, split: seen.append(split) or pools)
+    plan = ld.make_plan(Path("unused"), 2, seed=0, split="test")
+    assert seen == ["test"] and {p["split"] for p in plan} == {"test"}
+    test_clip = f"{int(TEST_SUBJECTS[0]):02d}_01"
+    val_clip = f"{int(VALIDATION_SUBJECTS[0]):02d}_01"
+    out = tmp_path / "m.npz"
+    for clip, split in ((test_clip, "train"), (val_clip, "test"), (val_clip, "validation")):
+        with pytest.raises(SystemExit, match="subject's clip"):
+            ld.retarget_split_segment(tmp_path, clip, 0, out, split)
+    assert not out.exists()
 
 
 def test_plan_rejects_unknown_kinds_and_bad_views(tmp_path: Path) -> None:
