@@ -8,7 +8,10 @@ Usage::
 Each current ``WORK/detect`` record gives its people (one person, track 0, without
 ``--max-people``; every tracked person with it) as the box of their confident BlazePose
 landmarks; ``monocap.track.identity.score`` matches them to the labelled boxes and counts
-ID switches, fragmentations and track jumps. Prints one line per labelled person.
+ID switches, fragmentations and track jumps. Prints one line per labelled person, then the
+tracks of every frame that are no labelled person (``monocap.track.identity.
+unlabelled_tracks``: never overlapping a labelled box of the nearest labelled frame): false
+tracks, with how many frames each lasts.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from pathlib import Path
 from monocap.detect.people import person_box, persons
 from monocap.errors import MonocapError
 from monocap.io.workdir import WorkDir
-from monocap.track.identity import load_labels, score
+from monocap.track.identity import load_labels, score, unlabelled_tracks
 
 FIELDS = ("presence", "body_landmarks", "body_landmarks_conf", "person_ids")
 
@@ -48,11 +51,13 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         labels = load_labels(a.labels)
-        tracks = read_tracks(a.work, sorted(labels.boxes))
+        every = read_tracks(a.work, WorkDir(a.work).frame_indices("detect"))
     except MonocapError as err:
         print(f"error: {err}", file=sys.stderr)
         return err.exit_code
+    tracks = {f: t for f, t in every.items() if f in labels.boxes}
     result = score(labels, tracks, a.min_iou)
+    false = unlabelled_tracks(labels, every, a.min_iou)
     rows = {}
     print(
         f"{a.work} vs {a.labels.name} ({len(labels.boxes)} labelled frames, "
@@ -67,8 +72,13 @@ def main(argv: list[str] | None = None) -> int:
         )
         rows[p] = {"main": p in labels.main, **vars(s)}
     print(f"  track jumps (a track passing to another person): {result.jumps}")
+    print(
+        f"  tracks that are no labelled person: {len(false)}"
+        + "".join(f"\n    track {u.track}: {u.frames} frames from {u.first}" for u in false)
+    )
     if a.json is not None:
-        a.json.write_text(json.dumps({"people": rows, "jumps": result.jumps}, indent=1) + "\n")
+        out = {"people": rows, "jumps": result.jumps, "unlabelled": [vars(u) for u in false]}
+        a.json.write_text(json.dumps(out, indent=1) + "\n")
     return 0
 
 

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from monocap.errors import BadGroundTruth
-from monocap.track.identity import Labels, box_iou, load_labels, match_frame, score
+from monocap.track.identity import (
+    Labels,
+    box_iou,
+    load_labels,
+    match_frame,
+    score,
+    unlabelled_tracks,
+)
 
 DATA = Path(__file__).parents[1] / "data" / "identity"
 A = np.array([0.0, 0.0, 100.0, 200.0])
@@ -74,3 +81,24 @@ def test_committed_labels_load(tmp_path):
     bad.write_text('{"kind": "something else"}')
     with pytest.raises(BadGroundTruth):
         load_labels(bad)
+
+
+def test_tracks_that_are_no_labelled_person_are_listed_with_their_length():
+    # Labels on frames 0, 10, 20, 40; track 0 is person 1 throughout, track 5 sits elsewhere on
+    # frames 12-14 (between labelled frames: compared with frame 10's boxes), track 6 is
+    # person 2 only between labelled frames, track 9 lives where no labelled frame is near.
+    labels = Labels("x", (1, 2), {f: {1: A, 2: B} for f in (0, 10, 20, 40)})
+    far = np.array([600.0, 0.0, 700.0, 200.0])
+    tracks = {f: {0: A} for f in range(41)}
+    for f in (12, 13, 14):
+        tracks[f][5] = far
+    tracks[16][6] = B
+    tracks[30][9] = far
+    # Track 7, on frames 2-3, on person 1's legs beside track 0: a part of someone tracked.
+    for f in (2, 3):
+        tracks[f][7] = np.array([0.0, 100.0, 100.0, 200.0])
+    got = unlabelled_tracks(labels, tracks)
+    assert [(u.track, u.frames, u.first) for u in got] == [(5, 3, 12), (7, 2, 2)]
+    # Half the labelled frames' median spacing (10) is how near a labelled frame must be.
+    assert [u.track for u in unlabelled_tracks(labels, tracks, near=10)] == [5, 7, 9]
+    assert unlabelled_tracks(Labels("x", (), {}), tracks) == []

@@ -39,7 +39,14 @@ from monocap.detect.geometry import Roi
 from monocap.detect.networks import DefaultNetworks
 from monocap.detect.people import Lost, is_multi, persons
 from monocap.detect.record import SOURCE_DETECTOR, SOURCE_TRACKED, roi_or_none
-from monocap.track.assign import Body, TrackerSettings, associate, duplicates, similarity
+from monocap.track.assign import (
+    Body,
+    TrackerSettings,
+    associate,
+    duplicates,
+    part_of,
+    similarity,
+)
 from monocap.track.mask import mask_others
 from monocap.track.visibility import keypoint_box
 
@@ -288,6 +295,15 @@ def find_people(
         ((track_ids[match[i]], c) for i, c in enumerate(cands) if i in match), key=lambda p: p[0]
     )
     unmatched = [c for i, c in enumerate(cands) if i not in match]
+    # A new person whose keypoints partly coincide with someone's found is a part of them
+    # (a crop of their legs), not a person: the false tracks of a few frames it started.
+    found = [c.body for _, c in chosen]
+    kept_new = []
+    for c in unmatched:
+        if not any(part_of(c.body, o, t) for o in found):
+            kept_new.append(c)
+            found.append(c.body)
+    unmatched = kept_new
     if max_people > 0:
         chosen = chosen[:max_people]
         unmatched = unmatched[: max_people - len(chosen)]

@@ -38,6 +38,12 @@ class TrackerSettings:
     # ... and a person lost this many frames ago or fewer is looked for where they were,
     # with the people found painted over, while someone stands there (hidden behind them).
     search_lost: int = 10
+    # A new person (no track continues in it) with this many confident keypoints each
+    # within part_distance of its size from the same keypoint of someone found is a part
+    # of that one (their legs, found again by a crop; detect.multi), not a person: 0 keeps
+    # every new person.
+    part_points: int = 4
+    part_distance: float = 0.1
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -136,3 +142,19 @@ def duplicates(bodies: list[Body], s: TrackerSettings) -> list[int]:
         ):
             kept.append(i)
     return kept
+
+
+def part_of(a: Body, b: Body, s: TrackerSettings, min_conf: float = 0.5) -> bool:
+    """Whether ``a`` is a part of ``b`` found again: at least ``s.part_points`` keypoints
+    confident (>= ``min_conf``) in both lie within ``s.part_distance`` of ``b``'s keypoint
+    box diagonal from each other. Two people side by side or one behind the other share no
+    such points; a crop of someone's legs returns their hips, knees and ankles where the
+    whole person's are, and guesses the rest."""
+    box = b.box()
+    if s.part_points <= 0 or box is None:
+        return False
+    both = (a.conf >= min_conf) & (b.conf >= min_conf)
+    both &= np.isfinite(a.xy).all(axis=1) & np.isfinite(b.xy).all(axis=1)
+    size = max(float(np.hypot(box[2] - box[0], box[3] - box[1])), 1.0)
+    d = np.linalg.norm((a.xy[both] - b.xy[both]).astype(np.float64), axis=1)
+    return int((d <= s.part_distance * size).sum()) >= s.part_points

@@ -130,3 +130,53 @@ def score(labels: Labels, tracks: dict[int, dict[int, np.ndarray]], min_iou: flo
             jumps.setdefault(t, 0)
             last_person[t] = p
     return IdentityScore(people, jumps)
+
+
+@dataclass(frozen=True)
+class UnlabelledTrack:
+    """A track that is no labelled person: its id, ``frames`` seen and first frame."""
+
+    track: int
+    frames: int
+    first: int
+
+
+def unlabelled_tracks(
+    labels: Labels,
+    tracks: dict[int, dict[int, np.ndarray]],
+    min_iou: float = 0.3,
+    near: int | None = None,
+) -> list[UnlabelledTrack]:
+    """The tracks (of every frame of ``tracks``, not only the labelled ones) that are never
+    a labelled person: on none of their frames matched (:func:`match_frame`, one to one) to
+    a labelled person's box of the nearest labelled frame (either, where two are as near),
+    no farther than ``near`` frames (default: half the median spacing of the labelled
+    frames, so each frame has its labelled neighbour). False tracks: a crop of something
+    that is no person, a second track on a part of someone tracked already (it loses the
+    match to that person's own track), or a person left unlabelled. A track seen only on
+    frames farther than ``near`` from any labelled frame cannot be told and is not listed.
+    Ascending track ids."""
+    labelled = np.array(sorted(labels.boxes))
+    if not len(labelled):
+        return []
+    if near is None:
+        gaps = np.diff(labelled)
+        near = int(np.median(gaps)) // 2 if len(gaps) else 0
+    seen: dict[int, list[int]] = {}
+    person: set[int] = set()
+    checked: set[int] = set()
+    for frame in sorted(tracks):
+        here = tracks[frame]
+        d = np.abs(labelled - frame)
+        nearest = [int(lf) for lf in labelled[d == d.min()]] if d.min() <= near else []
+        for t in here:
+            seen.setdefault(t, []).append(frame)
+            if nearest:
+                checked.add(t)
+        for lf in nearest:
+            person.update(match_frame(labels.boxes[lf], here, min_iou).values())
+    return [
+        UnlabelledTrack(t, len(f), min(f))
+        for t, f in sorted(seen.items())
+        if t in checked and t not in person
+    ]
