@@ -1,9 +1,11 @@
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from monocap.body import BodyParams, effective_pose, lbs, posed_joints, rest_vertices, skin_mesh
 from monocap.body.keypoints import (
     JacobianPlan,
+    UnitRowSums,
     free_layout,
     point_set,
     points_and_jacobian,
@@ -166,3 +168,30 @@ def test_joint_point_set_with_offsets_moves_rigidly_and_has_exact_jacobian(model
     pts = points_forward(model, params, pset)
     bare = points_forward(model, params, joint_point_set(model, [2, 2, 5, 7]))
     assert np.allclose(np.linalg.norm(pts - bare, axis=1), np.linalg.norm(offsets, axis=1))
+
+
+def test_unit_row_sums_are_scipys_products_exactly():
+    rng = np.random.default_rng(5)
+    rows = np.array([0, 0, 0, 2, 3, 3, 5])
+    cols = np.array([4, 1, 6, 0, 2, 3, 5])
+    mat = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(7, 8))
+    x = rng.normal(size=(8, 3))
+    x[5] = -0.0  # scipy's sum starts from +0.0: a lone -0.0 comes out +0.0
+    x[2] = -x[3]  # an exact cancellation
+    sums = UnitRowSums.of(mat)
+    got, want = sums(x), mat @ x
+    assert got.shape == want.shape and got.tobytes() == want.tobytes()
+    assert np.signbit(got[5]).sum() == 0 and not got[1].any()  # row 1 has no entries
+    with pytest.raises(ValueError):
+        UnitRowSums.of(sp.csr_matrix(np.array([[2.0, 0.0]])))
+
+
+def test_effective_pose_adds_each_coupling_once(model):
+    theta = np.random.default_rng(6).normal(size=(model.n_joints, 3))
+    want = theta.copy()
+    np.add.at(
+        want,
+        model.coupling_dst,
+        np.einsum("cab,cb->ca", model.coupling_matrix, theta[model.coupling_src]),
+    )
+    assert effective_pose(model, theta).tobytes() == want.tobytes()

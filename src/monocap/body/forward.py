@@ -32,11 +32,11 @@ def effective_pose(model: BodyModel, theta: np.ndarray) -> np.ndarray:
     if len(model.coupling_dst) == 0:
         return theta
     out = theta.copy()
-    np.add.at(
-        out,
-        model.coupling_dst,
-        np.einsum("cab,cb->ca", model.coupling_matrix, theta[model.coupling_src]),
-    )
+    add = np.einsum("cab,cb->ca", model.coupling_matrix, theta[model.coupling_src])
+    if model.coupling_dst_unique:  # one addition per entry: the same as ufunc.at, faster
+        out[model.coupling_dst] += add
+    else:
+        np.add.at(out, model.coupling_dst, add)
     return out
 
 

@@ -26,6 +26,42 @@ from monocap.errors import UsageError
 
 
 @dataclasses.dataclass(frozen=True)
+class UnitRowSums:
+    """``mat @ x`` for a CSR matrix ``mat`` (R, C) whose stored entries are all 1, with the
+    values scipy's kernel gives (each row: 0.0 plus its stored columns' rows of ``x``, in
+    stored order) in a few whole-array steps instead of a sparse product's overhead.
+
+    ``slots`` (m, R): the s-th stored column of each row, ``n_cols`` (a zero row appended
+    to ``x``) where a row has fewer than s + 1."""
+
+    slots: np.ndarray
+    n_cols: int
+
+    @staticmethod
+    def of(mat: sp.csr_matrix) -> UnitRowSums:
+        if not np.all(mat.data == 1.0):
+            raise ValueError("UnitRowSums needs a matrix of ones")
+        counts = np.diff(mat.indptr)
+        m = int(counts.max(initial=0))
+        slots = np.full((m, mat.shape[0]), mat.shape[1], dtype=np.int64)
+        for s in range(m):
+            rows = np.flatnonzero(counts > s)
+            slots[s, rows] = mat.indices[mat.indptr[rows] + s]
+        return UnitRowSums(slots, int(mat.shape[1]))
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """``mat @ x`` for ``x`` (C, F) -> (R, F)."""
+        n_rows = self.slots.shape[1]
+        if not len(self.slots):
+            return np.zeros((n_rows,) + x.shape[1:])
+        xp = np.concatenate([x, np.zeros((1,) + x.shape[1:])])
+        y = 0.0 + xp[self.slots[0]]
+        for slot in self.slots[1:]:
+            y += xp[slot]  # a padded slot adds +0.0, which leaves a sum from 0.0 unchanged
+        return y
+
+
+@dataclasses.dataclass(frozen=True)
 class PointSet:
     """K model points as (point, bone) pairs; see the module docstring."""
 
@@ -46,6 +82,15 @@ class PointSet:
     @property
     def n_points(self) -> int:
         return len(self.names)
+
+    @functools.cached_property
+    def gather_sums(self) -> UnitRowSums:
+        """:attr:`gather` as :class:`UnitRowSums` (the per-evaluation products)."""
+        return UnitRowSums.of(self.gather)
+
+    @functools.cached_property
+    def expr_gather_sums(self) -> UnitRowSums:
+        return UnitRowSums.of(self.expr_gather)
 
 
 def _build(model: BodyModel, names, kp, vidx, vw, jkp, jidx, jw) -> PointSet:
@@ -268,6 +313,7 @@ class JacobianPlan:
     eff: np.ndarray  # (n,) effective joints whose rotation the free joints drive
     link_eff: np.ndarray  # (L,) position in eff of each link
     link_sum: sp.csr_matrix  # (L, Q): the pairs below each link's joint
+    link_sums: UnitRowSums  # link_sum's products
     link_B: np.ndarray  # (L,) sum of their weights
     dir_link: np.ndarray  # (Md,) links of the free joints themselves
     dir_k: np.ndarray  # (Md,) their point
@@ -284,6 +330,7 @@ class JacobianPlan:
     bone_at: np.ndarray  # (Q,) position in need of each pair's bone
     eff_at: np.ndarray  # (n,) of eff
     eff_parent_at: np.ndarray  # (n,) of eff's parents, -1 for roots
+    eff_has_root: bool  # whether eff_parent_at has a -1 (then G needs its identity row)
     link_joint_at: np.ndarray  # (L,) of each link's joint
     chain_at: np.ndarray  # (n_chain,) of points.chain
     chain_parent_at: np.ndarray  # (n_chain,) of its parents, -1 for roots
@@ -360,6 +407,7 @@ class JacobianPlan:
             eff=eff,
             link_eff=link_eff,
             link_sum=link_sum,
+            link_sums=UnitRowSums.of(link_sum),
             link_B=np.asarray(link_sum @ points.pair_a),
             dir_link=dir_link,
             dir_k=dir_k,
@@ -374,6 +422,7 @@ class JacobianPlan:
             bone_at=at[points.pair_bone],
             eff_at=at[eff],
             eff_parent_at=at[parents[eff]],
+            eff_has_root=bool(np.any(at[parents[eff]] < 0)),
             link_joint_at=at[eff[link_eff]],
             chain_at=at[points.chain],
             chain_parent_at=at[parents[points.chain]],
@@ -416,7 +465,11 @@ def _pairs(model: BodyModel, params: BodyParams, pts: PointSet, rest: RestPose |
 def points_forward(model: BodyModel, params: BodyParams, points: PointSet) -> np.ndarray:
     """Posed points ``(K, 3)`` metres in the camera frame."""
     c = _pairs(model, params, points)[0]
-    return np.asarray(points.gather @ c)
+    return points.gather_sums(c)
+
+
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
 
 
 def points_and_jacobian(
@@ -438,17 +491,19 @@ def points_and_jacobian(
     c = (G[b] @ rest.rel[:, :, None])[:, :, 0] + pts.pair_a[:, None] * w[b]
     n_k = pts.n_points
     out = np.zeros((n_k, 3, lay.size))
-    p = np.asarray(pts.gather @ c)
+    p = pts.gather_sums(c)
     n_f = len(lay.joints)
-    G_pad = np.concatenate([G, np.eye(3)[None]])  # G_pad[-1]: the identity above roots
+    G_pad = None
+    if lay.n_shape or (n_f and plan.eff_has_root):
+        G_pad = np.concatenate([G, np.eye(3)[None]])  # G_pad[-1]: the identity above roots
     if n_f:
         # Link (k, i): r = sum of the pairs of k below joint i, minus their weight times w_i.
-        r = np.asarray(plan.link_sum @ c) - plan.link_B[:, None] * w[plan.link_joint_at]
-        omega = (G_pad[plan.eff_parent_at] @ jl)[plan.link_eff]  # (L, 3, e)
-        # d p_k / d theta_i[e] = omega[:, e] x r, as (L, 3 components, 3 e).
-        rx, ry, rz = (r[:, 0, None], r[:, 1, None], r[:, 2, None])
-        ox, oy, oz = omega[:, 0], omega[:, 1], omega[:, 2]
-        d = np.stack([oy * rz - oz * ry, oz * rx - ox * rz, ox * ry - oy * rx], axis=1)
+        r = plan.link_sums(c) - plan.link_B[:, None] * w[plan.link_joint_at]
+        g_parent = (G if G_pad is None else G_pad)[plan.eff_parent_at]
+        omega = (g_parent @ jl)[plan.link_eff]  # (L, 3, e)
+        # d p_k / d theta_i[e] = omega[:, e] x r, as (L, 3 components, 3 e): component a is
+        # omega_{a+1} r_{a+2} - omega_{a+2} r_{a+1} (indices mod 3).
+        d = omega[:, _NEXT] * r[:, _PREV, None] - omega[:, _PREV] * r[:, _NEXT, None]
         flat = out.reshape(-1)  # a view: out is new and C-ordered
         flat[plan.dir_flat] = d[plan.dir_link].reshape(-1)  # (k, f) unique per free joint
         if len(plan.cpl_link):
@@ -460,14 +515,14 @@ def points_and_jacobian(
         dm = (G[b] @ pts.dm_phi[:, :, :s]).reshape(len(b), -1)
         ch = pts.chain
         Y = (G_pad[plan.chain_parent_at] - G[plan.chain_at]) @ model.joints_shape_basis[ch, :, :s]
-        d_phi = np.asarray(pts.gather @ dm) + pts.B @ Y.reshape(len(ch), -1)
+        d_phi = pts.gather_sums(dm) + pts.B @ Y.reshape(len(ch), -1)
         out[:, :, lay.phi_slice] = d_phi.reshape(n_k, 3, s)
     if lay.n_expr and len(pts.expr_pairs):
         e = lay.n_expr
         q = pts.expr_pairs
         dm = G[b[q]] @ pts.dm_sigma[:, :, :e]
-        d_sig = pts.expr_gather @ dm.reshape(len(q), -1)
-        out[:, :, lay.sigma_slice] = np.asarray(d_sig).reshape(n_k, 3, e)
+        d_sig = pts.expr_gather_sums(dm.reshape(len(q), -1))
+        out[:, :, lay.sigma_slice] = d_sig.reshape(n_k, 3, e)
     return p, out
 
 

@@ -70,16 +70,40 @@ def left_jacobian(theta: np.ndarray) -> np.ndarray:
     return _with_skew(theta, 1.0 - d * a * a, c, d)
 
 
+# Where each entry of a flattened 3x3 ``diag I + k skew(theta)`` comes from in
+# ``[diag, k theta, -k theta]`` (N, 7): the diagonal, then (0,1) = -k theta_z, (0,2) = k theta_y,
+# (1,0) = k theta_z, (1,2) = -k theta_x, (2,0) = -k theta_y, (2,1) = k theta_x.
+_SKEW_SOURCE = np.array([0, 6, 2, 3, 0, 4, 5, 1, 0])
+
+
 def rotations_and_left_jacobians(
     theta: np.ndarray, rows: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`rodrigues` of ``theta`` (N, 3) and :func:`left_jacobian` of ``theta[rows]``
-    ((N, 3, 3) and (R, 3, 3)), the angle terms worked out once for both (the same values)."""
+    ((N, 3, 3) and (R, 3, 3)), the same values in fewer array operations: the angle terms
+    once for both (sin once), both sets of matrices built in one go."""
     theta = np.asarray(theta, dtype=np.float64)
-    a, s, c, d = _angle_terms(theta)
-    rot = _with_skew(theta, 1.0 - c * a * a, s, c)
-    a, c, d = a[rows], c[rows], d[rows]
-    return rot, _with_skew(theta[rows], 1.0 - d * a * a, c, d)
+    # _angle_terms' arithmetic, entry by entry.
+    a2 = np.einsum("...i,...i->...", theta, theta)
+    a = np.sqrt(a2)
+    small = a < 1e-4
+    safe = np.where(small, 1.0, a)
+    sin = np.sin(safe)
+    s = np.where(small, 1.0 - a2 / 6.0, sin / safe)
+    c = np.where(small, 0.5 - a2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    d = np.where(small, 1.0 / 6.0 - a2 / 120.0, (safe - sin) / safe**3)
+    ar, cr, dr = a[rows], c[rows], d[rows]
+    n = len(theta)
+    # _with_skew of [theta, theta[rows]] with rodrigues' then left_jacobian's scalars;
+    # subtracting k theta is adding its negation, so each entry comes out the same.
+    th = np.concatenate([theta, theta[rows]])
+    diag = np.concatenate([1.0 - c * a * a, 1.0 - dr * ar * ar])
+    k = np.concatenate([s, cr])
+    out = np.concatenate([c, dr])[:, None, None] * th[:, :, None] * th[:, None, :]
+    kt = k[:, None] * th
+    src = np.concatenate([diag[:, None], kt, -kt], axis=1)
+    out = (out.reshape(-1, 9) + src[:, _SKEW_SOURCE]).reshape(-1, 3, 3)
+    return out[:n], out[n:]
 
 
 def rotation_log(rot: np.ndarray) -> np.ndarray:

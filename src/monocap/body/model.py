@@ -113,6 +113,12 @@ class BodyModel:
         return lbs.subtree_matrix(self.parents)
 
     @functools.cached_property
+    def coupling_dst_unique(self) -> bool:
+        """Whether each coupled joint takes one source (then adding the couplings entry by
+        entry needs no ufunc.at)."""
+        return len(np.unique(self.coupling_dst)) == len(self.coupling_dst)
+
+    @functools.cached_property
     def weights(self) -> sp.csr_matrix:
         return lbs.skinning_weights_matrix(self.skin_index, self.skin_weight, self.n_joints)
 
