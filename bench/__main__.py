@@ -33,6 +33,7 @@ MODULES: tuple[str, ...] = (
     "evaluate",
     "pipeline",
     "real",
+    "timeline",
 )
 
 

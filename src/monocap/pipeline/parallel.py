@@ -62,22 +62,35 @@ def _session(work: str, options: RefineOptions) -> RefineSession:
     return _SESSION[key]
 
 
-def prepare_frames(work: str, options: RefineOptions, indices: list[int]) -> None:
+@dataclass(frozen=True)
+class TaskResult:
+    """What a worker's task hands back: the CPU seconds it took in the worker (all its
+    threads, ``time.process_time``) and, for a solved chunk, refine's summary of it."""
+
+    cpu: float
+    summary: StageSummary | None = None
+
+
+def prepare_frames(work: str, options: RefineOptions, indices: list[int]) -> TaskResult:
     """Compute ahead what this worker's chunks need of these settled frames."""
+    c0 = time.process_time()
     try:
         _session(work, options).prepare(indices)
     except FRAME_FAILURES as err:
         # The chunk meets the same failure again, and records it on its frame.
         log.debug("refine: preparing frames %s failed: %s", indices, err)
+    return TaskResult(time.process_time() - c0)
 
 
 def refine_chunk(
     work: str, options: RefineOptions, chunk: int, n_chunks: int, force: bool
-) -> StageSummary:
+) -> TaskResult:
     """Refine chunk ``chunk`` (0-based) of ``n_chunks``: the shard that holds exactly it,
     with this worker's session (what earlier tasks prepared)."""
+    c0 = time.process_time()
     shard = f"{chunk + 1}/{n_chunks}"
-    return refine(work, options, shard=shard, force=force, session=_session(work, options))
+    summary = refine(work, options, shard=shard, force=force, session=_session(work, options))
+    return TaskResult(time.process_time() - c0, summary)
 
 
 # Frames per prepare task: small enough that a worker soon turns to a window that fit
@@ -91,13 +104,23 @@ OWNED_AT_MOST = 2
 class Span:
     """One task of a worker, timed in the scheduling process (``time.perf_counter``, s):
     ``kind`` ``"prepare"`` (``frames``: their indices) or ``"solve"`` (``frames``: the chunk,
-    0-based)."""
+    0-based); ``cpu``: the seconds it took in the worker (NaN when it failed)."""
 
     worker: int
     kind: str
     frames: tuple[int, ...]
     start: float
     end: float
+    cpu: float
+
+
+@dataclass
+class Timeline:
+    """What the scheduler of a run records, ``time.perf_counter`` seconds: when fit settled
+    each frame (index, time) and every finished worker task (bench/timeline.py reads it)."""
+
+    settled: list[tuple[int, float]] = field(default_factory=list)
+    spans: list[Span] = field(default_factory=list)
 
 
 @dataclass
@@ -121,6 +144,7 @@ class _Scheduler:
         options: RefineOptions,
         selected: list[int],
         force: bool,
+        timeline: Timeline | None = None,
     ) -> None:
         from monocap.refine.stage import Chunking
 
@@ -142,12 +166,13 @@ class _Scheduler:
         self.any_result = False
         self.futures: list[Future] = []
         self.summaries: list[Future] = []
-        self.spans: list[Span] = []  # every finished task (the timeline of bench/timeline.py)
+        self.timeline = timeline if timeline is not None else Timeline()
         # Re-entrant: a future already done when its callback is added runs it right here.
         self.lock = threading.RLock()
 
     def frame_settled(self, index: int) -> None:
         with self.lock:
+            self.timeline.settled.append((index, time.perf_counter()))
             self.settled.add(self.position[index])
             while self.prefix in self.settled:
                 self.prefix += 1
@@ -171,8 +196,11 @@ class _Scheduler:
             worker.busy = False
             kind, what = ("solve", (task[3],)) if task[0] is refine_chunk else ("prepare", task[3])
             w = self.workers.index(worker)
-            self.spans.append(Span(w, kind, tuple(what), worker.started, time.perf_counter()))
-            if future.exception() is not None:
+            failed = future.exception() is not None
+            cpu = float("nan") if failed else future.result().cpu
+            span = Span(w, kind, tuple(what), worker.started, time.perf_counter(), cpu)
+            self.timeline.spans.append(span)
+            if failed:
                 self.stopped = True  # wait_all raises it
             self._pump()
 
@@ -251,7 +279,7 @@ class _Scheduler:
                 pending = [f for f in self.futures if not f.done()]
                 over = self.stopped or self.solving >= self.n_chunks
                 if over and not pending:
-                    return [f.result() for f in self.summaries]
+                    return [f.result().summary for f in self.summaries]
             wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
 
 
@@ -280,11 +308,13 @@ def fit_and_refine(
     jobs: int,
     force: bool = False,
     progress: bool = False,
+    timeline: Timeline | None = None,
 ) -> tuple[StageSummary, StageSummary | None]:
     """Fit here and refine in ``jobs`` worker processes, overlapping (module docstring).
 
     Same files as ``fit(...)`` then ``refine(...)``. Returns both summaries; refine's is
-    None when fit failed on every frame (nothing to refine).
+    None when fit failed on every frame (nothing to refine). ``timeline``, when given,
+    receives when each frame settled and each worker task ran.
     """
     work = Path(work)
     options = refine_options or RefineOptions()
@@ -297,7 +327,7 @@ def fit_and_refine(
             for _ in range(jobs)
         ]
         warming = [w.pool.submit(warm_up, options) for w in workers]
-        sched = _Scheduler(workers, work, options, selected, force)
+        sched = _Scheduler(workers, work, options, selected, force, timeline)
         try:
             fit_summary = fit(
                 work, fit_options, force=force, progress=progress, on_settled=sched.frame_settled
