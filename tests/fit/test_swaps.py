@@ -8,6 +8,8 @@ import pytest
 from human import detect_record, random_pose
 
 from monocap.camera import Intrinsics
+from monocap.detect.people import Lost, pack
+from monocap.detect.record import FrameDetection
 from monocap.fit import swaps, synthetic
 from monocap.fit.frame import FitSettings
 from monocap.fit.measurements import Keypoints2D, Measurements, Orientations, from_detect
@@ -17,6 +19,7 @@ from monocap.io.workdir import SCHEMA_VERSION, WorkDir
 from monocap.lift import normalise as nz
 from monocap.skeleton import BODY_KEYPOINTS, BODY_PARTS
 from monocap.stage import StageContext
+from monocap.track.records import fit_persons
 
 N = nz.KEYPOINT_NAMES.index
 # A person 300 px tall facing the camera: (x, y) per keypoint of the lifter's layout, their
@@ -223,3 +226,44 @@ def test_fit_relabels_swapped_frames_and_says_so(work, km):
     as_detected = meas.keypoints["body"].uv[ls]
     assert np.linalg.norm(got[ls] - fixed[ls]) < np.linalg.norm(got[ls] - as_detected)
     assert not bool(stage.process(ctx, 9, None, None)["lr_swapped"])
+
+
+def test_each_person_is_relabelled_on_its_own_track(tmp_path, human, km):
+    """Records of several people: person 3 swapped on frames 4-6, person 7 never; each
+    track's swaps are found over its own frames and enter the fit's fingerprint and record."""
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i in range(12):
+        cv2.imwrite(str(frames / f"{i:03d}.png"), np.zeros((240, 320, 3), np.uint8))
+    wd = WorkDir(tmp_path / "work")
+    wd.init(open_source(str(frames)).info, CAMERA, {"start": 0, "end": None, "step": 1})
+    wd.stage_dir("detect").mkdir(parents=True)
+    intr = (CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy)
+    truths = {
+        3: random_pose(human, 3, scale=0.2, depth=4.0).replace(t=np.array([-0.5, 0.0, 4.0])),
+        7: random_pose(human, 5, scale=0.2, depth=4.0).replace(t=np.array([0.5, 0.0, 4.0])),
+    }
+    empty = FrameDetection.empty(people=2).to_record()
+    for i in range(12):
+        people = []
+        for pid, truth in truths.items():
+            meas = synthetic.synthetic_measurements(km, truth, intr, np.random.default_rng(i + pid))
+            rec = {**empty, **detect_record(meas), "presence": np.float32(0.9)}
+            people.append((pid, _mirror_record(rec) if pid == 3 and i in SWAPPED else rec))
+        wd.write_frame(
+            "detect",
+            i,
+            {
+                **pack(people, empty, Lost.none(), 8),
+                "fingerprint": f"det{i}",
+                "schema_version": SCHEMA_VERSION,
+            },
+        )
+    ctx = StageContext(wd, wd.read_meta())
+    shape = SequenceShape(np.zeros(km.model.n_shape), "test")
+    stage = FitStage(km, "human", shape, FitSettings(pof_source="lifter"), {3: shape, 7: shape})
+    assert [stage.lifter.swapped(ctx, i, 3) for i in range(12)] == [i in SWAPPED for i in range(12)]
+    assert not any(stage.lifter.swapped(ctx, i, 7) for i in range(12))
+    assert "~3" in stage.input_fingerprint(ctx, 5) and "~" not in stage.input_fingerprint(ctx, 11)
+    got = dict(fit_persons(stage.process(ctx, 5, None, None)))
+    assert bool(got[3]["lr_swapped"]) and not bool(got[7]["lr_swapped"])

@@ -59,8 +59,8 @@ PERSON_LIFT_FIELDS: tuple[str, ...] = multi_fields(
     (*LIFT_FIELDS, "L_hand_xy", "L_hand_conf", "R_hand_xy", "R_hand_conf")
 )
 _CACHE_FRAMES = 64
-# (work directory, swapped frames) already reported by a WindowLifter of this process.
-_SAID: set[tuple[str, frozenset[int]]] = set()
+# (work directory, person, swapped frames) already reported by a WindowLifter of this process.
+_SAID: set[tuple[str, int | None, frozenset[int]]] = set()
 _BATCH = 16  # windows lifted per network call when frames are asked for in order
 # Parts whose lifter direction gives way to MediaPipe's where MediaPipe has one (lifter and
 # both): the head's, neck -> nose and the eyes and ears (``skeleton.BODY_PARTS`` 12-16). The
@@ -172,32 +172,45 @@ class WindowLifter:
         self._position: dict[int, int] = {}
         self._lifted: OrderedDict[tuple[int, int | None], Orientations | None] = OrderedDict()
         self._last: dict[int | None, int] = {}  # person -> the frame asked for last
-        self._swapped: frozenset[int] | None = None
+        self._swapped: dict[int | None, frozenset[int]] = {}  # person -> swapped frames
 
     def swapped(self, ctx: StageContext, index: int | None, person: int | None = None) -> bool:
         """Whether frame ``index``'s left and right labels were swapped by the detector
         (:func:`monocap.fit.swaps.swap_states` over every selected frame's detections,
-        read once). Only the flat person's: with several people, never."""
-        if index is None or person is not None:
+        read once): of the flat person (``person`` None) or of track ``person`` of records
+        of several people, over that track's own frames (its occluded keypoints missing),
+        so each person is relabelled on its own and every shard labels alike."""
+        if index is None:
             return False
-        if self._swapped is None:
+        if person not in self._swapped:
             self.neighbours(ctx, index)  # fills the selection
             have = set(ctx.work.frame_indices("detect"))
             frames = [i for i in self._selected if i in have]
-            uv, conf = window_inputs([ctx.load("detect", i, LIFT_FIELDS) for i in frames])
-            states = swaps.swap_states(uv, conf)
-            self._swapped = frozenset(i for i, s in zip(frames, states, strict=True) if s)
-            said = (str(ctx.work.root), self._swapped)
-            if self._swapped and said not in _SAID:  # once per process, not per lifter
+            if person is None:
+                recs = [ctx.load("detect", i, LIFT_FIELDS) for i in frames]
+            else:
+                got = [
+                    (i, visible_person(ctx.load("detect", i, PERSON_LIFT_FIELDS), person))
+                    for i in frames
+                ]
+                frames = [i for i, r in got if r is not None]
+                recs = [r for _, r in got if r is not None]
+            states = swaps.swap_states(*window_inputs(recs)) if recs else []
+            found = frozenset(i for i, s in zip(frames, states, strict=True) if s)
+            self._swapped[person] = found
+            said = (str(ctx.work.root), person, found)
+            if found and said not in _SAID:  # once per process, not per lifter
                 _SAID.add(said)
+                who = "" if person is None else f" person {person}:"
                 log.warning(
-                    "left and right swapped by the detector in %d of %d frames (%s): "
+                    "left and right swapped by the detector in%s %d of %d frames (%s): "
                     "relabelled before fitting",
-                    len(self._swapped),
+                    who,
+                    len(found),
                     len(frames),
-                    format_ranges(self._swapped),
+                    format_ranges(found),
                 )
-        return index in self._swapped
+        return index in self._swapped[person]
 
     def neighbours(self, ctx: StageContext, index: int) -> list[int | None]:
         """The T selected frame indices of ``index``'s window (None beyond the ends)."""
@@ -210,8 +223,12 @@ class WindowLifter:
         n = len(self._selected)
         return [self._selected[pos + o] if 0 <= pos + o < n else None for o in self.lifter.offsets]
 
-    def fingerprint(self, ctx: StageContext, index: int) -> str:
-        """The detect fingerprints of the window's frames, joined ("-" for missing ones)."""
+    def fingerprint(
+        self, ctx: StageContext, index: int, people: tuple[int, ...] | None = None
+    ) -> str:
+        """The detect fingerprints of the window's frames, joined ("-" for missing ones),
+        each marked with its left/right relabelling: of the flat person, or (``people``,
+        track ids of records of several people) of each of those people."""
         parts = []
         for i in self.neighbours(ctx, index):
             if i is None:
@@ -225,7 +242,11 @@ class WindowLifter:
             elif fp != "missing":
                 # Cached, yet one of this frame's inputs: recorded as its upstream (status).
                 ctx.reads[("detect", i)] = fp
-            parts.append(fp + ("~" if self.swapped(ctx, i) else ""))
+            if people is None:
+                parts.append(fp + ("~" if self.swapped(ctx, i) else ""))
+            else:
+                flipped = [str(p) for p in people if self.swapped(ctx, i, p)]
+                parts.append(fp + ("~" + "+".join(flipped) if flipped else ""))
         return ",".join(parts)
 
     def _rows(

@@ -183,7 +183,8 @@ class FitStage:
             )
         if self.lifter is not None:
             # The lifter reads the neighbouring frames' detections too.
-            out += f"|window={self.lifter.fingerprint(ctx, index)}"
+            people = None if self.people is None else tuple(self.people)
+            out += f"|window={self.lifter.fingerprint(ctx, index, people)}"
         return out
 
     def process(
@@ -262,7 +263,10 @@ class FitStage:
                     why.append(f"person {pid}: too few visible keypoints")
                     continue
                 meas = lifted_measurements(self.lifter, self.fit_settings, ctx, index, meas, pid)
-                fits.append((pid, self._fit_one(ctx, meas, self.people[pid].phi, before.get(pid))))
+                fit = self._fit_one(ctx, meas, self.people[pid].phi, before.get(pid))
+                swapped = self.lifter is not None and self.lifter.swapped(ctx, index, pid)
+                fit["lr_swapped"] = np.asarray(swapped)
+                fits.append((pid, fit))
             except FRAME_FAILURES as err:
                 log.warning("fit: frame %d, person %d failed: %s", index, pid, err)
                 why.append(f"person {pid}: {err}")

@@ -38,6 +38,7 @@ FIT_PERSON_FIELDS: tuple[str, ...] = (
     "stage_names",
     "stage_nfev",
     "stage_cost",
+    "lr_swapped",
 )
 # A refine record's per-person fields: fit's and refine's own (docs/format.md, "refine").
 REFINE_PERSON_FIELDS: tuple[str, ...] = (
