@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench.real import find_clip
+from bench.schedule import costs_from, simulate
 from monocap.pipeline.parallel import Span
 
 JOBS = 2
@@ -222,6 +223,7 @@ def run() -> list[str]:
     n_chunks = -(-len(selected) // options.chunk)
     windows = {c: chunking.window(c, len(selected)) for c in range(n_chunks)}
     held = computed_frames(spans, windows, {i: p for p, i in enumerate(selected)})
+    n_fit = max(len(settled) - 1, 1)  # frames fit settled after its first
     lines += [
         "",
         "Each worker's tasks (CPU: in the worker; idle: wall seconds without a task while "
@@ -258,8 +260,50 @@ def run() -> list[str]:
         )
         + ".",
         "",
+        *model_lines(spans, windows, selected, cpu.between(settled[0], fit_end)[0] / n_fit),
+        "",
         *startup,
     ]
+    return lines
+
+
+MODEL_LENGTHS = (100, 300, 1000)  # frames of the modelled clips
+
+
+def model_lines(
+    spans: Sequence[Span],
+    windows: dict[int, tuple[int, int]],
+    selected: list[int],
+    fit_per_frame: float,
+) -> list[str]:
+    """The schedule modelled on 2 idle cores (bench/schedule.py) with this run's costs."""
+    from monocap.pipeline.refine import RefineOptions
+    from monocap.refine.stage import Chunking
+
+    costs = costs_from(spans, windows, {i: p for p, i in enumerate(selected)}, fit_per_frame)
+    o = RefineOptions()
+    chunking = Chunking(o.chunk, o.overlap)
+    lines = [
+        f"The same scheduler modelled on {JOBS} idle cores (bench/schedule.py: simulated "
+        "fit and workers whose tasks take this run's CPU costs, fit "
+        f"{1000 * costs.fit:.1f} ms per frame, a worker's prepare {1000 * costs.prepare:.1f} "
+        f"ms per frame, a solve {1000 * costs.solve:.1f} ms per window frame; from fit's "
+        "first frame to the last chunk, start-up, detect and the shape pass left out; bound: "
+        f"all its CPU work over {JOBS} cores):",
+        "",
+        "| frames | modelled s | ms per frame | fit's last frame s | frames prepared twice "
+        "| bound s |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for n in MODEL_LENGTHS:
+        sim = simulate(n, costs, jobs=JOBS, cores=JOBS, options=o)
+        n_chunks = -(-n // chunking.size)
+        frames = sum(hi - lo for lo, hi in (chunking.window(c, n) for c in range(n_chunks)))
+        work = n * costs.fit + (n + sim.computed_twice) * costs.prepare + frames * costs.solve
+        lines.append(
+            f"| {n} | {sim.seconds:.2f} | {1000 * sim.seconds / n:.0f} | "
+            f"{sim.fit_seconds:.2f} | {sim.computed_twice} | {work / JOBS:.2f} |"
+        )
     return lines
 
 
