@@ -453,11 +453,11 @@ def main(argv: list[str] | None = None) -> int:
         "validation": best_entry,
     }
     if init is not None:
-        prov["init"] = {
-            "file": str(args.init),
-            **{k: init.get(k) for k in ("command", "commit", "seed", "steps_run", "minutes")},
-        }
-        prov["minutes_total"] = round(minutes + float(init.get("minutes") or 0.0), 1)
+        # The chain of fine-tunes stays whole: that network's own "init" and total minutes.
+        keys = ("command", "commit", "seed", "steps_run", "best_step", "minutes", "init")
+        prov["init"] = {"file": str(args.init), **{k: init.get(k) for k in keys}}
+        before = init.get("minutes_total", init.get("minutes")) or 0.0
+        prov["minutes_total"] = round(minutes + float(before), 1)
     export_onnx(ema, args.out, prov)
     sidecar = args.out.with_suffix(".json")
     sidecar.write_text(json.dumps({**prov, "history": history}, indent=1) + "\n")
