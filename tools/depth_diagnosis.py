@@ -20,7 +20,12 @@ average over the full-body ones::
   with smaller |z| than the truth is less foreshortened and must stand further back to
   cover the same pixels;
 - with ``--cues``, the same |z| of the lifter's and MediaPipe's directions (the POF
-  targets) and their mean angle to the truth, degrees.
+  targets) and their mean angle to the truth, degrees; and ``lift_depth``, the mid-hip
+  depth at which the lifter's root-relative 3D keypoints, scaled to the truth's size (mean
+  length of the 12 parts), best cover the detected 2D (least squares of the linearised
+  projection, :func:`depth_from_points`) over the true depth (1: the lifter's 3D keypoints
+  are a depth cue free of the fit's bias at a known stature), and ``lift_fit``, the same at
+  the fitted body's size over the fitted depth.
 """
 
 from __future__ import annotations
@@ -48,6 +53,28 @@ def _dirs(points: np.ndarray) -> np.ndarray:
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
+def depth_from_points(points: np.ndarray, uv: np.ndarray, conf: np.ndarray, camera) -> np.ndarray:
+    """The translation T (3,) metres that best places root-relative 3D keypoints
+    ``points (K, 3)`` on the detections ``uv (K, 2)`` pixels with weights ``conf (K,)``:
+    least squares of (X + T)_x - x (X + T)_z and the same in y, x and y the normalised
+    rays (the projection multiplied through by depth, linear in T)."""
+    fx, fy, cx, cy = camera
+    x, y = (uv[:, 0] - cx) / fx, (uv[:, 1] - cy) / fy
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    a = np.concatenate([np.stack([one, zero, -x], 1), np.stack([zero, one, -y], 1)])
+    b = np.concatenate([x * points[:, 2] - points[:, 0], y * points[:, 2] - points[:, 1]])
+    w = np.sqrt(np.concatenate([conf, conf]))
+    return np.linalg.lstsq(a * w[:, None], b * w, rcond=None)[0]
+
+
+def uv_safe(uv: np.ndarray) -> np.ndarray:
+    return np.nan_to_num(uv, nan=0.0)
+
+
+def _part_length(points: np.ndarray) -> float:
+    return float(np.mean([np.linalg.norm(points[c] - points[p]) for p, c in LIMBS]))
+
+
 def _cue_dirs(seq: Path, lifter, frame: int, records: dict, image_size) -> tuple:
     from monocap.fit.pof_source import mask_outside, window_inputs
 
@@ -56,7 +83,7 @@ def _cue_dirs(seq: Path, lifter, frame: int, records: dict, image_size) -> tuple
     cam = records["camera"]
     lifted = lifter.lift(uv, conf, cam)
     mp = np.asarray(records[frame]["body_dir"], np.float64)[:12]
-    return (None if lifted is None else lifted.directions[:12]), mp
+    return lifted, mp
 
 
 def diagnose(root: Path, name: str, cues: bool) -> dict[str, float] | None:
@@ -105,6 +132,14 @@ def diagnose(root: Path, name: str, cues: bool) -> dict[str, float] | None:
         if lifter is not None:
             truth = _dirs(g3)
             lifted, mp = _cue_dirs(root, lifter, f, records, (w, h))
+            if lifted is not None:
+                lk = lifted.keypoints
+                cam = (fx, fy, cx, cy)
+                c = np.where(use, conf, 0.0)
+                for key, size, depth in (("lift_depth", g3, hip_g), ("lift_fit", p3, hip_p)):
+                    pts = lk * (_part_length(size) / _part_length(lk))
+                    row[key] = depth_from_points(pts, uv_safe(uv), c, cam)[2] / depth[2]
+            lifted = None if lifted is None else lifted.directions[:12]
             for key, d in (("lifter", lifted), ("mediapipe", mp)):
                 if d is not None:
                     row[f"z_{key}"] = np.abs(d[:, 2]).mean()
