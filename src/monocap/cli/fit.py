@@ -18,7 +18,7 @@ from monocap.cli.common import (
     with_options,
 )
 from monocap.cli.errors import handle_errors
-from monocap.pipeline import FitOptions, PofSource, PosePrior, Projection, UpperBody
+from monocap.pipeline import FitOptions, KeypointDefs, PofSource, PosePrior, Projection, UpperBody
 from monocap.pipeline import fit as run_fit
 
 ShapeOpt = Annotated[
@@ -64,6 +64,13 @@ PofSourceOpt = Annotated[
 LifterWeightOpt = Annotated[
     float, typer.Option(help="Factor on the lifter's confidences against MediaPipe's.")
 ]
+KeypointsOpt = Annotated[
+    KeypointDefs,
+    typer.Option(
+        help="Points the 2D terms compare with the detections: the default detector's own "
+        "keypoints on the body model (learned, docs/fit.md) or the model's keypoints."
+    ),
+]
 
 PosePriorOpt = Annotated[
     PosePrior,
@@ -94,6 +101,7 @@ def fit_options(
     height: HeightOpt = None,
     pof_source: PofSourceOpt = FitOptions.pof_source,
     lifter_weight: LifterWeightOpt = 1.0,
+    keypoints: KeypointsOpt = FitOptions.keypoints,
     model: ModelOpt = "default",
     model_dir: ModelDirOpt = None,
 ) -> FitOptions:
@@ -108,6 +116,7 @@ def fit_options(
         height=height,
         pof_source=pof_source,
         lifter_weight=lifter_weight,
+        keypoints=keypoints,
         model=model,
         model_dir=model_dir,
     )

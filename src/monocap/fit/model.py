@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from monocap.body import BodyModel, BodyParams, posed_joints
+from monocap.body import BodyModel, BodyParams, KeypointGroup, posed_joints
 from monocap.body import keypoints as bk
 from monocap.fit.objective import ModelKeypoints
 from monocap.skeleton import KEYPOINT_GROUPS, Group
@@ -58,10 +58,19 @@ MAX_PLANS = 64
 class KeypointModel:
     """A :class:`BodyModel` with the keypoint groups of ``KEYPOINT_GROUPS`` it has, stacked.
 
+    ``detector``: per group, the detector's own keypoints on this model
+    (:mod:`monocap.fit.detector_points`), which the 2D terms then use in place of the
+    model's (``ModelKeypoints.slices_2d``); they are solved as extra rows after the model's
+    keypoints, which alone are what :meth:`keypoints` returns and fit writes.
     Building a Jacobian plan costs index work, so plans are kept per parameter layout.
     """
 
-    def __init__(self, model: BodyModel, groups: Sequence[str] | None = None) -> None:
+    def __init__(
+        self,
+        model: BodyModel,
+        groups: Sequence[str] | None = None,
+        detector: Mapping[str, KeypointGroup] | None = None,
+    ) -> None:
         self.model = model
         wanted = KEYPOINT_GROUPS if groups is None else tuple(Group.parse(g) for g in groups)
         self.groups = tuple(g for g in wanted if g in model.keypoints)
@@ -72,11 +81,40 @@ class KeypointModel:
             n = len(model.keypoints[g].names)
             self.slices[g] = slice(start, start + n)
             start += n
+        self.detector = {g: kp for g, kp in (detector or {}).items() if g in self.slices}
+        self.slices_2d: dict[str, slice] = dict(self.slices)
+        extra = {}
+        for g, kp in self.detector.items():
+            if len(kp.names) != len(model.keypoints[g].names):
+                raise ValueError(f"detector keypoints of {g}: {len(kp.names)} points")
+            extra[f"detector/{g}"] = kp
+            self.slices_2d[g] = slice(start, start + len(kp.names))
+            start += len(kp.names)
+        if extra:
+            view = dataclasses.replace(model, keypoints={**model.keypoints, **extra})
+            self.solve_points = bk.point_set(view, (*self.groups, *extra))
+        else:
+            self.solve_points = self.points
         self._plans: dict[tuple[bk.ParamLayout, tuple[int, ...] | None], bk.JacobianPlan] = {}
         self._subsets: dict[tuple[int, ...], bk.PointSet] = {}
         # The latest rest pose per point set, keyed by its phi and sigma: a stage that does
         # not solve them asks for the same one at every evaluation.
         self._rest: dict[tuple[int, ...] | None, tuple[bytes, bk.RestPose]] = {}
+
+    @property
+    def detector_digest(self) -> str | None:
+        """16 hex digits of the detector keypoint definitions in use; None without them."""
+        if not self.detector:
+            return None
+        h = hashlib.sha256()
+        for g in sorted(self.detector):
+            kp = self.detector[g]
+            h.update(g.encode())
+            for a in (kp.vertex_kp, kp.vertex_index, kp.vertex_weight):
+                h.update(np.ascontiguousarray(a).tobytes())
+            for a in (kp.joint_kp, kp.joint_index, kp.joint_weight):
+                h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()[:16]
 
     def layout(
         self,
@@ -102,19 +140,20 @@ class KeypointModel:
         return dataclasses.replace(lay, joints=tuple(extra) + lay.joints)
 
     def evaluate(self, params: BodyParams, layout: bk.ParamLayout) -> ModelKeypoints:
-        """Keypoints (K, 3) metres and d keypoints / d x (K, 3, N) for ``layout``."""
+        """Keypoints (K, 3) metres and d keypoints / d x (K, 3, N) for ``layout``; K counts
+        the detector's rows after the model's."""
         if layout.size == 0:
-            pts = self.keypoints(params)
-            return ModelKeypoints(pts, self.slices, np.zeros((len(pts), 3, 0)))
+            pts = bk.points_forward(self.model, params, self.solve_points)
+            return ModelKeypoints(pts, self.slices, np.zeros((len(pts), 3, 0)), self.slices_2d)
         pts, jac = self.evaluate_rows(params, layout, None)
-        return ModelKeypoints(pts, self.slices, jac)
+        return ModelKeypoints(pts, self.slices, jac, self.slices_2d)
 
     def evaluate_rows(
         self, params: BodyParams, layout: bk.ParamLayout, rows: tuple[int, ...] | None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Keypoints ``rows`` (increasing indices of the stacked keypoints; None: all) (R, 3)
-        metres and their d / d x (R, 3, N) for ``layout`` (N > 0), equal to those rows of
-        :meth:`evaluate`'s."""
+        """Keypoints ``rows`` (increasing indices of the stacked keypoints, the detector's
+        after the model's; None: all) (R, 3) metres and their d / d x (R, 3, N) for
+        ``layout`` (N > 0), equal to those rows of :meth:`evaluate`'s."""
         drop = 0
         solve_layout = layout
         if not layout.joints:
@@ -138,13 +177,13 @@ class KeypointModel:
 
     def _point_rows(self, rows: tuple[int, ...] | None) -> bk.PointSet:
         if rows is None:
-            return self.points
+            return self.solve_points
         if rows not in self._subsets:
             if len(self._subsets) >= MAX_PLANS:
                 old = next(iter(self._subsets))
                 self._subsets.pop(old)
                 self._rest.pop(old, None)
-            self._subsets[rows] = bk.subset(self.model, self.points, rows)
+            self._subsets[rows] = bk.subset(self.model, self.solve_points, rows)
         return self._subsets[rows]
 
     def keypoints(self, params: BodyParams) -> np.ndarray:

@@ -33,11 +33,18 @@ class ModelKeypoints:
     ``points`` (K, 3) metres, camera coordinates, all groups stacked; ``slices`` maps each
     keypoint group to its rows; ``d_points`` (K, 3, N) d points / d x for the layout
     (:class:`monocap.body.keypoints.ParamLayout`: theta of the free joints, t, phi, sigma).
+    ``slices_2d``: the rows the 2D terms compare with each group's detections (the
+    detector's own keypoints, :mod:`monocap.fit.detector_points`); None: ``slices``.
     """
 
     points: np.ndarray
     slices: Mapping[str, slice]
     d_points: np.ndarray
+    slices_2d: Mapping[str, slice] | None = None
+
+    @property
+    def rows_2d(self) -> Mapping[str, slice]:
+        return self.slices if self.slices_2d is None else self.slices_2d
 
 
 def theta_selection(layout: ParamLayout, joints: np.ndarray) -> np.ndarray:
@@ -134,7 +141,7 @@ def frame_residuals(
     proj = projection.project(mk.points, problem.projection, problem.intrinsics, float(params.t[2]))
     out: list[terms.Residual] = []
     for group, kp in problem.meas.keypoints.items():
-        rows = mk.slices.get(group)
+        rows = mk.rows_2d.get(group)
         if rows is None or not want(Term.keypoints_2d(group)):
             continue
         conf = kp.conf
@@ -217,7 +224,7 @@ def reprojection_errors(
     proj = projection.project(mk.points, problem.projection, problem.intrinsics, float(t[2]))
     out = {}
     for group, kp in problem.meas.keypoints.items():
-        rows = mk.slices.get(group)
+        rows = mk.rows_2d.get(group)
         c = terms.valid_weights(kp.conf, kp.uv)
         if rows is None or not np.any(c > 0):
             out[group] = float("nan")
@@ -295,7 +302,7 @@ class StageObjective:
         # the model's Jacobian plans for them are built once).
         evaluated = [np.zeros(0, np.int64)]
         for group, kp in problem.meas.keypoints.items():
-            sl = model.slices.get(group)
+            sl = model.slices_2d.get(group)  # the detector's points where the model has them
             if sl is None or not want(Term.keypoints_2d(group)):
                 continue
             conf = kp.conf
@@ -392,7 +399,7 @@ class StageObjective:
             if n:
                 pts, dpts = self.model.evaluate_rows(params, lay, self.rows)
             else:
-                pts = self.model.keypoints(params)[list(self.rows)]
+                pts = self.model.evaluate(params, lay).points[list(self.rows)]
                 dpts = np.zeros((len(pts), 3, 0))
             if len(self.i2d):
                 s = self.s_2d

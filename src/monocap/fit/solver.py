@@ -339,7 +339,7 @@ def summarise(
         params=params,
         terms=values,
         reprojection_px=reprojection_errors(problem, mk, params.t),
-        keypoints=mk.points,
+        keypoints=mk.points[: model.points.n_points],  # the model's, not the detector's rows
         converged=bool(infos) and all(i.status > 0 for i in infos if i.name not in COLD_ONLY_NAMES),
         stages=infos,
     )

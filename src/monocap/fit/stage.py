@@ -161,6 +161,8 @@ class FitStage:
         }
         if self.lifter is not None:
             out["lifter_digest"] = self.lifter.digest
+        if self.model.detector_digest is not None:
+            out["detector_keypoints_digest"] = self.model.detector_digest
         prior = prior_digest(self.fit_settings.pose_prior)
         if prior is not None:
             out["prior_digest"] = prior

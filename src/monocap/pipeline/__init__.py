@@ -21,7 +21,15 @@ functions, so a call here writes byte-identical files to the command's. docs/api
 
 from monocap.pipeline.detect import DetectOptions, detect
 from monocap.pipeline.evaluate import EvalOptions, EvalStage, EvalSummary, evaluate
-from monocap.pipeline.fit import FitOptions, PofSource, PosePrior, Projection, UpperBody, fit
+from monocap.pipeline.fit import (
+    FitOptions,
+    KeypointDefs,
+    PofSource,
+    PosePrior,
+    Projection,
+    UpperBody,
+    fit,
+)
 from monocap.pipeline.refine import RefineOptions, refine
 from monocap.pipeline.run import run
 from monocap.pipeline.summary import RunSummary, StageSummary
@@ -34,6 +42,7 @@ __all__ = [
     "EvalSummary",
     "FitOptions",
     "FrameFormat",
+    "KeypointDefs",
     "PofSource",
     "PosePrior",
     "Projection",

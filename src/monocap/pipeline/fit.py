@@ -20,7 +20,7 @@ from monocap.stage import Shard, run_stage
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FitOptions", "PofSource", "PosePrior", "Projection", "UpperBody", "fit"]
+__all__ = ["FitOptions", "KeypointDefs", "PofSource", "PosePrior", "Projection", "UpperBody", "fit"]
 
 
 class Projection(str, Enum):
@@ -47,6 +47,15 @@ class PosePrior(str, Enum):
     both = "both"
 
 
+class KeypointDefs(str, Enum):
+    """Which points the 2D terms compare with the detections: the default detector's own
+    keypoints on the model, learned (monocap.fit.detector_points), or the
+    model's keypoints (for detections of another detector)."""
+
+    detector = "detector"
+    model = "model"
+
+
 @dataclass(frozen=True)
 class FitOptions:
     """Every option of ``monocap fit`` but the run controls (shard, force, quiet).
@@ -66,6 +75,7 @@ class FitOptions:
     height: float | None = None
     pof_source: PofSource = PofSource(DEFAULT_POF_SOURCE)
     lifter_weight: float = 1.0
+    keypoints: KeypointDefs = KeypointDefs.model
     model: str = "default"
     model_dir: Path | None = None
 
@@ -76,6 +86,7 @@ class FitOptions:
             ("upper_body", UpperBody),
             ("pose_prior", PosePrior),
             ("pof_source", PofSource),
+            ("keypoints", KeypointDefs),
         ):
             try:
                 object.__setattr__(self, name, kind(getattr(self, name)))
@@ -112,6 +123,7 @@ def fit(
     (``monocap run --jobs`` starts refine windows on it; see :func:`monocap.stage.run_stage`).
     """
     from monocap.body import load_body_model
+    from monocap.fit.detector_points import load_detector_points
     from monocap.fit.frame import FitSettings
     from monocap.fit.model import KeypointModel
     from monocap.fit.sequence import (
@@ -129,7 +141,9 @@ def fit(
     Shard.parse(shard)  # a bad shard fails before shape.npz is written
     ctx = context_for_work(Path(work))
     detected_frames(ctx)  # fail early, and clearly, without detections
-    body = KeypointModel(load_body_model(o.model, o.model_dir))
+    body_model = load_body_model(o.model, o.model_dir)
+    detector = load_detector_points(body_model) if o.keypoints is KeypointDefs.detector else None
+    body = KeypointModel(body_model, detector=detector)
     fit_dir = ctx.work.stage_dir("fit")
     settings = FitSettings(
         projection=o.projection.value,
