@@ -130,3 +130,65 @@ def test_a_resumed_run_prepares_nothing(sequential, tmp_path) -> None:
     assert computed == 0
     assert not [c for p in pools for c in p.calls if c[0] == "prepare_frames"]
     assert _files(work, "refine") == before
+
+
+class HeldPool:
+    """A worker whose tasks run nowhere: the test ends them, oldest first."""
+
+    def __init__(self) -> None:
+        self.pending: list[tuple[str, Future]] = []
+        self.calls: list[tuple[str, tuple]] = []
+
+    def submit(self, fn, *args) -> Future:
+        future: Future = Future()
+        self.pending.append((fn.__name__, future))
+        self.calls.append((fn.__name__, args))
+        return future
+
+    def end(self, name: str | None = None, every: bool = True) -> None:
+        """End its oldest running task (named ``name``, if given); with ``every``, also
+        those the scheduler hands out then, until none is left."""
+        while any(name in (None, n) for n, _ in self.pending):
+            i = next(k for k, (n, _) in enumerate(self.pending) if name in (None, n))
+            self.pending.pop(i)[1].set_result(parallel.TaskResult(0.0))
+            if not every:
+                return
+
+    def solved(self) -> list[int]:
+        return [args[2] for name, args in self.calls if name == "refine_chunk"]
+
+    def prepared(self) -> set[int]:
+        return {i for name, args in self.calls if name == "prepare_frames" for i in args[2]}
+
+
+def _held(tmp_path: Path) -> tuple[parallel._Scheduler, list[HeldPool]]:
+    """Two held workers on 100 frames in chunks of 32 with 8 frames of context: windows
+    [0, 40), [24, 72), [56, 100), [88, 100)."""
+    pools = [HeldPool(), HeldPool()]
+    workers = [parallel._Worker(p) for p in pools]
+    options = RefineOptions(chunk=32, overlap=8)
+    sched = parallel._Scheduler(workers, tmp_path, options, list(range(100)), force=False)
+    sched.any_result = True  # (no fit files in this work directory)
+    return sched, pools
+
+
+def test_a_worker_leaves_the_chunk_after_another_workers_to_it(tmp_path) -> None:
+    sched, pools = _held(tmp_path)
+    for i in range(100):
+        sched.frame_settled(i)
+        # The first worker is slower than fit: one task per four frames, and its solve of
+        # chunk 0 lasts until frame 63.
+        solving = pools[0].pending and pools[0].pending[0][0] == "refine_chunk"
+        if i % 4 == 3 and (i >= 63 or not solving):
+            pools[0].end(every=False)
+        pools[1].end("prepare_frames")
+    # While the first worker solved chunk 0, the second (let in once fit was in the last
+    # window) took chunk 2, not chunk 1, whose first 16 frames the first one holds.
+    assert pools[0].solved()[:2] == [0, 1] and pools[1].solved() == [2]
+    assert min(pools[1].prepared()) == 56
+    sched.fit_finished(start_refine=True)
+    while any(p.pending for p in pools):
+        for p in pools:
+            p.end(every=False)
+    assert sorted(pools[0].solved() + pools[1].solved()) == [0, 1, 2, 3]
+    assert sched.wait_all() == [None] * 4

@@ -11,7 +11,9 @@ settles a frame, the worker that owns a window holding it computes that frame's 
 view, flow and linearisation (``RefineStage.prepare``, two thirds of refine's time), and
 it solves the chunk once fit has settled the whole window. A frame shared by two windows of
 one worker is prepared once. While fit runs, ``jobs - 1`` workers are busy; once fit is
-inside the last window and afterwards ``jobs``, each taking the lowest chunk nobody owns.
+inside the last window and afterwards ``jobs``, each taking the lowest chunk nobody owns,
+but not the one right after another worker's last chunk while that worker owns nothing
+else: it holds the ``2 x overlap`` frames the two windows share (:meth:`_claimable`).
 Memory stays bounded: a worker owns at most two unsolved chunks, so it holds at most two
 windows of prepared frames.
 """
@@ -132,6 +134,7 @@ class _Worker:
     started: float = 0.0  # when the running task was handed out (perf_counter)
     chunks: list[int] = field(default_factory=list)  # owned, not yet handed out to solve
     prepared: set[int] = field(default_factory=set)  # positions handed out to prepare
+    last: int | None = None  # the highest chunk it has owned: it holds its frames
 
 
 class _Scheduler:
@@ -158,7 +161,8 @@ class _Scheduler:
         self.selected = selected
         self.settled: set[int] = set()
         self.prefix = 0  # positions [0, prefix) are settled
-        self.claimed = 0  # chunks [0, claimed) have an owner
+        self.owned: set[int] = set()  # chunks that have (or had) an owner
+        self.lowest = 0  # every chunk below it has an owner
         self.solving = 0  # chunks handed out to solve
         self.limit = max(len(workers) - 1, 1)
         self.fit_over = False
@@ -242,13 +246,40 @@ class _Scheduler:
                     w.prepared.update(todo)
                     frames = [self.selected[p] for p in todo]
                     return (prepare_frames, str(self.work), self.options, frames)
-            if len(w.chunks) >= OWNED_AT_MOST or self.claimed >= self.n_chunks:
+            chunk = self._claimable(w)
+            if chunk is None:
                 return None
-            lo = self.chunking.window(self.claimed, self.n)[0]
-            if not self.fit_over and self.prefix <= lo:
-                return None  # nothing of the next window is settled yet
-            w.chunks.append(self.claimed)
-            self.claimed += 1
+            self.owned.add(chunk)
+            w.chunks.append(chunk)
+            w.last = chunk if w.last is None else max(w.last, chunk)
+
+    def _claimable(self, w: _Worker) -> int | None:
+        """The chunk free worker ``w`` should own next, if any: the lowest without an owner
+        whose window fit has begun to settle, but not the one right after the last chunk of
+        another worker that owns nothing else yet: that worker holds the frames the two
+        windows share and takes it next (a chunk next to another worker's costs
+        ``2 x overlap`` frames prepared twice). Then ``w`` takes the next one, or, when
+        there is none yet, waits if it owns chunks and takes that one if it owns none."""
+        if len(w.chunks) >= OWNED_AT_MOST:
+            return None
+        while self.lowest in self.owned:
+            self.lowest += 1
+        unowned = (c for c in range(self.lowest, self.n_chunks) if c not in self.owned)
+        chunk = next(unowned, None)
+        while chunk is not None and self._begun(chunk):
+            left = any(x is not w and x.last == chunk - 1 and not x.chunks for x in self.workers)
+            later = next(unowned, None)
+            if not left:
+                return chunk
+            if later is None or not self._begun(later):
+                # Nothing else to take: wait when it has chunks of its own, else take it.
+                return None if w.chunks else chunk
+            chunk = later  # left to the worker that holds its first frames
+        return None
+
+    def _begun(self, chunk: int) -> bool:
+        """Whether fit has settled some frame of chunk ``chunk``'s window (or is over)."""
+        return self.fit_over or self.prefix > self.chunking.window(chunk, self.n)[0]
 
     def _pump(self) -> None:
         if self.stopped or not self._started():
