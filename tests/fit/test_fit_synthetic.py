@@ -210,3 +210,17 @@ def test_keypoints_outside_the_image_are_dropped(human, km):
     assert problem.meas.keypoints["body"].conf[13] == 0.0
     assert np.count_nonzero(problem.meas.keypoints["body"].conf) == np.count_nonzero(body.conf) - 1
     assert root_relative_errors(human, km, truth, fit.params).mean() < 0.01
+
+
+def test_ftol_is_the_stages_stopping_rule(human, km):
+    truth = random_pose(human, 1)
+    meas = synthetic.synthetic_measurements(
+        km, truth, INTR, np.random.default_rng(1), noise_px=2.0, noise_deg=5.0
+    )
+    nfev = {}
+    for ftol in (1e-8, 1e-2):
+        fit, _, _ = _fit(km, meas, truth.phi, FitSettings(ftol=ftol))
+        nfev[ftol] = sum(s.nfev for s in fit.stages)
+    assert nfev[1e-2] < nfev[1e-8], nfev
+    with pytest.raises(ValueError):
+        FitSettings(ftol=0.0)

@@ -40,6 +40,10 @@ class FitSettings:
     upper_body: str = "auto"
     weights: terms.Weights = field(default_factory=terms.Weights)
     max_nfev: int = 100
+    # Each stage's LM stops once a step lowers the cost by under this fraction (MINPACK's
+    # ftol): 1e-6 spent a third of the evaluations within 1e-4 of the final cost, for the
+    # same validation scores (docs/fit.md, "What runs").
+    ftol: float = 1e-4
     pose_prior: str = "learned"  # monocap.fit.pose_prior.POSE_PRIORS; measured best (docs/fit.md)
     height: float | None = None  # the subject's stature when known, metres (fit.stature)
     # Where the body's POF targets come from (monocap.fit.pof_source), and the factor on the
@@ -50,6 +54,8 @@ class FitSettings:
     def __post_init__(self) -> None:
         if self.pof_source not in POF_SOURCES:
             raise ValueError(f"pof_source must be one of {POF_SOURCES}")
+        if not 0 < self.ftol < 1:
+            raise ValueError("ftol must be between 0 and 1")
         if not self.lifter_weight >= 0:
             raise ValueError("lifter_weight must be >= 0")
         if self.projection not in projection.MODES:
@@ -102,7 +108,7 @@ def fit_measurements(
     problem = with_pose_prior(problem, model.model, settings.pose_prior)
     problem = replace(problem, shape_mean=shape_centre(model.model, settings.height))
     stages = tuple(
-        replace(s, max_nfev=settings.max_nfev)
+        replace(s, max_nfev=settings.max_nfev, ftol=settings.ftol)
         for s in default_stages(tuple(model.model.joint_groups), shape=free_shape)
     )
     phi = np.asarray(phi, dtype=np.float64)

@@ -88,6 +88,7 @@ class StageSpec:
     restart: bool = False
     with_parents: bool = False
     max_nfev: int = 100
+    ftol: float = 1e-6  # the LM's relative cost-reduction test (lm.LMOptions)
 
     def __post_init__(self) -> None:
         if self.terms is not None:  # a misspelt term would otherwise be silently left out
@@ -264,7 +265,7 @@ def solve_stage(
         sol = lm.solve(
             residuals,
             layout.pack(params),
-            lm.LMOptions(spec.max_nfev, jacobian=jacobian, method=method),
+            lm.LMOptions(spec.max_nfev, ftol=spec.ftol, jacobian=jacobian, method=method),
         )
     except FrameError as err:
         raise FrameError(f"fit stage {spec.name}: {err}") from err

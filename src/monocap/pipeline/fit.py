@@ -75,7 +75,7 @@ class FitOptions:
     height: float | None = None
     pof_source: PofSource = PofSource(DEFAULT_POF_SOURCE)
     lifter_weight: float = 1.0
-    keypoints: KeypointDefs = KeypointDefs.model
+    keypoints: KeypointDefs = KeypointDefs.detector
     model: str = "default"
     model_dir: Path | None = None
 
