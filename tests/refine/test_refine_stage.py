@@ -140,3 +140,28 @@ def test_spread_vertices_are_far_apart_and_remembered_as_copies():
     again = spread_vertices(v.copy(), 40)
     np.testing.assert_array_equal(again, spread_vertices(v, 40))
     assert len(set(again.tolist())) == 40
+
+
+def test_refine_compares_the_points_fit_compared(tmp_path):
+    """Fit's records say which points its 2D terms compared (``keypoint_defs``); refine's
+    window compares the same: the detector's own points after a default fit, the model's
+    for records without the field; records of both kinds fail with a clear message."""
+    from monocap.pipeline.refine import RefineSession
+
+    work, truths, fits, km = make_work(tmp_path, n=4, seed=2)
+    assert RefineSession(work.root).stage.kmodel.detector_digest is None  # no field: model
+    for f in range(4):
+        rec = work.read_frame("fit", f)
+        work.write_frame("fit", f, {**rec, "keypoint_defs": np.asarray("detector")})
+    session = RefineSession(work.root)
+    assert session.stage.kmodel.detector_digest is not None
+    done = pipeline.refine(work.root, session=session)
+    assert done.computed == 4 and not done.failed
+    assert str(work.read_frame("refine", 2)["keypoint_defs"]) == "detector"
+    assert "detector_keypoints_digest" in session.stage.settings()
+
+    rec = work.read_frame("fit", 2)
+    work.write_frame("fit", 2, {**rec, "keypoint_defs": np.asarray("model")})
+    done = pipeline.refine(work.root, force=True)
+    assert done.failed
+    assert any("run fit again with one --keypoints" in why for why in done.failed.values())

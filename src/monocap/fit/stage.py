@@ -242,6 +242,7 @@ class FitStage:
         # What refine needs to build the same frame problem (monocap.refine.stage).
         record["pof_source"] = np.asarray(self.fit_settings.pof_source)
         record["pose_prior"] = np.asarray(self.fit_settings.pose_prior)
+        record["keypoint_defs"] = np.asarray(keypoint_kind(self.model))
         return record
 
     def _process_people(
@@ -276,6 +277,12 @@ class FitStage:
             detail = f" ({'; '.join(why)})" if why else ""
             raise FrameError(f"no person detected in this frame{detail}")
         return pack_fits(fits)
+
+
+def keypoint_kind(model: KeypointModel) -> str:
+    """What fit's 2D terms compared with the detections: ``"detector"`` (the default
+    detector's own points on the model, monocap.fit.detector_points) or ``"model"``."""
+    return "model" if model.detector_digest is None else "detector"
 
 
 def window_lifter(settings: FitSettings) -> WindowLifter | None:

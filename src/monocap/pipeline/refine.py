@@ -82,6 +82,7 @@ class RefineSession:
 
     def __init__(self, work: str | Path, options: RefineOptions | None = None) -> None:
         from monocap.body import load_body_model
+        from monocap.fit.detector_points import load_detector_points
         from monocap.fit.model import KeypointModel
         from monocap.refine.settings import RefineSettings
         from monocap.refine.stage import Chunking, RefineStage
@@ -90,7 +91,8 @@ class RefineSession:
 
         o = options or RefineOptions()
         ctx = context_for_work(Path(work), needs_frames=True)
-        if not ctx.work.frame_indices("fit"):
+        fitted = ctx.work.frame_indices("fit")
+        if not fitted:
             raise StageInputMissing(f"{work} has no fit results; run `monocap fit` first")
         selected = ctx.meta.selected()
         w = WindowWeights()
@@ -106,7 +108,14 @@ class RefineSession:
                 accel_points=w.accel_points * o.smoothness,
             ),
         )
-        kmodel = KeypointModel(load_body_model(o.model, o.model_dir))
+        body_model = load_body_model(o.model, o.model_dir)
+        # The points fit's 2D terms compared with the detections (its records' `keypoint_defs`;
+        # records older than the field compared the model's own).
+        first = ctx.work.read_frame("fit", fitted[0], ("keypoint_defs",))
+        detector = None
+        if first is not None and str(first.get("keypoint_defs", "model")) == "detector":
+            detector = load_detector_points(body_model)
+        kmodel = KeypointModel(body_model, detector=detector)
         label = model_label(o.model)
         self.ctx = ctx
         self.chunking = Chunking(o.chunk, o.overlap)

@@ -28,7 +28,7 @@ from monocap.fit.model import KeypointModel
 from monocap.fit.objective import FrameProblem, build_problem
 from monocap.fit.pose_prior import with_pose_prior
 from monocap.fit.solver import summarise
-from monocap.fit.stage import frame_record, lifted_measurements, window_lifter
+from monocap.fit.stage import frame_record, keypoint_kind, lifted_measurements, window_lifter
 from monocap.io.sources import Frame
 from monocap.refine.pairs import FrameView, PairFlow, make_view, pair_flow
 from monocap.refine.settings import RefineSettings
@@ -49,7 +49,7 @@ log = logging.getLogger(__name__)
 PARAM_FIELDS = ("theta", "t", "phi", "sigma")
 # Reading all of fit's fields took 2x as long; pof_source / pose_prior: how the fit built
 # its frame problem (absent in older results: the settings' values, the fit's defaults).
-FIT_FIELDS = (*PARAM_FIELDS, "upper_body_only", "pof_source", "pose_prior")
+FIT_FIELDS = (*PARAM_FIELDS, "upper_body_only", "pof_source", "pose_prior", "keypoint_defs")
 
 
 def params_of(rec: dict[str, np.ndarray], prefix: str = "") -> BodyParams:
@@ -210,7 +210,10 @@ class RefineStage:
         self._built = True
 
     def settings(self) -> dict[str, Any]:
-        return {"model": self.model_name, "refine": self.refine_settings.to_dict()}
+        out = {"model": self.model_name, "refine": self.refine_settings.to_dict()}
+        if self.kmodel.detector_digest is not None:
+            out["detector_keypoints_digest"] = self.kmodel.detector_digest
+        return out
 
     # -- fingerprints: a frame's result depends on its whole window --------------------------
 
@@ -257,6 +260,13 @@ class RefineStage:
             )
         if fit is None or det is None:
             return None
+        # The window compares the detections with the points fit compared them with.
+        kind = str(fit["keypoint_defs"]) if "keypoint_defs" in fit else "model"
+        if kind != keypoint_kind(self.kmodel):
+            raise FrameError(
+                f"fit compared the 2D keypoints as {kind!r}, this refine as "
+                f"{keypoint_kind(self.kmodel)!r}: run fit again with one --keypoints"
+            )
         cam = ctx.meta.camera
         upper = "on" if bool(fit.get("upper_body_only", False)) else "off"
         self._build()
@@ -481,6 +491,7 @@ class RefineStage:
             {
                 "pof_source": np.asarray(frame.pof_source),
                 "pose_prior": np.asarray(frame.pose_prior),
+                "keypoint_defs": np.asarray(keypoint_kind(self.kmodel)),
                 "refine_status": np.asarray(status),
                 "n_tracked": np.int64(0 if incoming is None else len(incoming.ids)),
                 "flow_median_px": np.float64(np.nan if incoming is None else incoming.median_flow),
