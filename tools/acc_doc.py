@@ -13,6 +13,7 @@ STAGE_TITLES = {
     "refine": "after refine",
     "fit+butterworth": "fit through the Butterworth baseline (6 Hz, zero phase)",
     "fit-true-shape": "fit given the true shape (diagnostic)",
+    "fit-true-height": "fit given the subject's true height (`--height`)",
 }
 
 
@@ -39,9 +40,21 @@ def summary(saved: dict) -> list[str]:
             mp, pa = _mean_body(res, stage, "mpjpe_mm"), _mean_body(res, stage, "pa_mpjpe_mm")
             acc = _mean_body(res, stage, "accel_error_mm")
             cells.append(f"{stage} {fmt(mp)} / {fmt(pa)} mm (accel {fmt(acc, 2)})")
+        given = _mean_body(res, "fit-true-height", "root_error_mm")
+        if given is not None:
+            mp = _mean_body(res, "fit-true-height", "mpjpe_mm")
+            pa = _mean_body(res, "fit-true-height", "pa_mpjpe_mm")
+            cells.append(f"fit given the true height (`--height`) {fmt(mp)} / {fmt(pa)} mm")
         out.append(
             f"- Body MPJPE / PA-MPJPE on {len(res)} {label} sequences: " + "; ".join(cells) + "."
         )
+        roots = [
+            f"{label_} {fmt(_mean_body(res, stage, 'root_error_mm'), 0)}"
+            for stage, label_ in (("fit", "fit"), ("fit-true-height", "given the true height"))
+            if _mean_body(res, stage, "root_error_mm") is not None
+        ]
+        if given is not None:
+            out.append(f"- Root position error on the {label} sequences (mm): {'; '.join(roots)}.")
     p2s = _section(saved, "pose2sim")
     if p2s:
         views = p2s["scores"].values()
@@ -91,7 +104,7 @@ def error_table(results: dict, stage: str) -> list[str]:
             for g in GROUPS
         ]
         hm = r.get("height_m", {})
-        fitted = hm.get("true" if stage == "fit-true-shape" else "fitted")
+        fitted = hm.get("true" if stage in ("fit-true-shape", "fit-true-height") else "fitted")
         lines.append(
             f"| {name} | {e['stage_frames']}/{e['frames']} | "
             + " | ".join(cells)
@@ -223,7 +236,7 @@ def document(saved: dict) -> list[str]:
                 "",
                 "![the middle frame of each sequence](accuracy_unseen_frames.jpg)",
             ],
-            ("fit", "refine", "fit+butterworth"),
+            ("fit", "refine", "fit+butterworth", "fit-true-height"),
         )
         lines.append("")
     p2s = _section(saved, "pose2sim")

@@ -110,7 +110,7 @@ def synth_and_detect(seq: Sequence, clip: Path, work: Path) -> dict[str, float]:
     return times
 
 
-def run_sequence(seq: Sequence, root: Path, oracle: bool) -> dict:
+def run_sequence(seq: Sequence, root: Path, oracle: bool, given_height: bool = False) -> dict:
     """Synthesise, capture and score one sequence; its timings and eval.json contents."""
     clip, work = root / seq.name / "clip", root / seq.name / "work"
     times = synth_and_detect(seq, clip, work)
@@ -130,18 +130,52 @@ def run_sequence(seq: Sequence, root: Path, oracle: bool) -> dict:
     if oracle:
         # Diagnostic: the same detections fitted with the true shape (gt.npz has `phi`),
         # which tells the share of the error that is the sequence shape's.
-        known = root / seq.name / "work-true-shape"
-        shutil.rmtree(known, ignore_errors=True)
-        known.mkdir(parents=True)
-        shutil.copy(work / "meta.json", known / "meta.json")
-        shutil.copytree(work / "detect", known / "detect")
-        checked(pipeline.fit(known, pipeline.FitOptions(shape=clip / "gt.npz")))
-        out["fit-true-shape"] = pipeline.evaluate(known, scored).scores
+        out["fit-true-shape"] = _fit_copy(
+            root / seq.name / "work-true-shape",
+            work,
+            pipeline.FitOptions(shape=clip / "gt.npz"),
+            scored,
+        )
+    if given_height:
+        # What a user who knows the subject's height gets (`--height`): the same detections
+        # fitted at the true stature.
+        out["fit-true-height"] = _fit_copy(
+            root / seq.name / "work-true-height",
+            work,
+            pipeline.FitOptions(height=true_stature(clip / "gt.npz")),
+            scored,
+        )
     return out
 
 
+def true_stature(gt_path: Path) -> float:
+    """The rendered person's stature (m, :func:`monocap.fit.stature.stature`) from gt.npz's
+    shape."""
+    from monocap.body import load_body_model
+    from monocap.fit.stature import stature
+
+    with np.load(gt_path, allow_pickle=False) as d:
+        return float(stature(load_body_model(), d["phi"].astype(np.float64)))
+
+
+def _fit_copy(dest: Path, work: Path, options, scored) -> dict:
+    """Fit a copy of ``work``'s detections under ``options`` in ``dest``; its scores."""
+    shutil.rmtree(dest, ignore_errors=True)
+    dest.mkdir(parents=True)
+    shutil.copy(work / "meta.json", dest / "meta.json")
+    shutil.copytree(work / "detect", dest / "detect")
+    checked(pipeline.fit(dest, options))
+    return pipeline.evaluate(dest, scored).scores
+
+
 def run_all(
-    section: str, seqs: list[Sequence], root: Path, cache: Cache, oracle: bool, extra: dict
+    section: str,
+    seqs: list[Sequence],
+    root: Path,
+    cache: Cache,
+    oracle: bool,
+    extra: dict,
+    given_height: bool = False,
 ) -> dict[str, dict]:
     """Every sequence, from the cache where its inputs are unchanged; ``extra`` adds to
     each sequence's cache key (e.g. the motion file's digest)."""
@@ -150,10 +184,12 @@ def run_all(
     results = {}
     for seq in seqs:
         spec = {**asdict(seq), "oracle": oracle, **extra.get(seq.name, {})}
+        if given_height:
+            spec["given_height"] = True
         hit = cache.get(section, seq.name, spec)
         if hit is None:
             print(f"{section}: {seq.name} ...", file=sys.stderr, flush=True)
-            hit = run_sequence(seq, root / section, oracle)
+            hit = run_sequence(seq, root / section, oracle, given_height)
             cache.put(section, seq.name, spec, hit)
         results[seq.name] = hit
     return results

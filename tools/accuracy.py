@@ -58,7 +58,7 @@ def run_section(name: str, data: Path, root: Path, cache: Cache, args) -> dict |
         return {
             "segments": segments,
             "sequences": {s.name: extra[s.name] for s in seqs},
-            "results": run_all("unseen", seqs, root, cache, False, extra),
+            "results": run_all("unseen", seqs, root, cache, False, extra, given_height=True),
         }
     if name == "pose2sim":
         from acc_pose2sim import run
