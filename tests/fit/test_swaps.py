@@ -178,8 +178,8 @@ def _mirror_record(rec: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
-@pytest.fixture()
-def work(tmp_path, human, km):
+def _blank_work(tmp_path) -> WorkDir:
+    """A work directory over 12 black frames, with an empty detect folder."""
     frames = tmp_path / "frames"
     frames.mkdir()
     for i in range(12):
@@ -187,6 +187,12 @@ def work(tmp_path, human, km):
     wd = WorkDir(tmp_path / "work")
     wd.init(open_source(str(frames)).info, CAMERA, {"start": 0, "end": None, "step": 1})
     wd.stage_dir("detect").mkdir(parents=True)
+    return wd
+
+
+@pytest.fixture()
+def work(tmp_path, human, km):
+    wd = _blank_work(tmp_path)
     truth = random_pose(human, 3, scale=0.2, depth=4.0)
     intr = (CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy)
     for i in range(12):
@@ -231,13 +237,7 @@ def test_fit_relabels_swapped_frames_and_says_so(work, km):
 def test_each_person_is_relabelled_on_its_own_track(tmp_path, human, km):
     """Records of several people: person 3 swapped on frames 4-6, person 7 never; each
     track's swaps are found over its own frames and enter the fit's fingerprint and record."""
-    frames = tmp_path / "frames"
-    frames.mkdir()
-    for i in range(12):
-        cv2.imwrite(str(frames / f"{i:03d}.png"), np.zeros((240, 320, 3), np.uint8))
-    wd = WorkDir(tmp_path / "work")
-    wd.init(open_source(str(frames)).info, CAMERA, {"start": 0, "end": None, "step": 1})
-    wd.stage_dir("detect").mkdir(parents=True)
+    wd = _blank_work(tmp_path)
     intr = (CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy)
     truths = {
         3: random_pose(human, 3, scale=0.2, depth=4.0).replace(t=np.array([-0.5, 0.0, 4.0])),

@@ -261,11 +261,11 @@ class RefineStage:
         if fit is None or det is None:
             return None
         # The window compares the detections with the points fit compared them with.
-        kind = str(fit["keypoint_defs"]) if "keypoint_defs" in fit else "model"
-        if kind != keypoint_kind(self.kmodel):
+        kind, own = str(fit.get("keypoint_defs", "model")), keypoint_kind(self.kmodel)
+        if kind != own:
             raise FrameError(
-                f"fit compared the 2D keypoints as {kind!r}, this refine as "
-                f"{keypoint_kind(self.kmodel)!r}: run fit again with one --keypoints"
+                f"fit compared the 2D keypoints as {kind!r}, this refine as {own!r}: "
+                "run fit again with one --keypoints"
             )
         cam = ctx.meta.camera
         upper = "on" if bool(fit.get("upper_body_only", False)) else "off"
