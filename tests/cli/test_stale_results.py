@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -154,3 +155,29 @@ def test_a_later_stage_does_not_build_on_an_out_of_date_result(image_dir: Path, 
     rep = run_stage(Tripler(), ctx, ctx.meta.selected(), progress=False)
     # ... and triple refuses to use it, rather than pass the old capture on.
     assert list(rep.failed) == [4] and rep.computed == 11
+
+
+def _age(folder: Path, seconds: float = 60.0) -> None:
+    """Date every file in ``folder`` ``seconds`` back, so Freshness keeps their heads."""
+    for f in folder.glob("*.npz"):
+        st = f.stat()
+        os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns - int(seconds * 1e9)))
+
+
+def test_remembered_answers_follow_a_rewritten_input(image_dir: Path, tmp_path: Path):
+    work = tmp_path / "work"
+    assert toy_run(image_dir, work).exit_code == 0
+    wd = WorkDir(work)
+    ctx = StageContext(work=wd, meta=wd.read_meta())
+    run_stage(Doubler(), ctx, ctx.meta.selected(), progress=False)
+    _age(wd.stage_dir("toy"))
+    _age(wd.stage_dir("double"))
+    assert all(Freshness(wd).current("double", i) for i in range(12))  # heads now kept
+    # toy's frame 4 rewritten (atomically: a new file) from another image: double's frame 4
+    # is out of date at once, even to a checker whose answers were kept before.
+    cv2.imwrite(str(image_dir / "f5.png"), np.full((48, 64, 3), 99, np.uint8))
+    assert toy_run(image_dir, work, "--force").exit_code == 0
+    _age(wd.stage_dir("toy"))
+    assert not Freshness(wd).current("double", 4)
+    assert Freshness(wd).current("double", 3)
+    assert ctx.load("double", 4) is None and ctx.load("double", 3) is not None

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import re
+import time
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -358,6 +360,59 @@ class WorkDir:
 HEAD_FIELDS = ("schema_version", "fingerprint", "upstream", "source_frame")
 
 
+@dataclass(frozen=True)
+class _Head:
+    """What :class:`Freshness` needs of one record: whether its schema and fingerprint are
+    a stage's (``valid``), its ``fingerprint`` (None when absent), ``source_frame`` (None
+    when absent) and its upstream references ``(stage, index, fingerprint)`` (None when
+    malformed; empty when the record has none)."""
+
+    valid: bool
+    fingerprint: str | None
+    source_frame: str | None
+    refs: tuple[tuple[str, int, str], ...] | None
+
+
+def _parse_head(head: dict[str, np.ndarray]) -> _Head:
+    fingerprint = str(head["fingerprint"]) if "fingerprint" in head else None
+    valid = "schema_version" in head and fingerprint is not None
+    try:
+        valid = valid and int(head["schema_version"]) == SCHEMA_VERSION
+    except (TypeError, ValueError):
+        valid = False
+    valid = valid and head["fingerprint"].dtype.kind == "U" and bool(fingerprint)
+    source = str(head["source_frame"]) if "source_frame" in head else None
+    refs: tuple[tuple[str, int, str], ...] | None = ()
+    if "upstream" in head:
+        try:
+            upstream = from_json_field(head["upstream"])
+            pairs = [(k.rsplit("/", 1), str(fp)) for k, fp in dict(upstream).items()]
+            if all(len(r) == 2 and r[1].isdigit() for r, _ in pairs):
+                refs = tuple((r[0], int(r[1]), fp) for r, fp in pairs)
+            else:
+                refs = None
+        except (TypeError, ValueError, AttributeError):
+            refs = None
+    return _Head(valid, fingerprint, source, refs)
+
+
+# Parsed heads by file identity (device, inode, size, mtime): a stage asks whether the same
+# records are current many times per frame (refine: each fit record and its 9 lifter-window
+# detections, 2 ms a question when read anew), and a rewritten file (atomic: a new inode)
+# is parsed anew. Files modified within the last 0.1 s are not kept (read_npz's rule).
+_HEADS: dict[tuple[int, int, int, int], _Head] = {}
+_HEADS_MAX = 1 << 16
+_SETTLE_NS = 100_000_000
+
+
+def _identity(path: str) -> tuple[int, int, int, int] | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
 class Freshness:
     """Which frame results are current, without the stages' settings (``status``, export).
 
@@ -379,6 +434,7 @@ class Freshness:
         self.work = work
         self.source_frame_of = source_frame_of
         self._known: dict[tuple[str, int], bool] = {} if known is None else known
+        self._root = os.fspath(work.root)
 
     def current(self, stage: str, index: int) -> bool:
         key = (stage, index)
@@ -387,22 +443,41 @@ class Freshness:
             self._known[key] = self._check(stage, index)
         return self._known[key]
 
-    def _check(self, stage: str, index: int) -> bool:
+    def _head(self, stage: str, index: int) -> _Head | None:
+        """The record's head, None when it is absent or unreadable."""
+        # WorkDir.frame_path as a plain string: pathlib's joins were half of a cached answer.
+        path = os.path.join(self._root, stage, f"{index:06d}.npz")
+        before = _identity(path)
+        if before is None:
+            return None
+        got = _HEADS.get(before)
+        if got is not None:
+            return got
         head = self.work.read_frame(stage, index, HEAD_FIELDS)
-        if head is None or "schema_version" not in head or "fingerprint" not in head:
+        if head is None:
+            return None
+        got = _parse_head(head)
+        # Kept only when the file read is the one identified (no rewrite in between).
+        if before == _identity(path) and time.time_ns() - before[3] > _SETTLE_NS:
+            if len(_HEADS) >= _HEADS_MAX:
+                _HEADS.clear()
+            _HEADS[before] = got
+        return got
+
+    def _check(self, stage: str, index: int) -> bool:
+        head = self._head(stage, index)
+        if head is None or not head.valid or head.refs is None:
             return False
-        try:
-            if int(head["schema_version"]) != SCHEMA_VERSION:
+        if head.source_frame is not None and self.source_frame_of is not None:
+            if head.source_frame != self.source_frame_of(index):
                 return False
-        except (TypeError, ValueError):
-            return False
-        if head["fingerprint"].dtype.kind != "U" or not str(head["fingerprint"]):
-            return False
-        if "source_frame" in head and self.source_frame_of is not None:
-            if str(head["source_frame"]) != self.source_frame_of(index):
+        for ref_stage, ref_index, fp in head.refs:
+            got = self._head(ref_stage, ref_index)
+            if got is None or got.fingerprint != fp:
                 return False
-        if "upstream" not in head:
-            return True
+            if not self.current(ref_stage, ref_index):
+                return False
+        return True
         try:
             upstream = from_json_field(head["upstream"])
             refs = [(k.rsplit("/", 1), str(fp)) for k, fp in dict(upstream).items()]
