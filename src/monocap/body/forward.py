@@ -12,12 +12,22 @@ from monocap.body import lbs
 from monocap.body.model import BodyModel, BodyParams
 
 
-def rest_vertices(model: BodyModel, phi: np.ndarray, sigma: np.ndarray | None = None) -> np.ndarray:
-    """Rest-pose vertices ``(V, 3)`` metres for shape phi (S,) and expression sigma (E,)."""
-    verts = lbs.blend_shapes(model.template, model.shape_basis, phi)
+def rest_vertices(
+    model: BodyModel,
+    phi: np.ndarray,
+    sigma: np.ndarray | None = None,
+    shaped: np.ndarray | None = None,
+) -> np.ndarray:
+    """Rest-pose vertices ``(V, 3)`` metres for shape phi (S,) and expression sigma (E,).
+
+    ``shaped``: ``rest_vertices(model, phi)`` computed before (a sequence keeps one shape,
+    and its blend reads the whole shape basis, about 10 MB, each time)."""
+    verts = lbs.blend_shapes(model.template, model.shape_basis, phi) if shaped is None else shaped
     if sigma is not None and model.n_expr and np.any(sigma):
         verts = verts.copy()
-        verts[model.expr_vertices] += model.expr_basis @ np.asarray(sigma, dtype=np.float64)
+        basis = model.expr_basis
+        flat = basis.reshape(-1, basis.shape[-1]) @ np.asarray(sigma, dtype=np.float64)
+        verts[model.expr_vertices] += flat.reshape(-1, 3)  # one product: 4x the 3-D matmul
     return verts
 
 
@@ -63,10 +73,12 @@ def pose(model: BodyModel, params: BodyParams) -> tuple[np.ndarray, np.ndarray, 
     return G, w, heads
 
 
-def skin_mesh(model: BodyModel, params: BodyParams) -> np.ndarray:
-    """All posed vertices ``(V, 3)`` metres in the model (camera) frame."""
+def skin_mesh(model: BodyModel, params: BodyParams, shaped: np.ndarray | None = None) -> np.ndarray:
+    """All posed vertices ``(V, 3)`` metres in the model (camera) frame; ``shaped``: see
+    :func:`rest_vertices`."""
     G, w, heads = pose(model, params)
-    return lbs.skin(rest_vertices(model, params.phi, params.sigma), model.weights, G, w, heads)
+    rest = rest_vertices(model, params.phi, params.sigma, shaped)
+    return lbs.skin(rest, model.weights, G, w, heads)
 
 
 def posed_joints(model: BodyModel, params: BodyParams) -> np.ndarray:

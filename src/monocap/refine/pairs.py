@@ -103,9 +103,11 @@ def make_view(
     vertex_ids: np.ndarray,
     settings: PairSettings,
     segmenter=None,
+    shaped: np.ndarray | None = None,
 ) -> FrameView:
-    """:class:`FrameView` of ``image (H, W, 3) uint8`` at ``params`` seen by ``camera``."""
-    verts = skin_mesh(model, params)
+    """:class:`FrameView` of ``image (H, W, 3) uint8`` at ``params`` seen by ``camera``;
+    ``shaped``: the rest vertices of ``params.phi`` (:func:`monocap.body.rest_vertices`)."""
+    verts = skin_mesh(model, params, shaped)
     h_img, w_img = image.shape[:2]
     win = crop_window(project_points(verts, camera), (w_img, h_img), settings.margin_px)
     s = min(1.0, settings.max_side / max(win.width, win.height))

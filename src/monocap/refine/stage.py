@@ -188,6 +188,7 @@ class RefineStage:
         self._pairs: dict[int, PairFlow | None] = {}
         self._chunk: tuple[int, dict[int, dict[str, Any]]] | None = None
         self._fingerprints: dict[int, str] = {}
+        self._rest: tuple[bytes, np.ndarray] | None = None
 
     # -- per-model tables, built on first use (a fully resumed run needs none) --------------
 
@@ -296,6 +297,13 @@ class RefineStage:
             conf[group] = min(max(c, 0.0), 1.0)
         return _Frame(params_of(fit), problem, conf, pof, prior)
 
+    def _shaped(self, phi: np.ndarray) -> np.ndarray:
+        """The rest vertices of shape ``phi`` (one per sequence; 2 ms a frame to blend)."""
+        key = np.asarray(phi, np.float64).tobytes()
+        if self._rest is None or self._rest[0] != key:
+            self._rest = (key, rest_vertices(self.kmodel.model, phi))
+        return self._rest[1]
+
     def _make_views(self, ctx: StageContext, indices: list[int], frames: list) -> None:
         """Views of the window's frames, reading each frame once and keeping only its view
         (a crop of at most 256 px): memory does not grow with the video's resolution."""
@@ -315,6 +323,7 @@ class RefineStage:
                     self.vertex_ids,
                     self.refine_settings.pairs,
                     self.segmenter,
+                    self._shaped(frame.fit.phi),
                 )
         for i in todo:
             self._views.setdefault(i, None)  # unreadable frame or no fit: no view
