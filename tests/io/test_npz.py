@@ -1,3 +1,4 @@
+import os
 import zipfile
 from pathlib import Path
 
@@ -82,6 +83,14 @@ def test_arrays_read_are_the_callers_own(tmp_path: Path):
     first = read_npz(path)["a"]
     first[:] = -1.0
     np.testing.assert_array_equal(read_npz(path)["a"], np.arange(4.0))
+    # A settled file's arrays are kept decoded: still a fresh writable copy each read.
+    st = path.stat()
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns - 10**10))
+    for _ in range(3):
+        got = read_npz(path)["a"]
+        assert got.flags.writeable
+        np.testing.assert_array_equal(got, np.arange(4.0))
+        got[:] = -1.0
 
 
 def test_a_rewritten_file_is_read_anew(tmp_path: Path):

@@ -21,7 +21,7 @@ import zipfile
 import zlib
 from collections import OrderedDict
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -138,6 +138,12 @@ _Member = tuple[int, int, int, int, int]
 class _Entry:
     blob: bytes
     members: dict[str, _Member] | None  # array name -> member; None: numpy reads it
+    # Small arrays already decoded (read-only), by name: a stage reads the same few fields
+    # of a record many times, and each decode (inflate, CRC, header) cost 30 us an array.
+    decoded: dict[str, np.ndarray] = field(default_factory=dict, compare=False)
+
+
+_DECODED_MAX = 16 << 10  # bytes of one array kept decoded (keypoints, not maps)
 
 
 _EOCD = struct.Struct("<4s4H2LH")  # end of central directory record
@@ -188,7 +194,16 @@ def _name(raw: bytes, flags: int) -> str:
 def _members(entry: _Entry, fields: tuple[str, ...] | None) -> dict[str, np.ndarray]:
     members = entry.members or {}
     names = list(members) if fields is None else [f for f in fields if f in members]
-    return {name: _array(entry.blob, members[name]) for name in names}
+    out = {}
+    for name in names:
+        arr = entry.decoded.get(name)
+        if arr is None:
+            arr = _array(entry.blob, members[name])
+            if arr.nbytes <= _DECODED_MAX:
+                entry.decoded[name] = arr
+        # A copy: the caller's own writable array, as np.load gives, not the cache's.
+        out[name] = arr.copy(order="K")
+    return out
 
 
 def _array(blob: bytes, member: _Member) -> np.ndarray:
@@ -214,8 +229,7 @@ def _array(blob: bytes, member: _Member) -> np.ndarray:
     if len(raw) - body != count * dtype.itemsize:
         raise _Unusual
     arr = np.frombuffer(raw, dtype=dtype, count=count, offset=body)
-    # A copy: the caller's own writable array, as np.load gives, not a view of the cache.
-    return arr.reshape(shape, order="F" if fortran else "C").copy(order="K")
+    return arr.reshape(shape, order="F" if fortran else "C")  # read-only; _members copies
 
 
 _HEADERS: dict[bytes, tuple[np.dtype, tuple[int, ...], bool]] = {}
