@@ -14,9 +14,10 @@ file with OpenCV; the peer only keeps landmarks in memory, monocap writes its re
 Peer and monocap runs alternate, and the ratio is of the medians of the same run, so a
 machine shared with other jobs slows both alike.
 
-Then fit and refine run on that detect output, `monocap run --jobs 2` does the three
-stages in one command, and the same on the first frames only shows that peak memory does
-not grow with the clip's length.
+Then fit and refine run on that detect output (refine twice: as users start it, its
+threads on every core, and pinned to one core, which the one-core budget means),
+`monocap run --jobs 2` does the three stages in one command, and the same on the first
+frames only shows that peak memory does not grow with the clip's length.
 """
 
 from __future__ import annotations
@@ -56,11 +57,22 @@ class Proc:
     rss_mb: float
 
 
-def run_process(cmd: list[str], env: dict[str, str] | None = None) -> Proc:
-    """Run ``cmd`` to the end; its own wall time, CPU time (user + sys) and max RSS."""
+def _one_core() -> None:
+    """In the child before exec: run on the lowest core this process may use."""
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def run_process(cmd: list[str], env: dict[str, str] | None = None, one_core: bool = False) -> Proc:
+    """Run ``cmd`` to the end; its own wall time, CPU time (user + sys) and max RSS.
+    ``one_core``: pinned to one core (Linux), as a one-core budget means."""
     t0 = time.perf_counter()
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True
+        cmd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+        text=True,
+        preexec_fn=_one_core if one_core else None,
     )
     # wait4 gives this child's own rusage (RUSAGE_CHILDREN would mix all children).
     _, status, usage = os.wait4(proc.pid, 0)
@@ -162,6 +174,11 @@ def stages(clip: Path, tmp: Path, frames: int, detect: Proc | None) -> list[str]
         got["detect (the last run above)"] = detect
     got["fit"] = run_process(monocap("fit", str(work)))
     got["refine"] = run_process(monocap("refine", str(work)))
+    if hasattr(os, "sched_setaffinity"):
+        # The budget is per core: the same run pinned to one (its threads share it).
+        got["refine, pinned to one core"] = run_process(
+            monocap("refine", str(work), "--force"), one_core=True
+        )
     jobs = ["--jobs", str(JOBS)]
     whole = run_process(monocap("run", str(clip), "--out", str(tmp / "run"), *jobs))
     short = run_process(
@@ -170,7 +187,8 @@ def stages(clip: Path, tmp: Path, frames: int, detect: Proc | None) -> list[str]
     lines = [
         f"## Real footage: every stage ({frames} frames, 1080 x 1920)",
         "",
-        "fit and refine each as its own process on the detect output above, then "
+        "fit and refine each as its own process on the detect output above (refine once "
+        "more pinned to one core), then "
         f"`monocap run --jobs {JOBS}` (all three stages in one command; refine windows in "
         f"{JOBS} worker processes while fit goes on); whole processes, start-up included. CPU "
         "and peak RSS include the workers (peak RSS: the largest process).",
@@ -179,13 +197,14 @@ def stages(clip: Path, tmp: Path, frames: int, detect: Proc | None) -> list[str]
         "| target |",
         "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
+    run_label = f"run --jobs {JOBS} (detect + fit + refine)"
     targets = {
         "fit": f"≤ {TARGET_FIT_MS:.0f} ms/frame (wall)",
-        "refine": f"≤ {TARGET_REFINE_MS:.0f} ms/frame on one core (CPU)",
-        "run": f"≥ {TARGET_RUN_FPS:.0f} frames/s",
+        "refine, pinned to one core": f"≤ {TARGET_REFINE_MS:.0f} ms/frame on one core (CPU)",
+        run_label: f"≥ {TARGET_RUN_FPS:.0f} frames/s",
     }
-    for label, r in [*got.items(), (f"run --jobs {JOBS} (detect + fit + refine)", whole)]:
-        target = targets.get(label.split()[0], "")
+    for label, r in [*got.items(), (run_label, whole)]:
+        target = targets.get(label, "")
         lines.append(
             f"| {label} | {r.wall:.1f} | {1000 * r.wall / frames:.0f} | {frames / r.wall:.1f} "
             f"| {r.cpu:.1f} | {1000 * r.cpu / frames:.0f} | {r.rss_mb:.0f} | {target} |"
