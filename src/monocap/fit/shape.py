@@ -113,6 +113,9 @@ def estimate_shape(
     order = sorted(frames)
     phi = np.array(shape_centre(model.model, settings.height))
     poses: list[BodyParams | None] = [None] * len(order)
+    # Each frame's stage costs in the round before: a warm refit restarts a stage (the
+    # hands) only where its cost grew, as from frame to frame (fit_frame), not every round.
+    stage_costs: list[dict[str, float] | None] = [None] * len(order)
     cost = float("nan")
     done = 0
     for done in range(1, rounds + 1):
@@ -130,17 +133,20 @@ def estimate_shape(
                     settings,
                     previous=poses[k],
                     free_shape=done == 1,
+                    previous_stage_costs=stage_costs[k],
                 )
             except FRAME_FAILURES as err:
                 # One unusable frame must not stop the sequence: the others set the shape.
                 log.warning("shape: frame %d left out: %s", i, err)
                 continue
             poses[k] = fit.params
+            stage_costs[k] = {st.name: st.cost for st in fit.stages}
             problems.append(prob)
             kept.append(k)
         if len(kept) < len(order):
             order = [order[k] for k in kept]
             poses = [poses[k] for k in kept]
+            stage_costs = [stage_costs[k] for k in kept]
         if not order:
             log.warning("shape: no chosen frame could be fitted; using the prior's centre")
             centre = np.array(shape_centre(model.model, settings.height))
