@@ -44,6 +44,8 @@ VAL_PLAN: tuple[tuple[str, str, str, str, str], ...] = (
     ("walk", "front", "640x360", "remove", "full"),
 )
 METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "root_error_mm", "accel_error_mm")
+# The other groups' scores kept for fit (a choice about hands or faces must see them).
+PART_METRICS = {"hands": ("mpjpe_mm", "pa_mpjpe_mm"), "face": ("mpjpe_mm", "pa_mpjpe_mm")}
 
 
 def label_of(kind: str, view: str, size: str, framing: str) -> str:
@@ -128,8 +130,9 @@ def score_one(
     refine_opts: list[str] | None,
     true_height: bool = False,
 ):
-    """Fit (and refine) a copy of ``root/work`` sharing its detections; body scores, and the
-    fitted stature's error (cm). ``true_height``: fit with ``--height`` = the true stature."""
+    """Fit (and refine) a copy of ``root/work`` sharing its detections; body scores, fit's
+    hand and face scores, and the fitted stature's error (cm). ``true_height``: fit with
+    ``--height`` = the true stature."""
     work = linked_work(root / "work", root / name)
     clip = root / "clip"
     height = true_stature(clip)
@@ -138,7 +141,8 @@ def score_one(
     checked(pipeline.fit(work, stage_options("fit", fit_opts), force=True))
     stature_error_cm = 100.0 * (fitted_stature(work) - height)
     scored = pipeline.EvalOptions(gt=clip, in_image_only=True)
-    out = {"fit": pipeline.evaluate(work, scored).scores["groups"]["body"]}
+    groups = pipeline.evaluate(work, scored).scores["groups"]
+    out = {"fit": groups["body"]}
     out["butterworth"] = butterworth_eval(work, clip)["groups"]["body"]
     if refine_opts is not None:
         checked(pipeline.refine(work, stage_options("refine", refine_opts), force=True))
@@ -146,6 +150,9 @@ def score_one(
         out["refine"] = pipeline.evaluate(work, refined).scores["groups"]["body"]
     scores = {stage: {m: _round(r.get(m)) for m in METRICS} for stage, r in out.items()}
     scores["fit"]["stature_error_cm"] = _round(stature_error_cm)
+    for group, metrics in PART_METRICS.items():
+        for m in metrics:
+            scores["fit"][f"{group}_{m}"] = _round(groups.get(group, {}).get(m))
     return scores
 
 
@@ -184,10 +191,14 @@ def score(
     rows.append("| **mean** | " + " | ".join(cell(means[s]) for s in stages) + " |")
     errors = [abs(r["fit"]["stature_error_cm"]) for r in results.values()]
     means["fit"]["stature_abs_error_cm"] = _round(mean(errors))
+    parts = [f"{g}_{m}" for g, ms in PART_METRICS.items() for m in ms]
+    for key in parts:
+        means["fit"][key] = avg([r["fit"].get(key) for r in results.values()])
     height = "; --height = the true stature" if true_height else ""
     print(f"\n{name}: fit {' '.join(fit_opts)}{height}; body MPJPE / PA-MPJPE / root / accel (mm)")
     print("\n".join(rows))
     print(f"fitted stature: mean |error| {means['fit']['stature_abs_error_cm']:.1f} cm")
+    print("fit, other groups (mm): " + ", ".join(f"{k} {means['fit'][k]}" for k in parts))
     doc = {
         "fit_options": fit_opts,
         "true_height": true_height,
