@@ -39,8 +39,8 @@ REFINE_PARTS = (
     ("monocap.refine.flow", "farneback", "flow pairs: Farneback"),
     ("monocap.refine.stage", "linearise_vertices", "vertex linearisations"),
     ("monocap.refine.stage", "WindowSolver.solve", "window solve"),
-    ("monocap.fit.model", "KeypointModel.evaluate", "window solve: model keypoints"),
-    ("monocap.refine.window", "frame_residuals", "window solve: frame residuals"),
+    ("monocap.fit.objective", "StageObjective.evaluate", "window solve: data terms"),
+    ("monocap.fit.model", "KeypointModel.evaluate_rows", "window solve: model keypoints"),
     ("monocap.refine.window", "Blocks.add", "window solve: normal equations"),
     ("monocap.refine.stage", "summarise", "records: term values"),
 )

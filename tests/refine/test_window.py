@@ -188,6 +188,8 @@ ONE_TERM = {
     "hand_2d": {"keypoints_hand": 1.0},
     "face_2d": {"keypoints_face": 1.0},
     "hand_pof": {"pof_hand": 2500.0},
+    # pseudo-Huber 2D, each pair at the scale of its own group's weight
+    "keypoints_robust": {"keypoints": 1.0, "keypoints_hand": 4.0, "robust_px": 2.0},
 }
 
 

@@ -11,7 +11,7 @@ model, ``body_learned_prior`` for the learned mixture (when the problem carries 
 from __future__ import annotations
 
 import functools
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -286,7 +286,10 @@ class StageObjective:
         part_masks: Mapping[str, np.ndarray] | None = None,
         include: Collection[str] | None = None,
         exclude: Collection[str] = (),
+        extra_rows: Sequence[int] = (),
     ) -> None:
+        """``extra_rows``: stacked keypoint rows evaluated whatever the terms use (refine's
+        acceleration of the body keypoints reads them through :meth:`evaluate`)."""
         self.problem, self.model, self.layout = problem, model, layout
         include = None if include is None else frozenset(names.terms(include))
         exclude = frozenset(names.terms(exclude))
@@ -296,11 +299,11 @@ class StageObjective:
 
         w = problem.weights
         # 2D: (stacked keypoint row, detected uv, sqrt weight) of each residual pair.
-        rows_2d, det, s_2d = [], [], []
+        rows_2d, det, s_2d, w_2d = [], [], [], []
         # The rows evaluated: every row a group's masked terms could use, for each group with
         # a measurement in this frame (so the few row sets recur from frame to frame, and
         # the model's Jacobian plans for them are built once).
-        evaluated = [np.zeros(0, np.int64)]
+        evaluated = [np.zeros(0, np.int64), np.asarray(extra_rows, np.int64)]
         for group, kp in problem.meas.keypoints.items():
             sl = model.slices_2d.get(group)  # the detector's points where the model has them
             if sl is None or not want(Term.keypoints_2d(group)):
@@ -320,6 +323,7 @@ class StageObjective:
             s_2d.append(
                 np.sqrt(_weight_2d(group, w) * c[keep]) * (terms.REF_BOX_PX / problem.box_px)
             )
+            w_2d.append(np.full(len(keep), _weight_2d(group, w)))
         # POF: (child row, parent row, unit target, sqrt weight) of each part's three rows.
         child, parent, hat, s_pof = [], [], [], []
         for group, parts in PART_GROUPS.items():
@@ -358,6 +362,9 @@ class StageObjective:
         self.i2d, self.ich, self.ipa = local(i2d), local(ich), local(ipa)
         self.det = cat(det) if det else np.zeros((0, 2))
         self.s_2d = cat(s_2d) if s_2d else np.zeros(0)
+        # Each 2D pair's group weight: the residual's first 2 n_2d rows are the 2D pairs.
+        self.weight_2d = cat(w_2d) if w_2d else np.zeros(0)
+        self.n_2d = len(self.i2d)
         self.hat = cat(hat) if hat else np.zeros((0, 3))
         self.s_pof = cat(s_pof) if s_pof else np.zeros(0)
         self.weak = problem.projection != projection.PERSPECTIVE
@@ -392,9 +399,21 @@ class StageObjective:
 
     def __call__(self, params: BodyParams) -> tuple[np.ndarray, np.ndarray]:
         """Residuals (M,) and Jacobian (M, N) at ``params`` (the class docstring)."""
+        r, jac, _, _ = self.evaluate(params)
+        return r, jac
+
+    def local_rows(self, rows: Sequence[int]) -> np.ndarray:
+        """Positions ``(R,) int64`` in :attr:`rows` of stacked keypoint ``rows`` (evaluated)."""
+        at = {r: i for i, r in enumerate(self.rows)}
+        return np.array([at[int(r)] for r in rows], dtype=np.int64)
+
+    def evaluate(self, params: BodyParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Residuals (M,), Jacobian (M, N), and the evaluated keypoints :attr:`rows` (R, 3)
+        metres with their Jacobian (R, 3, N)."""
         lay = self.layout
         n = lay.size
         rs, js = [], []
+        pts, dpts = np.zeros((0, 3)), np.zeros((0, 3, n))
         if self.rows:
             if n:
                 pts, dpts = self.model.evaluate_rows(params, lay, self.rows)
@@ -447,5 +466,5 @@ class StageObjective:
             rs.append(np.sqrt(self.problem.weights.expression) * np.asarray(params.sigma, float))
             js.append(self.expression)
         if not rs:
-            return np.zeros(0), np.zeros((0, n))
-        return np.concatenate(rs), np.concatenate(js, axis=0)
+            return np.zeros(0), np.zeros((0, n)), pts, dpts
+        return np.concatenate(rs), np.concatenate(js, axis=0), pts, dpts

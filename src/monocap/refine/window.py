@@ -45,7 +45,7 @@ from monocap.body.keypoints import JacobianPlan, ParamLayout, points_and_jacobia
 from monocap.fit import projection, terms
 from monocap.fit.model import KeypointModel
 from monocap.fit.names import Term
-from monocap.fit.objective import FrameProblem, frame_residuals
+from monocap.fit.objective import FrameProblem, StageObjective
 from monocap.fit.solver import PALM_KEYPOINTS as _PALM_KP
 from monocap.fit.solver import PALM_PARTS as _PALM_PARTS
 from monocap.fit.upper_body import HIPS
@@ -107,9 +107,10 @@ class WindowResult:
     accepted: int
 
 
-def _robust(r: np.ndarray, jac: np.ndarray, delta: float, dim: int = 2):
-    """IRLS pseudo-Huber on ``dim``-vectors: scaled (r, J) and the rho cost sum."""
-    if r.size == 0 or delta <= 0:  # a term of weight 0: its rows are zero
+def _robust(r: np.ndarray, jac: np.ndarray, delta: float | np.ndarray, dim: int = 2):
+    """IRLS pseudo-Huber on ``dim``-vectors: scaled (r, J) and the rho cost sum;
+    ``delta``: the scale, one or one per vector."""
+    if r.size == 0 or np.all(np.asarray(delta) <= 0):  # a term of weight 0: rows are zero
         return r, jac, float(r @ r)
     e = r.reshape(-1, dim)
     s2 = np.einsum("kd,kd->k", e, e) / delta**2
@@ -161,14 +162,13 @@ class Blocks:
         return -solveh_banded(ab, self.g.reshape(-1), check_finite=False).reshape(n_f, p)
 
 
-def _hip_relative(points: np.ndarray, d_points: np.ndarray, rows: slice):
+def _hip_relative(body: np.ndarray, d_body: np.ndarray):
     """Body keypoints relative to the hips' midpoint, flat ``(3B,)`` m, and their Jacobian
-    ``(3B, P)``, from ``points (K, 3)`` and ``d_points (K, 3, P)``."""
-    body, d_body = points[rows], d_points[rows]
+    ``(3B, P)``, from the body keypoints ``body (B, 3)`` and ``d_body (B, 3, P)``."""
     hips = list(HIPS)
     rel = body - body[hips].mean(axis=0)
     d_rel = d_body - d_body[hips].mean(axis=0)
-    return rel.reshape(-1), d_rel.reshape(-1, d_points.shape[-1])
+    return rel.reshape(-1), d_rel.reshape(-1, d_body.shape[-1])
 
 
 @dataclass(frozen=True)
@@ -254,13 +254,31 @@ class WindowSolver:
         if weights.keypoints_face > 0:
             include.add(Term.face_2d)
         self.include = frozenset(include)
+        self.body_rows = tuple(range(*kmodel.slices["body"].indices(10**9)))
         self._tex_cache: tuple[WindowProblem, dict[int, _TexTerm]] | None = None
+        # Per frame of the window being solved: its data terms' objective (built once) and
+        # where the body keypoints are among the rows it evaluates.
+        self._objectives: tuple[WindowProblem, dict[int, tuple]] | None = None
 
-    def _weight_2d(self, name: str) -> float:
-        """The weight of the 2D term ``name`` (its robust scale grows with its root)."""
-        if "hand" in name:
-            return self.w.keypoints_hand
-        return self.w.keypoints_face if name == Term.face_2d else self.w.keypoints
+    def _objective(self, wp: WindowProblem, f: int) -> tuple[StageObjective, np.ndarray]:
+        """Frame ``f``'s data terms as the fit's stage objective (its constant work done
+        once a window; the generic terms cost twice as much an evaluation), and the body
+        keypoints' positions in its evaluated rows."""
+        if self._objectives is None or self._objectives[0] is not wp:
+            self._objectives = (wp, {})
+        cache = self._objectives[1]
+        if f not in cache:
+            obj = StageObjective(
+                self._frame_problem(wp.problems[f]),
+                self.kmodel,
+                self.layout,
+                PALM_KEYPOINTS,
+                PALM_PARTS,
+                include=self.include,
+                extra_rows=self.body_rows,
+            )
+            cache[f] = (obj, obj.local_rows(self.body_rows))
+        return cache[f]
 
     def _frame_problem(self, problem: FrameProblem) -> FrameProblem:
         w = self.w
@@ -286,25 +304,20 @@ class WindowSolver:
         for f in range(n_f):
             if not wp.solve[f]:
                 continue
-            prob = self._frame_problem(wp.problems[f])
-            mk = self.kmodel.evaluate(params[f], lay)
+            obj, body = self._objective(wp, f)
+            r, jac, pts, dpts = obj.evaluate(params[f])
             if w.accel_points > 0:
-                relative[f] = _hip_relative(mk.points, mk.d_points, mk.slices["body"])
-            residuals = frame_residuals(
-                prob, mk, lay, params[f], PALM_KEYPOINTS, PALM_PARTS, include=self.include
-            )
-            # One frame's rows go into the normal equations together: a product per term
-            # was a fifth of an evaluation's time in call overhead.
-            rs, jacs, cost = [], [], 0.0
-            for res in residuals:
-                if res.name.endswith("_2d"):
-                    scale = w.robust_px * np.sqrt(self._weight_2d(res.name))
-                    r, jac, rho = _robust(res.r, res.jac, scale)
-                else:
-                    r, jac, rho = res.r, res.jac, float(res.r @ res.r)
-                rs.append(r)
-                jacs.append(jac)
-                cost += rho
+                relative[f] = _hip_relative(pts[body], dpts[body])
+            rs, jacs = [r], [jac]
+            m = 2 * obj.n_2d  # the 2D pairs' rows come first
+            if w.robust_px > 0 and m:
+                # Each 2D pair's scale grows with the root of its group's weight.
+                scale = w.robust_px * np.sqrt(obj.weight_2d)
+                r2, j2, rho = _robust(r[:m], jac[:m], scale)
+                rs, jacs = [r2, r[m:]], [j2, jac[m:]]
+                cost = rho + float(r[m:] @ r[m:])
+            else:
+                cost = float(r @ r)
             sw = np.sqrt(w.root) * CM
             jac = np.zeros((3, p))
             jac[:, lay.t_slice] = sw * np.eye(3)
@@ -313,10 +326,9 @@ class WindowSolver:
             cost += float(rs[-1] @ rs[-1])
             anchor = None if wp.anchors is None else wp.anchors[f]
             if w.joints3d > 0 and anchor is not None:
-                rows = mk.slices["body"]
                 sj = np.sqrt(w.joints3d) * CM
-                rs.append((sj * (mk.points[rows] - anchor)).reshape(-1))
-                jacs.append(sj * mk.d_points[rows].reshape(-1, p))
+                rs.append((sj * (pts[body] - anchor)).reshape(-1))
+                jacs.append(sj * dpts[body].reshape(-1, p))
                 cost += float(rs[-1] @ rs[-1])
             blocks.add((f,), np.concatenate(rs), [np.concatenate(jacs)], cost)
         for f, tex in self._tex_terms(wp).items():
@@ -457,6 +469,8 @@ class WindowSolver:
                 if lam > 1e6:
                     break
         params = [lay.unpack(x[f], wp.base[f]) for f in range(len(wp.base))]
-        # The tex pieces are this window's alone; dropping them keeps one window in memory.
+        # The tex pieces and objectives are this window's alone; dropping them keeps one
+        # window in memory.
         self._tex_cache = None
+        self._objectives = None
         return WindowResult(params, float(cur.cost), it, accepted)
