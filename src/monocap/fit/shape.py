@@ -101,7 +101,7 @@ def estimate_shape(
     intrinsics: tuple[float, float, float, float],
     image_size: tuple[int, int],
     settings: FitSettings,
-    rounds: int = 3,
+    rounds: int = 2,
 ) -> ShapeEstimate:
     """Shape shared by ``frames`` (index -> measurements), by alternation (module docs).
 
