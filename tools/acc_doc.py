@@ -80,7 +80,7 @@ def summary(saved: dict) -> list[str]:
             cells.append(f"{clip}: " + ", ".join(px))
         out.append(
             "- Real clips without ground truth, median body 2D distance to the detections "
-            "(px): " + "; ".join(cells) + "."
+            "of the points fit compared with them (px): " + "; ".join(cells) + "."
         )
     return out
 
@@ -265,9 +265,11 @@ def document(saved: dict) -> list[str]:
         "  definitions match exactly, while the detector (MediaPipe's networks) was trained on",
         "  real people. The unseen CMU motions keep that, but their poses were never looked at.",
         "- The Pose2Sim pseudo ground truth is triangulated from the same detector's 2D, so its",
-        "  errors are shared with monocap's input; model keypoints (the body model's hips,",
-        "  shoulders) and detector keypoints are different definitions, which adds a",
-        "  systematic offset to every MPJPE there.",
+        "  errors are shared with monocap's input. It marks the detector's points, not the",
+        "  body model's joint centres (its hips and shoulders sit elsewhere), so it is scored",
+        "  against the detector's own points on the fitted model, which fit compared with the",
+        "  detections (until session 10 the model's keypoints were, which added a systematic",
+        "  offset to every MPJPE there).",
         "- For context only: the paper reports MPJPE 58.3 mm on Human3.6M and 63.0 mm on its",
         "  Panoptic Studio test set. Different data, protocols and networks: not comparable.",
     ]

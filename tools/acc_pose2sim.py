@@ -97,6 +97,7 @@ def view_ground_truth(path: Path, cam: mv.CalibratedCamera, tri, offset: int, n:
         names=np.asarray(NAMES[BODY]),
         frames=frames[keep],
         valid=np.isfinite(pts).all(axis=-1),
+        keypoint_defs=np.asarray("detector"),  # the detector's points, triangulated
     )
 
 
@@ -190,7 +191,9 @@ def document(r: dict) -> list[str]:
         f"{mv.MAX_ERROR_PX:g} px, docs/eval.md) into pseudo ground truth; each view's "
         "`monocap run` is then scored against it in that camera's frame (the calibration's "
         "extrinsics). The 2D behind the truth is the same detector's, so this measures "
-        "monocap's lifting to 3D, not its detector.",
+        "monocap's lifting to 3D, not its detector. The truth is the detector's points, so it "
+        "is scored against the points fit compared with the detections (the detector's own "
+        "points on the fitted model, `compared_keypoints`), not the model's joint centres.",
         "",
         "Frame offsets found by triangulation consistency (frames of each view after cam01's): "
         + ", ".join(f"{v} {o:+d}" for v, o in r["offsets"].items())

@@ -77,16 +77,20 @@ def document_clips(clips_result: dict) -> list[str]:
     lines = [
         "## Real footage, no ground truth",
         "",
-        "`monocap eval WORK` without `--gt` (docs/eval.md): 2D distance of the model's "
-        "projection to the detections (median, 90th percentile in brackets), acceleration "
+        "`monocap eval WORK` without `--gt` (docs/eval.md): 2D distance to the detections "
+        "of the points fit compared with them (for the body and feet the default detector's "
+        "own points on the fitted model; median, 90th percentile in brackets), the same of "
+        "the model's own body keypoints (whose joint centres the detector does not mark: "
+        "its shoulders and hips sit elsewhere, docs/fit.md), acceleration "
         "of root-relative body keypoints, spread of bone lengths (median over 10 bones of "
         "each bone's standard deviation), foot skating (horizontal speed of the lowest "
         "foot while it touches the ground) and penetration below the sequence's ground. "
         "On the treadmill the standing foot moves with the belt, which reads as skating.",
         "",
-        "| clip | stage | fitted | fallback | body 2D px | hands 2D px | face 2D px | "
-        "body accel mm/f² | bone std mm | skate mm/frame | penetration mm |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| clip | stage | fitted | fallback | body 2D px | body 2D px, model's points | "
+        "hands 2D px | face 2D px | body accel mm/f² | bone std mm | skate mm/frame | "
+        "penetration mm |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for clip, stages in clips_result.items():
         for stage in STAGES:
@@ -95,6 +99,8 @@ def document_clips(clips_result: dict) -> list[str]:
                 continue
             r = s["reprojection_px"]
             px = [f"{fmt(r[g]['median'])} ({fmt(r[g]['p90'])})" for g in ("body", "hands", "face")]
+            model = s.get("reprojection_model_px", {}).get("body", {}).get("median")
+            px.insert(1, fmt(model))
             lines.append(
                 f"| {clip} | {stage} | {s['fitted']}/{s['frames']} | {s['fallback']} | "
                 + " | ".join(px)

@@ -61,6 +61,7 @@ def test_joints_npz_with_bare_names_in_millimetres(tmp_path, sequence, caplog):
         {"joints": np.zeros((2, 3)), "names": np.asarray(["nose"])},  # wrong shape
         {"names": np.asarray(["nose"])},  # no joints
         {"joints": np.zeros((2, 1, 3)), "names": np.asarray(["nose"]), "unit": np.asarray("in")},
+        {"joints": np.zeros((2, 1, 3)), "names": np.asarray(["nose"]), "keypoint_defs": "mine"},
     ],
 )
 def test_bad_joints_npz(tmp_path, arrays):
@@ -150,3 +151,33 @@ def test_box_overlap_picks_the_annotation():
     pts = np.array([[1.0, 2.0], [5.0, -1.0], [np.nan, 0.0]])
     assert points_box(pts, np.array([True, True, True])).tolist() == [1.0, -1.0, 5.0, 2.0]
     assert np.isnan(points_box(pts, np.zeros(3, bool))).all()
+
+
+def test_a_truth_of_detector_points_is_scored_against_the_compared_points(tmp_path, sequence):
+    """``keypoint_defs = "detector"``: the records' ``compared_keypoints`` are scored, not
+    their model keypoints (here the arms' 4 cm off)."""
+    from typer.testing import CliRunner
+
+    from monocap.cli.app import app
+
+    from .conftest import make_work
+
+    work = make_work(tmp_path / "work", sequence.gt)
+    for f in sorted((work / "fit").glob("*.npz")):
+        rec = dict(np.load(f, allow_pickle=False))
+        moved = rec["keypoints"].copy()
+        moved[..., 2:8, 0] += 0.04  # shoulders, elbows, wrists
+        write_npz(f, {**rec, "keypoints": moved, "compared_keypoints": rec["keypoints"]})
+    body = [INDEX[f"body/{n}"] for n in skeleton.BODY_KEYPOINTS]
+    truth = sequence.gt["keypoints"][:, body]
+    scores = {}
+    for defs in ("model", "detector"):
+        path = tmp_path / f"{defs}.npz"
+        names = np.asarray(skeleton.BODY_KEYPOINTS)
+        write_npz(path, {"joints": truth, "names": names, "keypoint_defs": np.asarray(defs)})
+        out = tmp_path / f"{defs}.json"
+        res = CliRunner().invoke(app, ["eval", str(work), "--gt", str(path), "--out", str(out)])
+        assert res.exit_code == 0, res.output
+        scores[defs] = json.loads(out.read_text())["groups"]["body"]["pa_mpjpe_mm"]
+    assert scores["detector"] == pytest.approx(0.0, abs=1e-3)
+    assert scores["model"] > 1.0

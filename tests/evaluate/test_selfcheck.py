@@ -200,3 +200,19 @@ def test_eval_without_ground_truth_needs_results(tmp_path, sequence):
     for p in (work / "fit").iterdir():
         p.unlink()
     assert CliRunner().invoke(app, ["eval", str(work)]).exit_code == 11
+
+
+def test_the_2d_distance_is_of_the_points_fit_compared(tmp_path, sequence):
+    """A record's ``compared_keypoints`` (the detector's own points) are what eval measures
+    against the detections; the model's keypoints, 0.05 m off here, are reported beside."""
+    work = make_work(tmp_path / "work", sequence.gt)
+    for f in sorted((work / "fit").glob("*.npz")):
+        rec = dict(np.load(f, allow_pickle=False))
+        moved = rec["keypoints"].copy()
+        moved[..., 0] += 0.05
+        write_npz(f, {**rec, "keypoints": moved, "compared_keypoints": rec["keypoints"]})
+    res = CliRunner().invoke(app, ["eval", str(work)])
+    assert res.exit_code == 0, res.output
+    fit = json.loads((work / "eval-self.json").read_text())["stages"]["fit"]
+    assert fit["reprojection_px"]["body"]["median"] == pytest.approx(0.0, abs=1e-3)
+    assert fit["reprojection_model_px"]["body"]["median"] > 1.0

@@ -163,3 +163,31 @@ def test_stage_objectives_use_the_detector_rows_as_the_stacked_terms(model):
     r_det, _ = stage_objective(problem, km, layout, include=("body_2d",))(start)
     r_mod, _ = stage_objective(problem, plain, layout, include=("body_2d",))(start)
     assert r_det.shape == r_mod.shape and np.abs(r_det - r_mod).max() > 0.5
+
+
+def test_the_fit_records_the_points_its_2d_terms_compared(model):
+    """``compared_keypoints``: the keypoints' layout, the detector's points on the body and
+    feet rows (the 2D terms' targets), the model's elsewhere; absent without detector points."""
+    from monocap.fit.stage import frame_record
+
+    det = load_detector_points(model)
+    km = KeypointModel(model, detector=det)
+    truth = _pose(model)
+    view = dataclasses.replace(model, keypoints={**model.keypoints, **det})
+    meas = synthetic.synthetic_measurements(KeypointModel(view), truth, INTR)
+    problem = build_problem(meas, INTR, model.prior, (1280, 720))
+    fit = summarise(problem, km, truth, ())
+    rec = frame_record(km, fit, problem, warm=False)
+    got, own = rec["compared_keypoints"], rec["keypoints"]
+    assert got.shape == own.shape
+    view_points = KeypointModel(view, groups=km.groups).keypoints(truth)
+    for g, rows in km.slices.items():
+        if g in GROUPS:  # the detector's own points, as the 2D terms saw them
+            np.testing.assert_allclose(got[rows], view_points[rows], atol=1e-5)
+            assert np.abs(got[rows] - own[rows]).max() > 1e-3
+        else:
+            np.testing.assert_array_equal(got[rows], own[rows])
+    plain = KeypointModel(model)
+    assert "compared_keypoints" not in frame_record(
+        plain, summarise(problem, plain, truth, ()), problem, False
+    )

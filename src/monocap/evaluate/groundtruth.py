@@ -44,6 +44,9 @@ for _g, _names in GROUPS:
 K_STANDARD = len(NAMES)
 
 
+KEYPOINT_DEFS = ("model", "detector")
+
+
 @dataclass(frozen=True)
 class GroundTruth:
     """``frames (F,) int64`` source frame indices; ``points_3d (F, K, 3)`` metres, camera
@@ -58,6 +61,10 @@ class GroundTruth:
     source: str
     camera: np.ndarray | None = None  # (4,) fx, fy, cx, cy when known
     visible: np.ndarray | None = None  # (F, K) bool: in the image and not occluded, if known
+    # Whose definitions of the body and foot points: "model" (the body model's keypoints,
+    # as monocap synth writes), or "detector" (the default detector's, e.g. its detections
+    # triangulated over calibrated views): scored against the points fit compared.
+    keypoint_defs: str = "model"
 
     @property
     def has_3d(self) -> bool:
@@ -199,7 +206,8 @@ def _check_layout(d: dict[str, np.ndarray], groups: list[str]) -> None:
 def read_joints_npz(path: Path) -> GroundTruth:
     """A simple npz of 3D joints: ``joints (F, K, 3)`` camera coordinates, ``names (K,)``
     (standard names, or bare body names such as ``R_knee``), optional ``frames (F,)``,
-    ``valid (F, K) bool`` and ``unit`` (``"m"`` default, or ``"mm"``)."""
+    ``valid (F, K) bool``, ``unit`` (``"m"`` default, or ``"mm"``) and ``keypoint_defs``
+    (``"model"`` default, or ``"detector"``: :class:`GroundTruth`)."""
     try:
         d = read_npz(path)
         joints = np.asarray(d["joints"], np.float64)
@@ -216,6 +224,9 @@ def read_joints_npz(path: Path) -> GroundTruth:
         raise BadGroundTruth(f"{path}: 'unit' must be 'm' or 'mm', not {unit!r}")
     if unit == "mm":
         joints = joints / 1000.0
+    defs = str(d["keypoint_defs"]) if "keypoint_defs" in d else "model"
+    if defs not in KEYPOINT_DEFS:
+        raise BadGroundTruth(f"{path}: 'keypoint_defs' must be 'model' or 'detector', not {defs!r}")
     frames = np.asarray(d["frames"], np.int64) if "frames" in d else np.arange(n_f)
     valid = np.asarray(d["valid"], bool) if "valid" in d else np.ones(joints.shape[:2], bool)
     if frames.shape != (n_f,) or valid.shape != joints.shape[:2]:
@@ -242,7 +253,13 @@ def read_joints_npz(path: Path) -> GroundTruth:
             f"{path}: no joint name matches the standard layout (docs/eval.md lists the names)"
         )
     return GroundTruth(
-        frames, p3, np.full((n_f, K_STANDARD, 2), np.nan), ok, np.zeros_like(ok), "joints-npz"
+        frames,
+        p3,
+        np.full((n_f, K_STANDARD, 2), np.nan),
+        ok,
+        np.zeros_like(ok),
+        "joints-npz",
+        keypoint_defs=defs,
     )
 
 

@@ -7,6 +7,7 @@ Reads ``WORK/<stage>/NNNNNN.npz`` (fit or refine: ``keypoints`` stacked by
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ from monocap.track.visibility import multi_fields
 
 log = logging.getLogger(__name__)
 
-STAGE_FIELDS = ("keypoints", "keypoint_groups", "keypoint_starts", "camera")
+STAGE_FIELDS = ("keypoints", "compared_keypoints", "keypoint_groups", "keypoint_starts", "camera")
 # Detect record field prefix -> keypoint group (the feet are stacked in feet_xy, left first).
 DETECT_GROUPS = {g.record_prefix: g.value for g in KEYPOINT_GROUPS if not g.is_foot}
 DETECT_FIELDS = tuple(f"{p}_{s}" for p in DETECT_GROUPS for s in ("xy", "conf")) + (
@@ -38,7 +39,11 @@ class Predictions:
     """Per ground-truth frame (axis F): the stage's ``points_3d (F, K, 3)`` metres and their
     projections ``points_2d (F, K, 2)`` pixels, ``valid_3d (F, K)``; ``has_stage (F,)``;
     detect's ``detect_2d (F, K, 2)`` pixels, ``detect_conf (F, K)``, ``has_detect (F,)``
-    and ``presence (F,)``. NaN / False where a file or a keypoint is missing."""
+    and ``presence (F,)``. NaN / False where a file or a keypoint is missing.
+    ``compared_3d (F, K, 3)`` / ``compared_2d (F, K, 2)``: the points the stage's 2D terms
+    compared with the detections (the record's ``compared_keypoints``: the detector's own
+    definitions of the body and feet) and their projections; the model's where a record
+    has none."""
 
     stage: str
     points_3d: np.ndarray
@@ -49,6 +54,22 @@ class Predictions:
     detect_conf: np.ndarray
     has_detect: np.ndarray
     presence: np.ndarray
+    compared_3d: np.ndarray | None = None
+    compared_2d: np.ndarray | None = None
+
+    @property
+    def compared_or_model_2d(self) -> np.ndarray:
+        return self.points_2d if self.compared_2d is None else self.compared_2d
+
+    def as_compared(self) -> Predictions:
+        """These predictions with the compared points as the points scored (a truth in
+        the detector's definitions)."""
+        if self.compared_3d is None or self.compared_2d is None:
+            return self
+        ok = self.valid_3d & np.isfinite(self.compared_3d).all(axis=-1)
+        return dataclasses.replace(
+            self, points_3d=self.compared_3d, points_2d=self.compared_2d, valid_3d=ok
+        )
 
 
 def project(points: np.ndarray, camera: np.ndarray) -> np.ndarray:
@@ -102,6 +123,8 @@ def load_predictions(
     n = len(frames)
     p3 = np.full((n, K_STANDARD, 3), np.nan)
     p2 = np.full((n, K_STANDARD, 2), np.nan)
+    c3 = np.full((n, K_STANDARD, 3), np.nan)
+    c2 = np.full((n, K_STANDARD, 2), np.nan)
     v3 = np.zeros((n, K_STANDARD), bool)
     has_stage = np.zeros(n, bool)
     d2 = np.full((n, K_STANDARD, 2), np.nan)
@@ -119,6 +142,14 @@ def load_predictions(
             )
             p3[i], v3[i] = pts, have & np.isfinite(pts).all(axis=1)
             p2[i] = project(pts, rec["camera"])
+            c3[i] = pts
+            if "compared_keypoints" in rec:
+                c3[i], _ = standard_from_groups(
+                    rec["compared_keypoints"],
+                    [str(g) for g in rec["keypoint_groups"]],
+                    rec["keypoint_starts"],
+                )
+            c2[i] = project(c3[i], rec["camera"])
             has_stage[i] = True
         fields = DETECT_FIELDS if person is None else multi_fields(DETECT_FIELDS)
         det = _person_of(work.read_current("detect", int(f), fields, fresh), person, fit=False)
@@ -128,4 +159,4 @@ def load_predictions(
             presence[i] = float(det.get("presence", 0.0))
     if not has_stage.any():
         log.warning("no %s results for the ground truth's frames in %s", stage, work_dir)
-    return Predictions(stage, p3, p2, v3, has_stage, d2, dc, has_det, presence)
+    return Predictions(stage, p3, p2, v3, has_stage, d2, dc, has_det, presence, c3, c2)

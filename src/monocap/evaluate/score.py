@@ -266,7 +266,11 @@ def evaluate(
     image (for upper-body framings, whose legs no camera saw); needs 2D ground truth.
     ``people``: every annotated person per frame (``matching.People``, COCO-WholeBody): the
     one whose box overlaps the captured person's most is scored (:mod:`.matching`).
+    A truth in the detector's definitions (``gt.keypoint_defs``) is scored against the
+    points fit compared with the detections (``Predictions.as_compared``).
     """
+    if gt.keypoint_defs == "detector":
+        pred = pred.as_compared()
     matches = None
     if people is not None:
         from monocap.evaluate.matching import captured_boxes, match_people

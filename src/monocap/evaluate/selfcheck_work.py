@@ -29,7 +29,9 @@ class StageCheck:
     """One stage's figures. Frame counts over the selected frames: ``fitted`` (a result),
     ``failed`` (a ``.failed.json``), ``fallback`` (refine fell back to fit),
     ``not_converged`` (the solver stopped on its evaluation limit). ``reprojection_px``:
-    per group median / p90 px; ``accel_mm`` per group mm/frame²; ``bone_std_mm`` per bone;
+    per group median / p90 px of the points the stage compared with the detections (the
+    detector's own where the fit used them); ``reprojection_model_px`` the same of the
+    model's keypoints; ``accel_mm`` per group mm/frame²; ``bone_std_mm`` per bone;
     ``feet`` skating and penetration; ``ground`` the plane used (normal, offset m)."""
 
     stage: str
@@ -39,6 +41,7 @@ class StageCheck:
     fallback: int
     not_converged: int
     reprojection_px: dict[str, sc.Spread]
+    reprojection_model_px: dict[str, sc.Spread]
     accel_mm: dict[str, float]
     bone_std_mm: dict[str, float]
     bone_std_median_mm: float
@@ -62,7 +65,12 @@ def check_arrays(stage: str, pred: Predictions, fps: float, counts: dict[str, in
         failed=counts.get("failed", 0),
         fallback=counts.get("fallback", 0),
         not_converged=counts.get("not_converged", 0),
-        reprojection_px=sc.reprojection(pred.points_2d, pred.detect_2d, pred.detect_conf, valid),
+        reprojection_px=sc.reprojection(
+            pred.compared_or_model_2d, pred.detect_2d, pred.detect_conf, valid
+        ),
+        reprojection_model_px=sc.reprojection(
+            pred.points_2d, pred.detect_2d, pred.detect_conf, valid
+        ),
         accel_mm=sc.root_relative_acceleration(pts, valid),
         bone_std_mm=bones,
         bone_std_median_mm=float(np.median(finite)) if finite else float("nan"),
@@ -102,6 +110,10 @@ def filtered(pred: Predictions, camera: np.ndarray, fps: float) -> Predictions:
     pts = np.where(pred.valid_3d[..., None], pred.points_3d, np.nan)
     smooth = butterworth(pts, fps)
     valid = pred.valid_3d & np.isfinite(smooth).all(axis=-1)
+    compared = None
+    if pred.compared_3d is not None:
+        compared = butterworth(np.where(pred.valid_3d[..., None], pred.compared_3d, np.nan), fps)
+        valid &= np.isfinite(compared).all(axis=-1)
     return Predictions(
         FILTERED,
         smooth,
@@ -112,6 +124,8 @@ def filtered(pred: Predictions, camera: np.ndarray, fps: float) -> Predictions:
         pred.detect_conf,
         pred.has_detect,
         pred.presence,
+        compared,
+        None if compared is None else project(compared, camera),
     )
 
 
@@ -146,6 +160,7 @@ def markdown_table(checks: dict[str, StageCheck]) -> list[str]:
         "fitted",
         "fallback",
         "body 2D px (p90)",
+        "body 2D px, model's points",
         "hands 2D px (p90)",
         "face 2D px (p90)",
         "body accel mm/f²",
@@ -160,7 +175,9 @@ def markdown_table(checks: dict[str, StageCheck]) -> list[str]:
             name,
             f"{c.fitted}/{c.frames}",
             str(c.fallback),
-            *(f"{_f(r[g].median)} ({_f(r[g].p90)})" for g in ("body", "hands", "face")),
+            f"{_f(r['body'].median)} ({_f(r['body'].p90)})",
+            _f(c.reprojection_model_px["body"].median),
+            *(f"{_f(r[g].median)} ({_f(r[g].p90)})" for g in ("hands", "face")),
             _f(c.accel_mm["body"], 2),
             _f(c.bone_std_median_mm),
             _f(c.feet.skate_mm_per_frame),

@@ -46,6 +46,16 @@ class ModelKeypoints:
     def rows_2d(self) -> Mapping[str, slice]:
         return self.slices if self.slices_2d is None else self.slices_2d
 
+    def compared(self, n_points: int) -> np.ndarray:
+        """The first ``n_points`` keypoints (the model's, ``slices`` layout) ``(K, 3)``, each
+        group's rows replaced by the points its 2D term compares (``rows_2d``)."""
+        out = np.array(self.points[:n_points])
+        for group, rows in self.rows_2d.items():
+            own = self.slices[group]
+            if rows != own:
+                out[own] = self.points[rows]
+        return out
+
 
 def theta_selection(layout: ParamLayout, joints: np.ndarray) -> np.ndarray:
     """d theta[joints].ravel() / d x: (3n, N) zeros and ones for ``layout`` (read-only)."""

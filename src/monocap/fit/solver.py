@@ -115,6 +115,9 @@ class FrameFit:
     keypoints: np.ndarray
     converged: bool
     stages: tuple[StageInfo, ...]
+    # The keypoints' layout with the points the 2D terms compared (the detector's own where
+    # the model has them): what the fit brought near the detections.
+    compared_keypoints: np.ndarray | None = None
 
 
 def default_stages(available: Sequence[str], shape: bool = False) -> tuple[StageSpec, ...]:
@@ -341,6 +344,7 @@ def summarise(
         terms=values,
         reprojection_px=reprojection_errors(problem, mk, params.t),
         keypoints=mk.points[: model.points.n_points],  # the model's, not the detector's rows
+        compared_keypoints=mk.compared(model.points.n_points),
         converged=bool(infos) and all(i.status > 0 for i in infos if i.name not in COLD_ONLY_NAMES),
         stages=infos,
     )

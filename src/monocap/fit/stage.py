@@ -318,7 +318,7 @@ def frame_record(model: KeypointModel, fit, problem, warm: bool) -> dict[str, np
     groups = list(model.groups)
     starts = [model.slices[g].start for g in groups] + [model.slices[groups[-1]].stop]
     term_names = sorted(fit.terms)
-    return {
+    out = {
         "theta": np.asarray(p.theta, np.float32),
         "t": np.asarray(p.t, np.float32),
         "phi": np.asarray(p.phi, np.float32),
@@ -344,3 +344,7 @@ def frame_record(model: KeypointModel, fit, problem, warm: bool) -> dict[str, np
         "stage_cost": np.asarray([s.cost for s in fit.stages], np.float64),
         "model": np.asarray(m.name),
     }
+    if model.detector and fit.compared_keypoints is not None:
+        # The points the 2D terms compared, where they are not the model's (docs/format.md).
+        out["compared_keypoints"] = np.asarray(fit.compared_keypoints, np.float32)
+    return out

@@ -28,6 +28,7 @@ FIT_PERSON_FIELDS: tuple[str, ...] = (
     "sigma",
     "joints",
     "keypoints",
+    "compared_keypoints",
     "term_names",
     "term_values",
     "reproj_px",
