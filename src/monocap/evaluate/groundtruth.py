@@ -63,7 +63,8 @@ class GroundTruth:
     visible: np.ndarray | None = None  # (F, K) bool: in the image and not occluded, if known
     # Whose definitions of the body and foot points: "model" (the body model's keypoints,
     # as monocap synth writes), or "detector" (the default detector's, e.g. its detections
-    # triangulated over calibrated views): scored against the points fit compared.
+    # triangulated over calibrated views, and people's labels as in COCO, which it learnt):
+    # scored against the points fit compared.
     keypoint_defs: str = "model"
 
     @property
@@ -353,6 +354,7 @@ def read_coco_wholebody(path: Path) -> GroundTruth:
         ok,
         "coco-wholebody",
         visible=flags >= 2,
+        keypoint_defs="detector",  # people's labels of the joints, as the detector was taught
     )
 
 

@@ -6,7 +6,8 @@ on any number of frames. On each labelled frame, the annotations and the capture
 optimal assignment on box IoU, pairs under ``min_iou`` left apart: an annotation without a
 person is **not captured**. A paired annotation is scored on its body keypoints as
 :mod:`monocap.evaluate.score` scores the body (PCK within 0.1 of the longer side of the
-annotation's body box; the stage's projected keypoints and detect's of confidence >= 0.2).
+annotation's body box; the projections of the points the stage compared with the
+detections, ``compared_keypoints``, and detect's keypoints of confidence >= 0.2).
 Then the annotations of one labelled person (``label`` of each annotation: which person of
 the scene it is) are pooled: captured count, body PCK over their points, median 2D error.
 """
@@ -110,7 +111,9 @@ def annotation_scores(
             staged = False
             if pid is not None:
                 pred = predictions[pid]
-                dist = np.linalg.norm(pred.points_2d[f, BODY] - gt, axis=-1)
+                # The points fit compared with the detections: labels mark what people
+                # see as the joints, as the detector was taught, not the model's centres.
+                dist = np.linalg.norm(pred.compared_or_model_2d[f, BODY] - gt, axis=-1)
                 use = ok & pred.valid_3d[f, BODY] & np.isfinite(dist)
                 correct = int((dist[use] <= thr).sum())
                 errors = tuple(float(d) for d in dist[use])
