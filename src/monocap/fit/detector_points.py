@@ -6,8 +6,9 @@ joint centres: its shoulders, neck and hips sit lower, its skeleton is about 2 %
 (tools/detector_keypoints.py, learned on renders of CMU training subjects) defines each of
 those points as a fixed combination of the model keypoint and nearby rest vertices: a
 :class:`monocap.body.KeypointGroup` per group, skinned like the model's own keypoints. Fit's
-2D terms compare the detections with these points; the keypoints fit writes, POF targets and
-every score stay the model's.
+2D terms compare the detections with these points; the keypoints fit writes and the POF
+targets stay the model's, and the records carry these as ``compared_keypoints`` (what
+``monocap eval`` measures against detections and labels).
 
 File: per group G of ``GROUPS``, ``G__names`` (K,) str, ``G__vertex_kp``, ``G__vertex_index``
 (int64), ``G__vertex_weight`` (float64), the same for ``joint_*``; ``model`` () str and
