@@ -254,11 +254,14 @@ class WindowSolver:
         if weights.keypoints_face > 0:
             include.add(Term.face_2d)
         self.include = frozenset(include)
-        self.body_rows = tuple(range(*kmodel.slices["body"].indices(10**9)))
+        body = kmodel.slices["body"]
+        self.body_rows = tuple(range(body.start, body.stop))
         self._tex_cache: tuple[WindowProblem, dict[int, _TexTerm]] | None = None
         # Per frame of the window being solved: its data terms' objective (built once) and
         # where the body keypoints are among the rows it evaluates.
-        self._objectives: tuple[WindowProblem, dict[int, tuple]] | None = None
+        self._objectives: (
+            tuple[WindowProblem, dict[int, tuple[StageObjective, np.ndarray]]] | None
+        ) = None
 
     def _objective(self, wp: WindowProblem, f: int) -> tuple[StageObjective, np.ndarray]:
         """Frame ``f``'s data terms as the fit's stage objective (its constant work done
