@@ -400,8 +400,10 @@ def _parse_head(head: dict[str, np.ndarray]) -> _Head:
 # records are current many times per frame (refine: each fit record and its 9 lifter-window
 # detections, 2 ms a question when read anew), and a rewritten file (atomic: a new inode)
 # is parsed anew. Files modified within the last 0.1 s are not kept (read_npz's rule).
+# Bounded (emptied when full), so memory does not grow with the clip: a stage's working set
+# is its windows' few hundred records, and a refine head lists a whole window's inputs.
 _HEADS: dict[tuple[int, int, int, int], _Head] = {}
-_HEADS_MAX = 1 << 16
+_HEADS_MAX = 4096
 _SETTLE_NS = 100_000_000
 
 
