@@ -137,19 +137,16 @@ def load_predictions(
         fields = STAGE_FIELDS if person is None else None
         rec = _person_of(work.read_current(stage, int(f), fields, fresh), person, fit=True)
         if rec is not None and "keypoints" in rec:
-            pts, have = standard_from_groups(
-                rec["keypoints"], [str(g) for g in rec["keypoint_groups"]], rec["keypoint_starts"]
-            )
+            groups = [str(g) for g in rec["keypoint_groups"]]
+            pts, have = standard_from_groups(rec["keypoints"], groups, rec["keypoint_starts"])
             p3[i], v3[i] = pts, have & np.isfinite(pts).all(axis=1)
             p2[i] = project(pts, rec["camera"])
-            c3[i] = pts
+            c3[i], c2[i] = pts, p2[i]
             if "compared_keypoints" in rec:
-                c3[i], _ = standard_from_groups(
-                    rec["compared_keypoints"],
-                    [str(g) for g in rec["keypoint_groups"]],
-                    rec["keypoint_starts"],
-                )
-            c2[i] = project(c3[i], rec["camera"])
+                c3[i] = standard_from_groups(
+                    rec["compared_keypoints"], groups, rec["keypoint_starts"]
+                )[0]
+                c2[i] = project(c3[i], rec["camera"])
             has_stage[i] = True
         fields = DETECT_FIELDS if person is None else multi_fields(DETECT_FIELDS)
         det = _person_of(work.read_current("detect", int(f), fields, fresh), person, fit=False)

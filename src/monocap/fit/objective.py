@@ -364,12 +364,12 @@ class StageObjective:
         ipa = cat(parent) if parent else np.zeros(0, np.int64)
         # Only the rows that count are evaluated; the terms index into them.
         self.rows = tuple(int(r) for r in np.unique(cat(evaluated)))
-        at = {r: i for i, r in enumerate(self.rows)}
-
-        def local(idx: np.ndarray) -> np.ndarray:
-            return np.array([at[int(r)] for r in idx], dtype=np.int64)
-
-        self.i2d, self.ich, self.ipa = local(i2d), local(ich), local(ipa)
+        self._at = {r: i for i, r in enumerate(self.rows)}
+        self.i2d, self.ich, self.ipa = (
+            self.local_rows(i2d),
+            self.local_rows(ich),
+            self.local_rows(ipa),
+        )
         self.det = cat(det) if det else np.zeros((0, 2))
         self.s_2d = cat(s_2d) if s_2d else np.zeros(0)
         # Each 2D pair's group weight: the residual's first 2 n_2d rows are the 2D pairs.
@@ -414,8 +414,7 @@ class StageObjective:
 
     def local_rows(self, rows: Sequence[int]) -> np.ndarray:
         """Positions ``(R,) int64`` in :attr:`rows` of stacked keypoint ``rows`` (evaluated)."""
-        at = {r: i for i, r in enumerate(self.rows)}
-        return np.array([at[int(r)] for r in rows], dtype=np.int64)
+        return np.array([self._at[int(r)] for r in rows], dtype=np.int64)
 
     def evaluate(self, params: BodyParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Residuals (M,), Jacobian (M, N), and the evaluated keypoints :attr:`rows` (R, 3)
