@@ -328,6 +328,12 @@ def main(argv: list[str] | None = None) -> int:
         "--last", type=Path, default=None, help="also export the last weights (not the best) here"
     )
     ap.add_argument(
+        "--snapshots",
+        type=Path,
+        default=None,
+        help="also export the averaged weights at every evaluation here, as step_NNNNN.onnx",
+    )
+    ap.add_argument(
         "--detected",
         type=Path,
         default=None,
@@ -428,6 +434,12 @@ def main(argv: list[str] | None = None) -> int:
                 if val_det is None
                 else f", detected {1000 * vd['mpjpe']:.1f} mm {vd['angle_deg']:.1f} deg",
             )
+            if args.snapshots is not None:
+                # Every evaluated network, for a choice by fit (the validation renders'
+                # scores in fit, not this score, pick what ships: docs/lifter.md).
+                args.snapshots.mkdir(parents=True, exist_ok=True)
+                snap = args.snapshots / f"step_{step:05d}.onnx"
+                export_onnx(ema, snap, {**provenance(args, argv), "step": step})
             if score < best:
                 best, best_step = score, step
                 best_state = {k: v.clone() for k, v in ema.state_dict().items()}
