@@ -397,6 +397,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     train_mm = math.nan
+    if args.snapshots is not None:
+        args.snapshots.mkdir(parents=True, exist_ok=True)
     # Step 0 (with --init only) evaluates the starting network: fine-tuning must beat it.
     for step in range(0 if init is not None else 1, args.steps + 1):
         if step > 0:
@@ -437,7 +439,6 @@ def main(argv: list[str] | None = None) -> int:
             if args.snapshots is not None:
                 # Every evaluated network, for a choice by fit (the validation renders'
                 # scores in fit, not this score, pick what ships: docs/lifter.md).
-                args.snapshots.mkdir(parents=True, exist_ok=True)
                 snap = args.snapshots / f"step_{step:05d}.onnx"
                 export_onnx(ema, snap, {**provenance(args, argv), "step": step})
             if score < best:
